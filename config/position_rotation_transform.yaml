@@ -1,0 +1,8 @@
+# Parameters of position_rotation_transform_node, in the form `ros2 param dump` writes.
+# A relative transform_file is resolved against the working directory; the launch files pass
+# the installed share/feature_localizer/config/mocap.yaml instead.
+position_rotation_transform_node:
+  ros__parameters:
+    transform_file: config/mocap.yaml
+    input_type: PoseStamped
+    frame_id: world

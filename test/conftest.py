@@ -1,0 +1,108 @@
+"""Shared fixtures: an isolated DDS domain, rclpy contexts and the installed executables."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+import os
+from pathlib import Path
+import subprocess
+import time
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+# Keep discovery on this machine and away from other test runs on it: one DDS domain per run.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
+
+
+@pytest.fixture
+def ros_context() -> Iterator[object]:
+    """A fresh, initialised rclpy context, shut down after the test."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def spin_until() -> Callable[..., bool]:
+    """Spin nodes until a condition holds or a deadline passes; returns whether it held.
+
+    Waiting for a condition with a deadline, never a fixed sleep: the test goes on as soon as
+    the awaited message or discovery event has happened.
+    """
+    from rclpy.executors import SingleThreadedExecutor
+
+    def spin(nodes: list[object], condition: Callable[[], bool], timeout_s: float = 20.0) -> bool:
+        executor = SingleThreadedExecutor(context=nodes[0].context)
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + timeout_s
+        try:
+            while not condition():
+                if time.monotonic() > deadline:
+                    return False
+                executor.spin_once(timeout_sec=0.05)
+            return True
+        finally:
+            for node in nodes:
+                executor.remove_node(node)
+            executor.shutdown()
+
+    return spin
+
+
+def installed_executable(name: str) -> Path:
+    """Path of a node executable in the install space, where `ros2 run` finds it."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix('feature_localizer')) / 'lib' / 'feature_localizer' / name
+    assert path.is_file() and os.access(path, os.X_OK), f'{path} is not an executable'
+    return path
+
+
+class Started:
+    """A process started by `start_process`, its output kept in files."""
+
+    def __init__(self, argv: list[str], directory: Path, index: int) -> None:
+        self.stdout_path = directory / f'process{index}.out'
+        self.stderr_path = directory / f'process{index}.err'
+        with open(self.stdout_path, 'w') as out, open(self.stderr_path, 'w') as err:
+            self.process = subprocess.Popen(
+                argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, text=True)
+
+    def wait(self, timeout_s: float = 30.0) -> int:
+        """Wait for the process to end; its exit status."""
+        return self.process.wait(timeout=timeout_s)
+
+    def output(self) -> tuple[str, str]:
+        """What the process wrote so far: (stdout, stderr)."""
+        return self.stdout_path.read_text(), self.stderr_path.read_text()
+
+    def stop(self) -> None:
+        """End a still running process, the hard way if Ctrl-C is not enough."""
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait(timeout=10)
+
+
+@pytest.fixture
+def start_process(tmp_path: Path) -> Iterator[Callable[..., Started]]:
+    """Start processes whose output goes to files; every one still running is ended after."""
+    started: list[Started] = []
+
+    def start(*argv: str | os.PathLike[str]) -> Started:
+        process = Started([os.fspath(a) for a in argv], tmp_path, len(started))
+        started.append(process)
+        return process
+
+    yield start
+    for process in started:
+        process.stop()

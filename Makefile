@@ -6,7 +6,8 @@
 #   make build    rebuild the package into install/ after a change
 #
 # ROS_DISTRO=kilted (with VENV, BUILD_BASE and INSTALL_BASE of its own) sets up the same package
-# against the Kilted wheels.
+# against the Kilted wheels. Versions are pinned by requirements/$(ROS_DISTRO)-constraints.txt;
+# without that file the newest wheels are taken (then pin them with scripts/freeze_constraints).
 
 ROS_DISTRO ?= jazzy
 VENV ?= .venv
@@ -42,10 +43,11 @@ test: $(BUILD_STAMP)
 	scripts/with_env $(INSTALL_BASE) pytest
 
 $(DEPS_STAMP): requirements/ros-packages.txt requirements/python.txt requirements/test.txt \
-		$(CONSTRAINTS)
+		$(wildcard $(CONSTRAINTS))
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check \
-		--constraint $(CONSTRAINTS) --requirement requirements/python.txt \
+		$(if $(wildcard $(CONSTRAINTS)),--constraint $(CONSTRAINTS)) \
+		--requirement requirements/python.txt \
 		--requirement requirements/test.txt $(ROS_WHEELS)
 	touch $(VENV)/COLCON_IGNORE $@
 

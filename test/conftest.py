@@ -19,7 +19,7 @@ os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
 
 @pytest.fixture
 def ros_context() -> Iterator[object]:
-    """A fresh, initialised rclpy context, shut down after the test."""
+    """Give the test a fresh, initialised rclpy context, shut down after it."""
     import rclpy
     from rclpy.context import Context
 
@@ -83,7 +83,7 @@ class Started:
         return self.process.wait(timeout=timeout_s)
 
     def output(self) -> tuple[str, str]:
-        """What the process wrote so far: (stdout, stderr)."""
+        """Return what the process wrote so far: (stdout, stderr)."""
         return self.stdout_path.read_text(), self.stderr_path.read_text()
 
     def stop(self) -> None:

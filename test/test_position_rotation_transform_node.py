@@ -4,9 +4,8 @@ import math
 from pathlib import Path
 import signal
 
-import pytest
-
 from conftest import installed_executable
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 NODE = 'position_rotation_transform_node'
@@ -28,10 +27,10 @@ def rotate(q, v):
 
 @pytest.fixture
 def graph(ros_context, start_process):
-    """The node under test in its own process, and a test node talking to it."""
+    """Start the node under test in its own process, and a test node to talk to it."""
     import rclpy
 
-    def start(*ros_args: str, input_type=None):
+    def start(*ros_args: str):
         process = start_process(installed_executable(NODE), '--ros-args', *ros_args)
         node = rclpy.create_node('transform_node_test', context=ros_context)
         return process, node

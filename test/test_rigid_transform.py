@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 
 from feature_localizer.core.rigid_transform import (
-    matrix_to_quat_xyzw, nearest_rotation, quat_xyzw_to_matrix, RigidTransform)
+    matrix_to_quat_xyzw,
+    nearest_rotation,
+    quat_xyzw_to_matrix,
+    RigidTransform,
+)
 
 
 def random_rotations(count: int, seed: int = 7) -> np.ndarray:

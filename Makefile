@@ -23,7 +23,8 @@ ROS_PREFIX := $(ROS_PREFIX_$(ROS_DISTRO))
 ifeq ($(ROS_PREFIX),)
 $(error ROS_DISTRO must be jazzy or kilted, not '$(ROS_DISTRO)')
 endif
-ROS_WHEELS := $(addprefix $(ROS_PREFIX),$(shell grep -v '^\#' requirements/ros-packages.txt))
+ROS_PACKAGE_LISTS := requirements/ros-packages.txt $(wildcard requirements/ros-packages-$(ROS_DISTRO).txt)
+ROS_WHEELS := $(addprefix $(ROS_PREFIX),$(shell cat $(ROS_PACKAGE_LISTS) | grep -v '^\#'))
 CONSTRAINTS := requirements/$(ROS_DISTRO)-constraints.txt
 DEPS_STAMP := $(VENV)/.feature_localizer-deps
 BUILD_STAMP := $(INSTALL_BASE)/.feature_localizer-built
@@ -40,9 +41,9 @@ setup: $(BUILD_STAMP)
 build: $(BUILD_STAMP)
 
 test: $(BUILD_STAMP)
-	scripts/with_env $(INSTALL_BASE) pytest
+	VENV=$(VENV_ABS) scripts/with_env $(INSTALL_BASE) pytest
 
-$(DEPS_STAMP): requirements/ros-packages.txt requirements/python.txt requirements/test.txt \
+$(DEPS_STAMP): $(ROS_PACKAGE_LISTS) requirements/python.txt requirements/test.txt \
 		$(wildcard $(CONSTRAINTS))
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check \

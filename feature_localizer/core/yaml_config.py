@@ -62,7 +62,13 @@ def read_matrix(
         If the key is missing, the value is not numeric, not finite, or of another shape.
 
     """
-    value = require(doc, key, path)
+    return to_matrix(require(doc, key, path), key, shape, path)
+
+
+def to_matrix(
+    value: Any, key: str, shape: tuple[int, ...], path: str | os.PathLike[str],
+) -> FloatArray:
+    """Check that ``value`` (read from ``key`` of the file) is numeric, finite, of ``shape``."""
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as err:

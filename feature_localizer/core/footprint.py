@@ -1,0 +1,65 @@
+"""Where the camera's image lands in the map: projected outline and the thesis's five points."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from feature_localizer.core.rigid_transform import FloatArray
+
+
+def frame_corners(width: int, height: int) -> FloatArray:
+    """Corners of a ``width`` × ``height`` image, clockwise from the top left, shape (4, 2)."""
+    return np.array([[0.0, 0.0], [width - 1.0, 0.0], [width - 1.0, height - 1.0],
+                     [0.0, height - 1.0]])
+
+
+def five_points(width: int, height: int) -> FloatArray:
+    """Return the thesis's five footprint points: the image centre, then a square around it.
+
+    The square's half side is a quarter of the shorter image side, so it stays inside the image
+    for every aspect ratio.
+
+    Returns
+    -------
+    ndarray, shape (5, 2)
+        Centre first, then the square's corners clockwise from the top left, (x, y) pixels.
+
+    """
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    half = min(width, height) / 4.0
+    return np.array([[cx, cy], [cx - half, cy - half], [cx + half, cy - half],
+                     [cx + half, cy + half], [cx - half, cy + half]])
+
+
+def apply_homography(H: ArrayLike, points_xy: ArrayLike) -> FloatArray:
+    """Map points (shape (N, 2)) by a 3×3 homography; points sent to infinity become NaN."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    homogeneous = np.column_stack([pts, np.ones(len(pts))]) @ np.asarray(H, np.float64).T
+    w = homogeneous[:, 2:3]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        out: FloatArray = np.where(np.abs(w) > 1e-12, homogeneous[:, :2] / w, np.nan)
+    return out
+
+
+def polygon_area(points_xy: ArrayLike) -> float:
+    """Signed area of a polygon (shoelace formula); positive for clockwise image polygons."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def is_convex(points_xy: ArrayLike) -> bool:
+    """Whether a polygon is strictly convex and not self-intersecting (consistent turn signs)."""
+    pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
+    if len(pts) < 3 or not np.all(np.isfinite(pts)):
+        return False
+    edges = np.roll(pts, -1, axis=0) - pts
+    turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1,
+                                                                                    axis=0)[:, 0]
+    if not (np.all(turns > 0) or np.all(turns < 0)):
+        return False
+    # consistent turns can still wind twice (a pentagram); the total turning must be one circle
+    angles = np.arctan2(edges[:, 1], edges[:, 0])
+    total = np.sum(np.angle(np.exp(1j * (np.roll(angles, -1) - angles))))
+    return bool(abs(abs(total) - 2 * np.pi) < 1e-6)

@@ -1,0 +1,129 @@
+"""Descriptor matching: k-NN (k = 2) with Lowe's ratio test, optional mutual check.
+
+The map's descriptors are given once (`DescriptorMatcher.set_map`) and indexed once; each frame
+is then matched against them. Brute force or FLANN (randomised KD-trees for float descriptors,
+LSH for binary ones, Muja & Lowe 2009) is chosen by the descriptor type.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+#: Matching back-ends.
+METHODS = ('bruteforce', 'flann')
+
+
+@dataclass(frozen=True)
+class MatcherConfig:
+    """Settings of the matcher.
+
+    Attributes
+    ----------
+    ratio : float
+        Lowe's ratio test (Lowe 2004): keep a match whose best distance is below ``ratio`` times
+        the second best. 0.75 as in the thesis.
+    mutual : bool
+        Keep only matches that are also the best in the other direction (cross-check).
+    method : {'bruteforce', 'flann'}
+        Exhaustive search or approximate nearest neighbours.
+
+    """
+
+    ratio: float = 0.75
+    mutual: bool = False
+    method: str = 'bruteforce'
+
+    def __post_init__(self) -> None:
+        """Refuse settings outside their ranges."""
+        if not 0.0 < self.ratio <= 1.0:
+            raise ValueError(f'ratio must be in (0, 1], got {self.ratio}')
+        if self.method not in METHODS:
+            raise ValueError(f"unknown matching method '{self.method}'; known: "
+                             f"{', '.join(METHODS)}")
+
+
+@dataclass(frozen=True)
+class Matches:
+    """Index pairs of matched keypoints, with their descriptor distances.
+
+    Attributes
+    ----------
+    frame_idx, map_idx : ndarray, shape (M,), int64
+        Row of the frame's and of the map's keypoint.
+    distance : ndarray, shape (M,), float32
+
+    """
+
+    frame_idx: NDArray[np.int64]
+    map_idx: NDArray[np.int64]
+    distance: NDArray[np.float32]
+
+    def __len__(self) -> int:
+        """Return the number of matches."""
+        return len(self.frame_idx)
+
+
+class DescriptorMatcher:
+    """Matches frame descriptors against the map descriptors given once."""
+
+    def __init__(self, norm: int, config: MatcherConfig | None = None) -> None:
+        self.norm = norm
+        self.config = config or MatcherConfig()
+        self._binary = norm in (cv2.NORM_HAMMING, cv2.NORM_HAMMING2)
+        self._map_descriptors: NDArray[Any] | None = None
+        self._forward: Any = None
+
+    def set_map(self, descriptors: NDArray[Any]) -> None:
+        """Index the map's descriptors (shape (N, D)); called once per map and algorithm."""
+        self._map_descriptors = self._prepared(descriptors)
+        self._forward = self._new_matcher()
+        if len(self._map_descriptors):
+            self._forward.add([self._map_descriptors])
+            self._forward.train()
+
+    def match(self, descriptors: NDArray[Any]) -> Matches:
+        """Ratio-test (and, if configured, mutual) matches of a frame's descriptors to the map."""
+        if self._map_descriptors is None:
+            raise RuntimeError('set_map() must be called before match()')
+        frame = self._prepared(descriptors)
+        if len(frame) == 0 or len(self._map_descriptors) < 2:
+            return _empty()
+        pairs = self._forward.knnMatch(frame, k=2)
+        kept = [(p[0].queryIdx, p[0].trainIdx, p[0].distance) for p in pairs
+                if len(p) == 2 and p[0].distance < self.config.ratio * p[1].distance]
+        if not kept:
+            return _empty()
+        frame_idx, map_idx, distance = (np.array(column) for column in zip(*kept, strict=True))
+        if self.config.mutual:
+            candidates = np.unique(map_idx)
+            best_frame_for_map = np.full(len(self._map_descriptors), -1)
+            for m in self._new_matcher().match(self._map_descriptors[candidates], frame):
+                best_frame_for_map[candidates[m.queryIdx]] = m.trainIdx
+            agree = best_frame_for_map[map_idx] == frame_idx
+            frame_idx, map_idx, distance = frame_idx[agree], map_idx[agree], distance[agree]
+        return Matches(frame_idx.astype(np.int64), map_idx.astype(np.int64),
+                       distance.astype(np.float32))
+
+    def _prepared(self, descriptors: NDArray[Any]) -> NDArray[Any]:
+        if self._binary:
+            return np.ascontiguousarray(descriptors, dtype=np.uint8)
+        return np.ascontiguousarray(descriptors, dtype=np.float32)
+
+    def _new_matcher(self) -> Any:
+        if self.config.method == 'bruteforce':
+            return cv2.BFMatcher(self.norm, crossCheck=False)
+        index: dict[str, bool | int | float | str]
+        if self._binary:
+            index = {'algorithm': 6, 'table_number': 6, 'key_size': 12, 'multi_probe_level': 1}
+        else:
+            index = {'algorithm': 1, 'trees': 4}
+        return cv2.FlannBasedMatcher(index, {'checks': 64})
+
+
+def _empty() -> Matches:
+    return Matches(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.float32))

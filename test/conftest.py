@@ -106,3 +106,16 @@ def start_process(tmp_path: Path) -> Iterator[Callable[..., Started]]:
     yield start
     for process in started:
         process.stop()
+
+
+@pytest.fixture(scope='session')
+def forest_texture():
+    """The NEON Yellowstone orthophoto (0.1 m/px) as a ground texture, fetched once."""
+    import cv2
+
+    from feature_localizer.sample_data import NEON_GSD_M, sample_path
+    from feature_localizer.sim.plane_view import GroundTexture
+
+    image = cv2.imread(str(sample_path('yellowstone_forest.png')), cv2.IMREAD_GRAYSCALE)
+    assert image is not None and image.shape == (2472, 2299)
+    return GroundTexture(image, NEON_GSD_M)

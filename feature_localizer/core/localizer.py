@@ -1,0 +1,228 @@
+"""The pipeline the nodes and the command line share: frame + map -> metric camera pose.
+
+`Localizer` owns the map (image, camera, pose and its features for the current algorithm) and
+turns each undistorted frame into a `LocalizationResult`: per-stage counts and timings, the
+homography, the chosen decomposition, the camera pose in the world frame and the footprint, or
+a failure with its reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import time
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.decomposition import (
+    choose,
+    decompose,
+    DecompositionChoice,
+    normalised_homography,
+)
+from feature_localizer.core.features import (
+    create_feature_algorithm,
+    FeatureAlgorithm,
+    Features,
+    Image,
+)
+from feature_localizer.core.footprint import apply_homography, five_points
+from feature_localizer.core.homography import estimate_homography, HomographyConfig
+from feature_localizer.core.map_view import MapView
+from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
+from feature_localizer.core.pose_refinement import ground_points, refine_on_plane
+from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
+
+#: Pipeline stages, in order, as keys of `LocalizationResult.timings_ms`.
+STAGES = ('detect', 'match', 'homography', 'decompose', 'refine', 'total')
+
+
+@dataclass(frozen=True)
+class LocalizationResult:
+    """Everything one frame gave.
+
+    Attributes
+    ----------
+    features_map, features_frame : int
+        Keypoints of the map (for the current algorithm) and of the frame.
+    matches_ratio : int
+        Matches that passed the ratio test (and the mutual check, if on).
+    inliers : int
+        Matches supporting the homography.
+    H : ndarray, shape (3, 3), or None
+        Frame pixels -> map pixels.
+    decomposition : DecompositionChoice or None
+    T_world_cam : RigidTransform or None
+        The frame camera's pose in the world frame (refined on the ground plane if the
+        Localizer refines, else the decomposition's).
+    T_map_cam : RigidTransform or None
+        The same pose in the map camera frame.
+    footprint_xy : ndarray, shape (5, 2), or None
+        The thesis's five points (centre, square) projected into the map image.
+    timings_ms : dict
+        Milliseconds per stage of `STAGES` that ran.
+    failure : str or None
+        Why the frame was not localized.
+
+    """
+
+    features_map: int
+    features_frame: int = 0
+    matches_ratio: int = 0
+    inliers: int = 0
+    H: FloatArray | None = None
+    decomposition: DecompositionChoice | None = None
+    T_world_cam: RigidTransform | None = None
+    T_map_cam: RigidTransform | None = None
+    footprint_xy: FloatArray | None = None
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    failure: str | None = None
+    matched_frame_xy: FloatArray | None = field(default=None, repr=False)
+    matched_map_xy: FloatArray | None = field(default=None, repr=False)
+    inlier_mask: NDArray[np.bool_] | None = field(default=None, repr=False)
+
+    @property
+    def localized(self) -> bool:
+        """Whether a metric pose was found."""
+        return self.T_world_cam is not None
+
+    @property
+    def inlier_ratio(self) -> float:
+        """Inliers over ratio-test matches (0 without matches)."""
+        return self.inliers / self.matches_ratio if self.matches_ratio else 0.0
+
+
+class Localizer:
+    """Localizes undistorted frames of one camera against one map.
+
+    Parameters
+    ----------
+    map_view : MapView
+    frame_camera : CameraModel
+        Undistorted pinhole model of the frames.
+    algorithm : str
+        A name of `feature_localizer.core.features.known_algorithms`.
+    algorithm_params : dict, optional
+        Overrides of the algorithm's parameters.
+    matcher : MatcherConfig, optional
+    homography : HomographyConfig, optional
+    refine : bool
+        Refine the decomposed pose on the known ground plane (`pose_refinement`).
+
+    """
+
+    def __init__(self, map_view: MapView, frame_camera: CameraModel, algorithm: str = 'SIFT',
+                 algorithm_params: dict[str, Any] | None = None,
+                 matcher: MatcherConfig | None = None,
+                 homography: HomographyConfig | None = None, refine: bool = True) -> None:
+        if frame_camera.is_distorted:
+            raise ValueError('the Localizer takes undistorted frames: give it the pinhole '
+                             'model of the undistorted images')
+        self.map_view = map_view
+        self.frame_camera = frame_camera
+        self.matcher_config = matcher or MatcherConfig()
+        self.homography_config = homography or HomographyConfig()
+        self.refine = refine
+        self._previous_R: FloatArray | None = None
+        self.set_algorithm(algorithm, **(algorithm_params or {}))
+
+    @property
+    def algorithm(self) -> FeatureAlgorithm:
+        """The feature algorithm in use."""
+        return self._algorithm
+
+    @property
+    def map_features(self) -> Features:
+        """The map's features for the current algorithm (computed once per algorithm)."""
+        return self._map_features
+
+    def set_algorithm(self, name: str, **params: Any) -> None:
+        """Switch the feature algorithm; the map's features are computed again, once.
+
+        Raises
+        ------
+        ValueError
+            For an unknown algorithm or parameter; the previous algorithm stays in use.
+
+        """
+        algorithm = create_feature_algorithm(name, **params)
+        map_features = algorithm.detect_and_compute(self.map_view.image)
+        matcher = DescriptorMatcher(algorithm.norm, self.matcher_config)
+        matcher.set_map(map_features.descriptors)
+        self._algorithm, self._map_features, self._matcher = algorithm, map_features, matcher
+        self._previous_R = None
+
+    def localize(self, frame: Image) -> LocalizationResult:
+        """Localize one undistorted frame (grayscale or BGR, of the frame camera's size).
+
+        Raises
+        ------
+        ValueError
+            If the frame's size is not the frame camera's. Everything else that goes wrong
+            (no texture, too few matches, a degenerate homography, ...) is a failed result.
+
+        """
+        height, width = frame.shape[:2]
+        if (width, height) != self.frame_camera.size:
+            raise ValueError(f'frame is {width}×{height}, the camera model is '
+                             f'{self.frame_camera.width}×{self.frame_camera.height}')
+        timings: dict[str, float] = {}
+        start = time.perf_counter()
+        clock = start
+
+        def lap(stage: str) -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            timings[stage] = (now - clock) * 1e3
+            timings['total'] = (now - start) * 1e3
+            clock = now
+
+        counts: dict[str, Any] = {'features_map': len(self._map_features)}
+        features = self._algorithm.detect_and_compute(frame)
+        lap('detect')
+        counts['features_frame'] = len(features)
+        if len(features) == 0:
+            return LocalizationResult(**counts, timings_ms=timings,
+                                      failure='no features in the frame (no texture?)')
+        matches = self._matcher.match(features.descriptors)
+        lap('match')
+        counts['matches_ratio'] = len(matches)
+        frame_xy = features.points_xy[matches.frame_idx]
+        map_xy = self._map_features.points_xy[matches.map_idx]
+        counts.update(matched_frame_xy=frame_xy, matched_map_xy=map_xy)
+        estimate = estimate_homography(frame_xy, map_xy, self.frame_camera.size,
+                                       self.map_view.camera.size, self.homography_config)
+        lap('homography')
+        counts.update(inliers=estimate.inliers, inlier_mask=estimate.inlier_mask)
+        if estimate.H is None:
+            return LocalizationResult(**counts, timings_ms=timings, failure=estimate.failure)
+        H = estimate.H
+        footprint = apply_homography(H, five_points(*self.frame_camera.size))
+        choice = self._decompose(H, map_xy[estimate.inlier_mask])
+        lap('decompose')
+        motion = choice.motion
+        if motion is None:
+            return LocalizationResult(**counts, H=H, decomposition=choice,
+                                      footprint_xy=footprint, timings_ms=timings,
+                                      failure=choice.failure)
+        self._previous_R = motion.R
+        T_world_map = self.map_view.T_world_cam
+        T_world_cam = T_world_map @ motion.T_map_frame(self.map_view.plane_distance)
+        if self.refine:
+            inliers = estimate.inlier_mask
+            T_world_cam = refine_on_plane(
+                T_world_cam, frame_xy[inliers], ground_points(self.map_view, map_xy[inliers]),
+                self.frame_camera.K)
+            lap('refine')
+        return LocalizationResult(**counts, H=H, decomposition=choice, T_world_cam=T_world_cam,
+                                  T_map_cam=T_world_map.inverse() @ T_world_cam,
+                                  footprint_xy=footprint, timings_ms=timings)
+
+    def _decompose(self, H: FloatArray, map_inliers_xy: FloatArray) -> DecompositionChoice:
+        K_map = self.map_view.camera.K
+        G = normalised_homography(H, self.frame_camera.K, K_map)
+        map_normalised = (map_inliers_xy - K_map[:2, 2]) / np.diag(K_map)[:2]
+        return choose(decompose(G), map_normalised, self.map_view.normal_in_camera,
+                      self._previous_R)

@@ -1,0 +1,78 @@
+"""The map: an image of the ground plane taken by a known camera from a known pose."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+
+import numpy as np
+from numpy.typing import NDArray
+
+from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
+from feature_localizer.core.yaml_config import load_yaml_mapping, read_matrix
+from feature_localizer.errors import ConfigError
+
+#: The world's up direction; the ground plane is z = 0.
+UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class MapView:
+    """The map image with the undistorted camera that took it and that camera's world pose.
+
+    Attributes
+    ----------
+    image : ndarray, shape (H, W) or (H, W, 3), uint8
+    camera : CameraModel
+        Pinhole model of the map image (no distortion), of the image's size.
+    T_world_cam : RigidTransform
+        Pose of the map camera's optical frame in the world frame (z up, ground z = 0).
+
+    """
+
+    image: NDArray[np.uint8]
+    camera: CameraModel
+    T_world_cam: RigidTransform
+
+    def __post_init__(self) -> None:
+        """Check that the camera fits the image and sees the ground from above."""
+        height, width = self.image.shape[:2]
+        if (width, height) != self.camera.size:
+            raise ValueError(f'map image is {width}×{height}, its camera model '
+                             f'{self.camera.width}×{self.camera.height}')
+        if self.camera.is_distorted:
+            raise ValueError('the map camera model must be undistorted')
+        if self.plane_distance <= 0:
+            raise ValueError('the map camera must be above the ground plane (z > 0)')
+        if self.normal_in_camera[2] <= 0:
+            raise ValueError('the map camera does not look at the ground')
+
+    @property
+    def plane_distance(self) -> float:
+        """Distance of the map camera to the ground plane, metres."""
+        return float(self.T_world_cam.t[2])
+
+    @property
+    def normal_in_camera(self) -> FloatArray:
+        """Ground normal in the map camera frame, pointing from the camera to the ground."""
+        normal: FloatArray = self.T_world_cam.R.T @ -UP
+        return normal
+
+
+def load_map_pose(path: str | os.PathLike[str]) -> RigidTransform:
+    """Read ``map_pose.yaml``: ``position: [x, y, z]`` and ``orientation: [x, y, z, w]``.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the key: missing, wrong length, zero quaternion.
+
+    """
+    doc = load_yaml_mapping(path)
+    position = read_matrix(doc, 'position', (3,), path)
+    orientation = read_matrix(doc, 'orientation', (4,), path)
+    try:
+        return RigidTransform.from_pose(position, orientation)
+    except ValueError as err:
+        raise ConfigError(path, 'orientation', str(err)) from err

@@ -1,0 +1,1 @@
+"""Synthetic views and flights rendered from real orthophotos, with exact ground truth."""

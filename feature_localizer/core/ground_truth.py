@@ -1,0 +1,181 @@
+"""Comparison with motion-capture ground truth: interpolation, errors, summaries, TUM files.
+
+Mocap runs at 100-200 Hz, cameras at 20-30 Hz: the ground-truth pose at a frame's time is
+interpolated between the two mocap samples around it (linearly in position, by spherical linear
+interpolation of the unit quaternion in rotation, Shoemake 1985).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from feature_localizer.core.rigid_transform import FloatArray, quat_xyzw_to_matrix, RigidTransform
+
+
+def slerp(q0: ArrayLike, q1: ArrayLike, u: float) -> FloatArray:
+    """Interpolate unit quaternions ``[x, y, z, w]`` at ``u`` in [0, 1], the short way round."""
+    a = np.asarray(q0, np.float64) / np.linalg.norm(q0)
+    b = np.asarray(q1, np.float64) / np.linalg.norm(q1)
+    dot = float(np.dot(a, b))
+    if dot < 0.0:
+        b, dot = -b, -dot
+    if dot > 0.9995:  # nearly parallel: linear interpolation is exact to rounding
+        q = a + u * (b - a)
+        return q / np.linalg.norm(q)
+    theta = math.acos(dot)
+    q = (math.sin((1 - u) * theta) * a + math.sin(u * theta) * b) / math.sin(theta)
+    return q / np.linalg.norm(q)
+
+
+@dataclass(frozen=True)
+class PoseTrack:
+    """Timestamped poses, for interpolation at other times.
+
+    Attributes
+    ----------
+    stamps : ndarray, shape (N,), float64
+        Seconds, strictly increasing.
+    positions : ndarray, shape (N, 3)
+    quats_xyzw : ndarray, shape (N, 4)
+        Unit quaternions ``[x, y, z, w]``.
+
+    """
+
+    stamps: FloatArray
+    positions: FloatArray
+    quats_xyzw: FloatArray
+
+    def __post_init__(self) -> None:
+        """Check shapes and ordering."""
+        n = len(self.stamps)
+        if self.positions.shape != (n, 3) or self.quats_xyzw.shape != (n, 4):
+            raise ValueError('stamps, positions (N×3) and quaternions (N×4) must agree')
+        if n > 1 and not np.all(np.diff(self.stamps) > 0):
+            raise ValueError('stamps must be strictly increasing')
+
+    @classmethod
+    def from_transforms(cls, stamps: Sequence[float],
+                        transforms: Sequence[RigidTransform]) -> PoseTrack:
+        """Track of poses given as transforms; samples are sorted and duplicates dropped."""
+        order = np.argsort(np.asarray(stamps, np.float64), kind='stable')
+        times = np.asarray(stamps, np.float64)[order]
+        keep = np.concatenate([[True], np.diff(times) > 0]) if len(times) else np.zeros(0, bool)
+        chosen = [transforms[i] for i, k in zip(order, keep, strict=True) if k]
+        return cls(times[keep], np.array([T.t for T in chosen]).reshape(-1, 3),
+                   np.array([T.quat_xyzw for T in chosen]).reshape(-1, 4))
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+        return len(self.stamps)
+
+    def interpolate(self, stamp: float, max_gap_s: float = 0.1) -> RigidTransform | None:
+        """Pose at ``stamp``; None outside the track or across a gap over ``max_gap_s``."""
+        if len(self.stamps) == 0 or not self.stamps[0] <= stamp <= self.stamps[-1]:
+            return None
+        i = int(np.searchsorted(self.stamps, stamp, side='right')) - 1
+        if i >= len(self.stamps) - 1 or self.stamps[i] == stamp:
+            return self._pose(min(i, len(self.stamps) - 1))
+        t0, t1 = self.stamps[i], self.stamps[i + 1]
+        if t1 - t0 > max_gap_s:
+            return None
+        u = (stamp - t0) / (t1 - t0)
+        position = (1 - u) * self.positions[i] + u * self.positions[i + 1]
+        quat = slerp(self.quats_xyzw[i], self.quats_xyzw[i + 1], u)
+        return RigidTransform(quat_xyzw_to_matrix(quat), position)
+
+    def _pose(self, i: int) -> RigidTransform:
+        return RigidTransform(quat_xyzw_to_matrix(self.quats_xyzw[i]), self.positions[i].copy())
+
+
+@dataclass(frozen=True)
+class PoseError:
+    """How far an estimated camera pose is from the true one.
+
+    Attributes
+    ----------
+    position_m : float
+        Euclidean distance of the camera centres, metres.
+    position_rel_height : float
+        ``position_m`` over the true camera's height above the ground plane.
+    yaw_deg : float
+        Difference of the headings (the image x axis projected on the ground), in [0, 180].
+    tilt_deg : float
+        Angle between the optical axes, degrees.
+
+    """
+
+    position_m: float
+    position_rel_height: float
+    yaw_deg: float
+    tilt_deg: float
+
+
+def pose_error(T_world_est: RigidTransform, T_world_true: RigidTransform) -> PoseError:
+    """Errors of an estimated camera pose against the true one (world frame, z up)."""
+    distance = float(np.linalg.norm(T_world_est.t - T_world_true.t))
+    height = float(T_world_true.t[2])
+    yaw = abs(_wrap_deg(heading_deg(T_world_est) - heading_deg(T_world_true)))
+    cosine = float(np.clip(np.dot(T_world_est.R[:, 2], T_world_true.R[:, 2]), -1.0, 1.0))
+    return PoseError(distance, distance / height if height > 0 else math.inf, yaw,
+                     math.degrees(math.acos(cosine)))
+
+
+def heading_deg(T_world_cam: RigidTransform) -> float:
+    """Heading of a camera: direction of its image x axis on the ground, degrees from world x."""
+    x_axis = T_world_cam.R[:, 0]
+    return math.degrees(math.atan2(x_axis[1], x_axis[0]))
+
+
+def _wrap_deg(angle: float) -> float:
+    return (angle + 180.0) % 360.0 - 180.0
+
+
+def rmse(values: Iterable[float]) -> float:
+    """Root mean square of the values (NaN for none)."""
+    array = np.asarray(list(values), np.float64)
+    return float(np.sqrt(np.mean(array ** 2))) if len(array) else math.nan
+
+
+def summarize(errors: Sequence[PoseError]) -> dict[str, float]:
+    """RMSE, median and maximum of each error kind over frames (NaN without frames)."""
+    summary: dict[str, float] = {}
+    for name in ('position_m', 'position_rel_height', 'yaw_deg', 'tilt_deg'):
+        values = [getattr(e, name) for e in errors]
+        summary[f'{name}_rmse'] = rmse(values)
+        summary[f'{name}_median'] = float(np.median(values)) if values else math.nan
+        summary[f'{name}_max'] = float(np.max(values)) if values else math.nan
+    return summary
+
+
+def write_tum(path: str | os.PathLike[str], stamps: Sequence[float],
+              transforms: Sequence[RigidTransform]) -> None:
+    """Write a trajectory in TUM format: ``timestamp tx ty tz qx qy qz qw`` per line.
+
+    The format ``evo_ape tum gt.txt est.txt`` reads (Sturm et al. 2012).
+    """
+    lines = []
+    for stamp, T in zip(stamps, transforms, strict=True):
+        values = [*T.t, *T.quat_xyzw]
+        lines.append(f'{stamp:.9f} ' + ' '.join(f'{v:.9f}' for v in values))
+    Path(path).write_text('\n'.join(lines) + ('\n' if lines else ''))
+
+
+def read_tum(path: str | os.PathLike[str]) -> tuple[FloatArray, list[RigidTransform]]:
+    """Read a TUM trajectory written by `write_tum` (or any tool); '#' lines are comments."""
+    stamps, transforms = [], []
+    for number, line in enumerate(Path(path).read_text().splitlines(), start=1):
+        if not line.strip() or line.lstrip().startswith('#'):
+            continue
+        values = [float(v) for v in line.split()]
+        if len(values) != 8:
+            raise ValueError(f'{path}:{number}: expected 8 numbers, got {len(values)}')
+        stamps.append(values[0])
+        transforms.append(RigidTransform.from_pose(values[1:4], values[4:8]))
+    return np.array(stamps), transforms

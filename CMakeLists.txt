@@ -29,6 +29,8 @@ include(cmake/python_executable.cmake)
 # Node executables, found by `ros2 run feature_localizer <name>`.
 feature_localizer_python_executable(position_rotation_transform_node
   feature_localizer.nodes.position_rotation_transform_node)
+# The command line, on PATH once the install space is sourced.
+feature_localizer_python_executable(feature-localizer feature_localizer.cli.main DESTINATION bin)
 
 install(DIRECTORY config launch DESTINATION share/${PROJECT_NAME})
 

@@ -1,8 +1,13 @@
-# Installs an executable under lib/<package>/ that runs `main()` of a module of this package with
-# the Python interpreter the package was built for, as console_scripts entry points do.
+# Installs an executable that runs `main()` of a module of this package with the Python
+# interpreter the package was built for, as console_scripts entry points do: under
+# lib/<package>/ (where `ros2 run` looks), or under the DESTINATION given (bin for commands).
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
 
 function(feature_localizer_python_executable name module)
+  cmake_parse_arguments(ARG "" "DESTINATION" "" ${ARGN})
+  if(NOT ARG_DESTINATION)
+    set(ARG_DESTINATION lib/${PROJECT_NAME})
+  endif()
   set(script "${CMAKE_CURRENT_BINARY_DIR}/executables/${name}")
   file(WRITE "${script}"
     "#!${Python3_EXECUTABLE}\n"
@@ -12,5 +17,5 @@ function(feature_localizer_python_executable name module)
   # executable in the build tree too: a --symlink-install links to this very file
   file(CHMOD "${script}" PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE
     GROUP_READ GROUP_EXECUTE WORLD_READ WORLD_EXECUTE)
-  install(PROGRAMS "${script}" DESTINATION lib/${PROJECT_NAME})
+  install(PROGRAMS "${script}" DESTINATION ${ARG_DESTINATION})
 endfunction()

@@ -1,0 +1,1 @@
+"""The ``feature-localizer`` command line: thin subcommands over core, io and sim."""

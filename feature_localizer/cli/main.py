@@ -1,0 +1,38 @@
+"""Entry point of ``feature-localizer``: dispatches to the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+import sys
+
+from feature_localizer import __version__
+from feature_localizer.cli import features_command, match_command, mpp_command
+from feature_localizer.errors import FeatureLocalizerError
+
+SUBCOMMANDS = (features_command, match_command, mpp_command)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog='feature-localizer',
+        description='Map-based localization of micro air vehicles: tools that work without a '
+                    'running ROS graph.')
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    subcommands = parser.add_subparsers(title='subcommands', metavar='SUBCOMMAND',
+                                        dest='command', required=True)
+    for module in SUBCOMMANDS:
+        module.add_parser(subcommands)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``feature-localizer``; bad input is one line on stderr and exit status 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        status: int = args.run(args)
+    except (FeatureLocalizerError, ValueError) as err:
+        print(f'feature-localizer {args.command}: error: {err}', file=sys.stderr)
+        return 2
+    return status

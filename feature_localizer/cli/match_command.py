@@ -1,0 +1,88 @@
+"""``feature-localizer match``: match two images and estimate the homography A -> B."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from feature_localizer.cli.common import (
+    add_algorithm_options,
+    algorithm_params,
+    read_image,
+    write_image,
+    write_json,
+)
+from feature_localizer.core.drawing import draw_matches, draw_text
+from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.core.footprint import apply_homography, frame_corners
+from feature_localizer.core.homography import estimate_homography, ESTIMATORS, HomographyConfig
+from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig, METHODS
+
+
+def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register the subcommand."""
+    parser = subcommands.add_parser(
+        'match', help='match two images and estimate the homography A -> B',
+        description='Prints per-stage counts and times and the homography from A to B.')
+    parser.add_argument('image_a', help='first image (the "frame")')
+    parser.add_argument('image_b', help='second image (the "map")')
+    add_algorithm_options(parser)
+    parser.add_argument('--ratio', type=float, default=0.75, help="Lowe's ratio (0.75)")
+    parser.add_argument('--mutual', action='store_true', help='keep mutual best matches only')
+    parser.add_argument('--matcher', choices=METHODS, default='bruteforce')
+    parser.add_argument('--estimator', choices=list(ESTIMATORS), default='MAGSAC')
+    parser.add_argument('--threshold', type=float, default=3.0,
+                        help='inlier reprojection threshold, px (3)')
+    parser.add_argument('--json', metavar='OUT', help='write counts, times and H as JSON')
+    parser.add_argument('--draw', metavar='OUT.png',
+                        help='draw the matches (inliers green) and the outline of A in B')
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status (1 when no homography was found)."""
+    image_a, image_b = read_image(args.image_a), read_image(args.image_b)
+    algorithm = create_feature_algorithm(args.algorithm, **algorithm_params(args.param))
+    matcher = DescriptorMatcher(algorithm.norm, MatcherConfig(args.ratio, args.mutual,
+                                                              args.matcher))
+    config = HomographyConfig(args.estimator, args.threshold)
+    timings = {}
+    start = time.perf_counter()
+    features_a = algorithm.detect_and_compute(image_a)
+    features_b = algorithm.detect_and_compute(image_b)
+    timings['detect'] = (time.perf_counter() - start) * 1e3
+    clock = time.perf_counter()
+    matcher.set_map(features_b.descriptors)
+    matches = matcher.match(features_a.descriptors)
+    timings['match'] = (time.perf_counter() - clock) * 1e3
+    clock = time.perf_counter()
+    size_a, size_b = (image_a.shape[1], image_a.shape[0]), (image_b.shape[1], image_b.shape[0])
+    xy_a = features_a.points_xy[matches.frame_idx]
+    xy_b = features_b.points_xy[matches.map_idx]
+    estimate = estimate_homography(xy_a, xy_b, size_a, size_b, config)
+    timings['homography'] = (time.perf_counter() - clock) * 1e3
+    ratio = estimate.inliers / len(matches) if len(matches) else 0.0
+    print(f'{algorithm.name}: features A {len(features_a)}, B {len(features_b)}; '
+          f'ratio-test matches {len(matches)}; inliers {estimate.inliers} ({ratio:.0%})')
+    print('ms: ' + ', '.join(f'{stage} {ms:.1f}' for stage, ms in timings.items()))
+    if estimate.H is None:
+        print(f'no homography: {estimate.failure}')
+    else:
+        print('H (A -> B):')
+        for row in estimate.H:
+            print('  ' + '  '.join(f'{v: .6g}' for v in row))
+    if args.json:
+        write_json(args.json, {
+            'algorithm': algorithm.name, 'image_a': args.image_a, 'image_b': args.image_b,
+            'H': None if estimate.H is None else estimate.H.tolist(),
+            'features_a': len(features_a), 'features_b': len(features_b),
+            'matches_ratio': len(matches), 'inliers': estimate.inliers, 'inlier_ratio': ratio,
+            'timings_ms': timings, 'failure': estimate.failure})
+    if args.draw:
+        outline = None if estimate.H is None else apply_homography(estimate.H,
+                                                                   frame_corners(*size_a))
+        canvas = draw_matches(image_a, image_b, xy_a, xy_b, estimate.inlier_mask, outline)
+        draw_text(canvas, [f'{algorithm.name}: {len(matches)} matches, {estimate.inliers} '
+                           f'inliers', estimate.failure or 'outline of A in B in yellow'])
+        write_image(args.draw, canvas)
+    return 0 if estimate.H is not None else 1

@@ -13,8 +13,9 @@ def run(*argv: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([tool, *argv[1:]], cwd=REPO, capture_output=True, text=True)
 
 
-def test_ruff_finds_nothing_in_the_package_tests_and_launch_files():
-    result = run('ruff', 'check', '--no-cache', 'feature_localizer', 'test', 'launch')
+def test_ruff_finds_nothing_in_the_package_tests_launch_files_and_benchmarks():
+    result = run('ruff', 'check', '--no-cache', 'feature_localizer', 'test', 'launch',
+                 'benchmarks')
     assert result.returncode == 0, result.stdout + result.stderr
 
 

@@ -80,6 +80,14 @@ def _orb_norm(p: Mapping[str, Any]) -> int:
     return cv2.NORM_HAMMING if p.get('wta_k', 2) == 2 else cv2.NORM_HAMMING2
 
 
+#: KAZE and AKAZE (Alcantarilla et al. 2012, 2013) share their detector's parameters.
+_NONLINEAR_SCALE_SPACE = {
+    'max_features': MAX_FEATURES,
+    'threshold': Param(0.001, 'detector response threshold', 0.0),
+    'n_octaves': Param(4, 'octaves', 1, 10),
+    'n_octave_layers': Param(4, 'sublevels per octave', 1, 10),
+}
+
 DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
     'SIFT': AlgorithmSpec({
         'max_features': MAX_FEATURES,
@@ -99,12 +107,7 @@ DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
         'wta_k': Param(2, 'points per BRIEF comparison (2, 3 or 4)', 2, 4),
         'patch_size': Param(31, 'BRIEF patch size, px', 2, 200),
     }, _orb, cv2.NORM_HAMMING, native_budget=True),
-    'AKAZE': AlgorithmSpec({
-        'max_features': MAX_FEATURES,
-        'threshold': Param(0.001, 'detector response threshold', 0.0),
-        'n_octaves': Param(4, 'octaves', 1, 10),
-        'n_octave_layers': Param(4, 'sublevels per octave', 1, 10),
-    }, lambda p: _contrib.AKAZE_create(
+    'AKAZE': AlgorithmSpec(_NONLINEAR_SCALE_SPACE, lambda p: _contrib.AKAZE_create(
         threshold=p['threshold'], nOctaves=p['n_octaves'], nOctaveLayers=p['n_octave_layers']),
         cv2.NORM_HAMMING),
     'BRISK': AlgorithmSpec({
@@ -112,14 +115,9 @@ DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
         'threshold': Param(30, 'AGAST detection threshold', 1, 255),
         'n_octaves': Param(3, 'octaves', 0, 8),
         'pattern_scale': Param(1.0, 'scale of the sampling pattern', 0.1, 10.0),
-    }, lambda p: _contrib.BRISK_create(p['threshold'], p['n_octaves'],
-                                              p['pattern_scale']), cv2.NORM_HAMMING),
-    'KAZE': AlgorithmSpec({
-        'max_features': MAX_FEATURES,
-        'threshold': Param(0.001, 'detector response threshold', 0.0),
-        'n_octaves': Param(4, 'octaves', 1, 10),
-        'n_octave_layers': Param(4, 'sublevels per octave', 1, 10),
-    }, lambda p: _contrib.KAZE_create(
+    }, lambda p: _contrib.BRISK_create(p['threshold'], p['n_octaves'], p['pattern_scale']),
+        cv2.NORM_HAMMING),
+    'KAZE': AlgorithmSpec(_NONLINEAR_SCALE_SPACE, lambda p: _contrib.KAZE_create(
         threshold=p['threshold'], nOctaves=p['n_octaves'], nOctaveLayers=p['n_octave_layers']),
         cv2.NORM_L2),
     'FAST': AlgorithmSpec({

@@ -1,0 +1,155 @@
+"""Feature algorithms by name, ratio-test matching and the homography quality gates."""
+
+import cv2
+import numpy as np
+import pytest
+
+from feature_localizer.core.features import (
+    algorithm_parameters,
+    create_feature_algorithm,
+    known_algorithms,
+    to_gray_uint8,
+)
+from feature_localizer.core.homography import estimate_homography, HomographyConfig
+from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
+
+
+@pytest.fixture(scope='module')
+def crop(forest_texture):
+    """A 752×480 patch of the real orthophoto."""
+    return forest_texture.image[800:1280, 700:1452].copy()
+
+
+@pytest.mark.parametrize('name', known_algorithms())
+def test_every_algorithm_finds_and_describes_features_on_real_texture(name, crop):
+    algorithm = create_feature_algorithm(name, max_features=300)
+    features = algorithm.detect_and_compute(crop)
+    assert 50 <= len(features) <= 301
+    assert features.descriptors.shape[0] == len(features)
+    expected = np.uint8 if algorithm.binary else np.float32
+    assert features.descriptors.dtype == expected
+    assert algorithm.norm in ((cv2.NORM_HAMMING, cv2.NORM_HAMMING2) if algorithm.binary
+                              else (cv2.NORM_L2,))
+    assert features.points_xy.shape == (len(features), 2)
+
+
+def test_required_algorithms_and_pairs_exist():
+    names = known_algorithms()
+    for name in ('SIFT', 'ORB', 'AKAZE', 'BRISK', 'ORB+BEBLID', 'ORB+LATCH', 'ORB+FREAK',
+                 'BRISK+FREAK'):
+        assert name in names
+
+
+def test_unknown_names_and_parameters_are_refused_with_the_valid_ones():
+    with pytest.raises(ValueError, match=r"unknown feature algorithm 'ORB\+SIFTY'; known: SIFT"):
+        create_feature_algorithm('ORB+SIFTY')
+    with pytest.raises(ValueError, match='ORB has no parameter nfeatures; its parameters: '
+                                         'max_features, scale_factor'):
+        create_feature_algorithm('ORB', nfeatures=5)
+    with pytest.raises(ValueError, match='scale_factor must be ≤ 2.0'):
+        create_feature_algorithm('ORB', scale_factor=3)
+    with pytest.raises(ValueError, match='n_levels must be an integer'):
+        create_feature_algorithm('ORB', n_levels=2.5)
+    assert 'contrast_threshold' in algorithm_parameters('SIFT')
+    assert algorithm_parameters('ORB+BEBLID') == algorithm_parameters('ORB')
+
+
+def test_orb_wta_k_above_two_uses_the_two_bit_hamming_norm():
+    assert create_feature_algorithm('ORB').norm == cv2.NORM_HAMMING
+    assert create_feature_algorithm('ORB', wta_k=3).norm == cv2.NORM_HAMMING2
+
+
+def test_budget_keeps_the_strongest_keypoints(crop):
+    strongest = create_feature_algorithm('AKAZE', max_features=50).detect_and_compute(crop)
+    everything = create_feature_algorithm('AKAZE', max_features=0).detect_and_compute(crop)
+    assert len(strongest) == 50 < len(everything)
+    weakest_kept = min(kp.response for kp in strongest.keypoints)
+    responses = sorted((kp.response for kp in everything.keypoints), reverse=True)
+    assert weakest_kept >= responses[49] - 1e-9
+
+
+def test_textureless_and_odd_images_give_empty_features_not_errors():
+    flat = np.full((120, 160), 77, np.uint8)
+    for name in ('SIFT', 'ORB', 'AKAZE', 'ORB+BEBLID'):
+        assert len(create_feature_algorithm(name).detect_and_compute(flat)) == 0
+    colour16 = np.full((10, 10, 3), 65535, np.uint16)
+    assert to_gray_uint8(colour16).dtype == np.uint8 and to_gray_uint8(colour16).max() == 255
+
+
+@pytest.mark.parametrize('name', ['SIFT', 'ORB'])
+def test_ratio_test_and_mutual_check_on_a_known_shift(name, crop):
+    algorithm = create_feature_algorithm(name, max_features=800)
+    a = algorithm.detect_and_compute(crop[:, :700])
+    b = algorithm.detect_and_compute(crop[:, 40:740])  # same texture, shifted 40 px
+    counts = {}
+    for ratio, mutual in ((0.6, False), (0.75, False), (0.75, True)):
+        matcher = DescriptorMatcher(algorithm.norm, MatcherConfig(ratio=ratio, mutual=mutual))
+        matcher.set_map(b.descriptors)
+        matches = matcher.match(a.descriptors)
+        shift = a.points_xy[matches.frame_idx] - b.points_xy[matches.map_idx]
+        correct = np.linalg.norm(shift - [40, 0], axis=1) < 2
+        assert correct.mean() > 0.9
+        counts[ratio, mutual] = len(matches)
+    assert counts[0.6, False] < counts[0.75, False]
+    assert counts[0.75, True] <= counts[0.75, False]
+
+
+@pytest.mark.parametrize('name', ['SIFT', 'ORB'])
+def test_flann_finds_most_of_the_exact_matches(name, crop):
+    algorithm = create_feature_algorithm(name, max_features=800)
+    a = algorithm.detect_and_compute(crop[:, :700])
+    b = algorithm.detect_and_compute(crop[:, 40:740])
+    pairs = {}
+    for method in ('bruteforce', 'flann'):
+        matcher = DescriptorMatcher(algorithm.norm, MatcherConfig(method=method))
+        matcher.set_map(b.descriptors)
+        m = matcher.match(a.descriptors)
+        pairs[method] = set(zip(m.frame_idx.tolist(), m.map_idx.tolist(), strict=True))
+    assert len(pairs['flann'] & pairs['bruteforce']) >= 0.7 * len(pairs['bruteforce'])
+
+
+def test_matching_before_the_map_is_set_is_a_programming_error():
+    with pytest.raises(RuntimeError, match='set_map'):
+        DescriptorMatcher(cv2.NORM_L2).match(np.zeros((3, 128), np.float32))
+
+
+def exact_pairs(H, count=200, seed=0):
+    rng = np.random.default_rng(seed)
+    src = rng.uniform([0, 0], [752, 480], size=(count, 2))
+    dst_h = np.column_stack([src, np.ones(count)]) @ np.asarray(H).T
+    return src, dst_h[:, :2] / dst_h[:, 2:]
+
+
+@pytest.mark.parametrize('method', ['RANSAC', 'MAGSAC', 'USAC_ACCURATE'])
+def test_exact_homography_with_outliers_is_recovered(method):
+    H = np.array([[0.8, -0.3, 220], [0.3, 0.9, -40], [2e-4, -1e-4, 1]])
+    src, dst = exact_pairs(H)
+    dst[:60] += np.random.default_rng(1).uniform(-200, 200, (60, 2))  # 30 % outliers
+    estimate = estimate_homography(src, dst, (752, 480), (1280, 960),
+                                   HomographyConfig(method=method))
+    assert estimate.failure is None
+    assert not estimate.inlier_mask[:60].any() and estimate.inlier_mask[60:].all()
+    np.testing.assert_allclose(estimate.H, H, rtol=1e-5, atol=1e-7)
+
+
+@pytest.mark.parametrize(('H', 'reason'), [
+    (np.array([[1, 0, 0], [0, 1, 0], [-0.003, 0, 1.0]]), 'horizon'),
+    (np.array([[0.01, 0, 100], [0, 0.01, 100], [0, 0, 1.0]]), 'area ratio'),
+    (np.array([[50.0, 0, 0], [0, 50, 0], [0, 0, 1]]), 'area ratio'),
+    (np.array([[60.0, 0, 0], [0, 1 / 60, 100], [0, 0, 1]]), 'ill-conditioned'),
+])
+def test_quality_gates_reject_implausible_homographies_with_a_reason(H, reason):
+    src, dst = exact_pairs(H)
+    keep = np.all(np.isfinite(dst), axis=1)
+    estimate = estimate_homography(src[keep], dst[keep], (752, 480), (1280, 960),
+                                   HomographyConfig(method='RANSAC', max_area_ratio=100,
+                                                    min_area_ratio=1e-3))
+    assert estimate.H is None and reason in estimate.failure
+
+
+def test_too_few_matches_is_a_failure_not_an_exception():
+    estimate = estimate_homography(np.zeros((5, 2)), np.zeros((5, 2)), (752, 480), (752, 480))
+    assert estimate.H is None and estimate.failure == 'too few matches (5 < 12)'
+    assert estimate.inliers == 0
+    with pytest.raises(ValueError, match="unknown homography method 'PROSACX'"):
+        HomographyConfig(method='PROSACX')

@@ -5,7 +5,11 @@ from __future__ import annotations
 import math
 
 from geometry_msgs.msg import Pose, Transform
+from sensor_msgs.msg import CameraInfo
+from std_msgs.msg import Header
 
+from feature_localizer.core.calibration_files import camera_from_info_fields, camera_info_fields
+from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.rigid_transform import RigidTransform
 
 
@@ -48,3 +52,20 @@ def _transform_as_pose(transform: Transform) -> Pose:
     pose.position.x, pose.position.y, pose.position.z = t.x, t.y, t.z
     pose.orientation = transform.rotation
     return pose
+
+
+def camera_info_to_model(msg: CameraInfo) -> CameraModel:
+    """Camera model of a ``sensor_msgs/CameraInfo`` (raises ValueError for unusable ones)."""
+    return camera_from_info_fields(msg.width, msg.height, msg.distortion_model, list(msg.d),
+                                   list(msg.k), msg.header.frame_id)
+
+
+def model_to_camera_info(model: CameraModel, header: Header) -> CameraInfo:
+    """``sensor_msgs/CameraInfo`` of a camera model (no rectification, P = [K | 0])."""
+    fields = camera_info_fields(model)
+    msg = CameraInfo()
+    msg.header = header
+    msg.width, msg.height = fields['width'], fields['height']
+    msg.distortion_model = fields['distortion_model']
+    msg.d, msg.k, msg.r, msg.p = fields['d'], fields['k'], fields['r'], fields['p']
+    return msg

@@ -1,0 +1,50 @@
+"""Message <-> core conversions of the node layer, on the real generated message classes."""
+
+import numpy as np
+import pytest
+
+from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.rigid_transform import RigidTransform
+
+RADTAN = CameraModel.pinhole(752, 480, 458.654, 457.296, 367.215, 248.375, 'radtan',
+                             [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05], 'cam0')
+EQUIDISTANT = CameraModel.pinhole(640, 480, 280.0, 281.0, 321.0, 239.0, 'equidistant',
+                                  [0.01, -0.005, 0.002, -0.0004], 'fisheye')
+
+
+@pytest.mark.parametrize('model', [RADTAN, EQUIDISTANT], ids=['plumb_bob', 'equidistant'])
+def test_camera_info_round_trip_keeps_projection(model):
+    from std_msgs.msg import Header
+
+    from feature_localizer.nodes.conversions import camera_info_to_model, model_to_camera_info
+
+    header = Header(frame_id=model.name)
+    msg = model_to_camera_info(model, header)
+    assert msg.distortion_model == ('plumb_bob' if model.distortion_model == 'radtan'
+                                    else 'equidistant')
+    assert len(msg.p) == 12 and msg.p[0] == model.K[0, 0] and msg.p[11] == 0.0
+    back = camera_info_to_model(msg)
+    points = [[0.3, -0.2, 1.0], [-0.5, 0.4, 2.0]]
+    np.testing.assert_allclose(back.project(points), model.project(points), atol=1e-12)
+    assert back.size == model.size and back.name == model.name
+
+
+def test_camera_info_with_an_unknown_model_is_refused():
+    from sensor_msgs.msg import CameraInfo
+
+    from feature_localizer.nodes.conversions import camera_info_to_model
+
+    msg = CameraInfo(width=10, height=10, distortion_model='ocam', k=[1.0, 0, 5, 0, 1, 5, 0, 0, 1])
+    with pytest.raises(ValueError, match="unknown distortion model 'ocam'"):
+        camera_info_to_model(msg)
+
+
+def test_pose_messages_round_trip():
+    from feature_localizer.nodes.conversions import pose_is_finite, pose_to_rigid, rigid_to_pose
+
+    T = RigidTransform.from_pose([1.0, -2.0, 3.5], [0.1, 0.2, 0.3, 0.9])
+    pose = rigid_to_pose(T)
+    assert pose_is_finite(pose)
+    np.testing.assert_allclose(pose_to_rigid(pose).as_matrix(), T.as_matrix(), atol=1e-12)
+    pose.orientation.w = float('nan')
+    assert not pose_is_finite(pose)

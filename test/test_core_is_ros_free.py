@@ -6,7 +6,8 @@ import subprocess
 import sys
 
 PACKAGE = Path(__file__).resolve().parents[1] / 'feature_localizer'
-ALLOWED_THIRD_PARTY = {'numpy', 'cv2', 'yaml'}
+# numba compiles the SURF kernels; nothing else outside the standard library
+ALLOWED_THIRD_PARTY = {'numpy', 'cv2', 'yaml', 'numba'}
 
 
 def core_modules() -> list[Path]:
@@ -23,7 +24,7 @@ def imported_top_level_names(path: Path) -> set[str]:
     return names
 
 
-def test_core_sources_import_only_the_standard_library_numpy_opencv_and_yaml():
+def test_core_sources_import_only_the_standard_library_numpy_opencv_yaml_and_numba():
     offenders = {}
     for path in core_modules():
         foreign = {name for name in imported_top_level_names(path)

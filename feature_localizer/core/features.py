@@ -1,7 +1,8 @@
 """Feature algorithms selected by name: detectors, descriptors and their tunable parameters.
 
 A name is one of `known_algorithms()`: a complete algorithm (``SIFT``, ``ORB``, ``AKAZE``,
-``BRISK``, ``KAZE``), or a pair ``DETECTOR+DESCRIPTOR`` (``ORB+BEBLID``, ``BRISK+FREAK``, ...) that
+``BRISK``, ``KAZE``, and our ``SURF`` and upright ``USURF``), or a pair ``DETECTOR+DESCRIPTOR``
+(``ORB+BEBLID``, ``BRISK+FREAK``, ...) that
 detects with one and describes with the other, as in the comparison of binary descriptors by
 inlier ratio this package's evaluation reproduces. Each algorithm knows its descriptor norm
 (Hamming for binary descriptors, L2 for float ones) so matching needs no further setting.
@@ -18,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.rigid_transform import FloatArray
+from feature_localizer.core.surf import SURF
 
 Image = NDArray[np.integer[Any] | np.floating[Any]]
 #: The OpenCV objects an algorithm runs: a detector, and a descriptor extractor (maybe the same).
@@ -88,6 +90,21 @@ _NONLINEAR_SCALE_SPACE = {
     'n_octave_layers': Param(4, 'sublevels per octave', 1, 10),
 }
 
+#: Our SURF (Bay et al. 2008, `feature_localizer.core.surf`) and its upright variant.
+_SURF_PARAMS = {
+    'max_features': MAX_FEATURES,
+    'hessian_threshold': Param(0.0001, 'smallest det(H) of the area-normalised box filters '
+                                       '(image in [0, 1])', 0.0),
+    'n_octaves': Param(4, 'octaves of filter sizes', 1, 4),
+    'extended': Param(False, '128-value descriptors instead of 64'),
+}
+
+
+def _surf(p: Mapping[str, Any], upright: bool) -> SURF:
+    return SURF(p['hessian_threshold'], p['n_octaves'], upright, p['extended'],
+                p['max_features'])
+
+
 DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
     'SIFT': AlgorithmSpec({
         'max_features': MAX_FEATURES,
@@ -120,6 +137,10 @@ DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
     'KAZE': AlgorithmSpec(_NONLINEAR_SCALE_SPACE, lambda p: _contrib.KAZE_create(
         threshold=p['threshold'], nOctaves=p['n_octaves'], nOctaveLayers=p['n_octave_layers']),
         cv2.NORM_L2),
+    'SURF': AlgorithmSpec(_SURF_PARAMS, lambda p: _surf(p, upright=False), cv2.NORM_L2,
+                          native_budget=True),
+    'USURF': AlgorithmSpec(_SURF_PARAMS, lambda p: _surf(p, upright=True), cv2.NORM_L2,
+                           native_budget=True),
     'FAST': AlgorithmSpec({
         'max_features': MAX_FEATURES,
         'threshold': Param(20, 'intensity threshold', 1, 255),
@@ -127,7 +148,8 @@ DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
 }
 
 #: Scale of BEBLID/TEBLID's sampling window for each detector's keypoint sizes (OpenCV docs).
-BOOSTED_SCALE = {'SIFT': 6.75, 'ORB': 1.0, 'AKAZE': 5.0, 'BRISK': 5.0, 'FAST': 5.0, 'KAZE': 6.25}
+BOOSTED_SCALE = {'SIFT': 6.75, 'ORB': 1.0, 'AKAZE': 5.0, 'BRISK': 5.0, 'FAST': 5.0, 'KAZE': 6.25,
+                 'SURF': 6.25}
 
 #: Descriptors that only describe: built for the detector whose keypoints they get.
 DESCRIPTORS: dict[str, tuple[Callable[[str], Backend], int]] = {
@@ -138,7 +160,7 @@ DESCRIPTORS: dict[str, tuple[Callable[[str], Backend], int]] = {
     'BRIEF': (lambda det: _contrib.BriefDescriptorExtractor_create(), cv2.NORM_HAMMING),
     'DAISY': (lambda det: _contrib.DAISY_create(), cv2.NORM_L2),
 }
-PAIR_DETECTORS = ('ORB', 'BRISK', 'SIFT', 'AKAZE', 'FAST')
+PAIR_DETECTORS = ('ORB', 'BRISK', 'SIFT', 'AKAZE', 'FAST', 'SURF')
 #: Complete algorithms, each its own detector and descriptor.
 COMPLETE = tuple(name for name, spec in DETECTORS_AND_DESCRIPTORS.items() if spec.norm is not None)
 

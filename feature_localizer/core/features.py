@@ -19,7 +19,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.rigid_transform import FloatArray
-from feature_localizer.core.surf import SURF
 
 Image = NDArray[np.integer[Any] | np.floating[Any]]
 #: The OpenCV objects an algorithm runs: a detector, and a descriptor extractor (maybe the same).
@@ -100,7 +99,11 @@ _SURF_PARAMS = {
 }
 
 
-def _surf(p: Mapping[str, Any], upright: bool) -> SURF:
+def _surf(p: Mapping[str, Any], upright: bool) -> Backend:
+    # imported here: only SURF users pay for loading numba
+    from feature_localizer.core.surf import SURF, warm_up
+
+    warm_up()  # the compile cost lands here, when the algorithm is chosen, not on a frame
     return SURF(p['hessian_threshold'], p['n_octaves'], upright, p['extended'],
                 p['max_features'])
 

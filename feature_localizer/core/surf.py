@@ -41,6 +41,17 @@ F32 = NDArray[np.float32]
 BASE_SIZE, BASE_STEP, LAYERS = 9, 6, 4
 
 
+def warm_up() -> None:
+    """Compile (or load from the on-disk cache) every kernel, so no frame pays for it.
+
+    Creating a SURF algorithm by name calls this; a cold compile takes seconds, a cached load
+    milliseconds (README, performance section).
+    """
+    rng = np.random.default_rng(0)
+    image = cv2.GaussianBlur((rng.random((96, 96)) * 255).astype(np.uint8), (5, 5), 1.5)
+    SURF(n_octaves=1).detectAndCompute(image)
+
+
 def filter_sizes(octave: int) -> list[int]:
     """Box filter sizes of an octave (0-based): 9, 15, 21, 27; 15, 27, 39, 51; ..."""
     step = BASE_STEP * 2 ** octave

@@ -28,7 +28,8 @@ from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import MatcherConfig
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.sample_data import NEON_GSD_M, sample_path
-from feature_localizer.sim.plane_view import GroundTexture, render_view
+from feature_localizer.sim.camera_renderer import render_view
+from feature_localizer.sim.plane_view import GroundTexture
 
 NADIR = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])
 MAP_CAMERA = CameraModel.pinhole(1280, 960, 600.0, 600.0, 639.5, 479.5)

@@ -15,7 +15,7 @@ from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.rigid_transform import RigidTransform
-from feature_localizer.sim.plane_view import render_view
+from feature_localizer.sim.camera_renderer import render_view
 
 MAP_HEIGHT = 60.0
 NADIR = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])  # optical z down, image x east

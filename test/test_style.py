@@ -1,4 +1,4 @@
-"""Linters as tests: ruff with the ament flake8/pep257 settings, and mypy --strict on the core."""
+"""Linters as tests: ruff with the ament flake8/pep257 settings, mypy --strict on core, io, sim."""
 
 from pathlib import Path
 import shutil
@@ -19,7 +19,7 @@ def test_ruff_finds_nothing_in_the_package_tests_launch_files_and_benchmarks():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_mypy_strict_passes_on_the_core():
-    result = run('mypy', '--no-incremental', 'feature_localizer/core',
-                 'feature_localizer/errors.py')
+def test_mypy_strict_passes_on_the_ros_free_layers():
+    result = run('mypy', '--no-incremental', 'feature_localizer/core', 'feature_localizer/io',
+                 'feature_localizer/sim', 'feature_localizer/errors.py')
     assert result.returncode == 0, result.stdout + result.stderr

@@ -1,0 +1,1 @@
+"""Bags, image messages and dataset folders: the package's files on disk (no running ROS graph)."""

@@ -1,0 +1,198 @@
+"""Read bags: ROS 1 ``.bag``, ROS 2 directories (sqlite3 or MCAP), bare ``.mcap`` / ``.db3`` files.
+
+::
+
+    with BagReader(path) as bag:
+        for item in bag.messages(['/cam0/image_raw']):
+            frame = to_opencv(item.message)
+
+An intact bag is read through its index with `rosbags`' ``AnyReader``, types from the
+definitions the bag stores. A bag that cannot be read that way (cut short, overwritten) is
+scanned record by record (`bag_recovery`): every message before the damage is yielded, and
+then `BagDamagedError` names the file and the byte offset. ``messages(strict=False)`` stops at
+the damage instead and leaves it in `BagReader.damage`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Iterator
+from dataclasses import dataclass
+import os
+from pathlib import Path
+import sqlite3
+import struct
+from types import TracebackType
+from typing import Any
+
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag1 import ReaderError as Ros1ReaderError
+from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores, TypesysError
+from rosbags.typesys.store import Typestore
+
+from feature_localizer.errors import FeatureLocalizerError
+from feature_localizer.io.bag_recovery import BagDamagedError, RawMessage, scan
+from feature_localizer.io.typestores import ros1_typestore, ros2_typestore
+
+#: What a damaged bag makes `rosbags` (or the file system under it) raise.
+READ_ERRORS = (AnyReaderError, Ros1ReaderError, Ros2ReaderError, SerdeError, TypesysError,
+               OSError, ValueError, KeyError, IndexError, struct.error, sqlite3.Error,
+               AssertionError)
+
+
+class BagNotFoundError(FeatureLocalizerError):
+    """The path is no bag the io layer can read."""
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a bag."""
+
+    msgtype: str
+    count: int
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One message: topic, type (``pkg/msg/Type``), bag time in ns, the deserialized message."""
+
+    topic: str
+    msgtype: str
+    timestamp_ns: int
+    message: Any
+
+
+class BagReader:
+    """A bag opened for reading (a context manager)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise BagNotFoundError(f'{self.path}: no such bag')
+        self.is_ros1 = self.path.suffix == '.bag'
+        self.storage = _storage_file(self.path)
+        self.damage: BagDamagedError | None = None
+        self._indexed: AnyReader | None = None
+        self._topics: dict[str, TopicInfo] = {}
+
+    def __enter__(self) -> BagReader:
+        """Open the bag through its index, or else scan it for what is readable."""
+        default = ros1_typestore() if self.is_ros1 else ros2_typestore()
+        try:
+            reader = AnyReader([self.path], default_typestore=default)
+            reader.open()
+        except READ_ERRORS:
+            self._topics = self._scan_topics()
+        else:
+            self._indexed = reader
+            self._topics = {name: TopicInfo(info.msgtype or '', info.msgcount)
+                            for name, info in reader.topics.items()}
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        """Close the bag."""
+        if self._indexed is not None:
+            self._indexed.close()
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        """Topic name → type and message count (of the readable part, if damaged)."""
+        return dict(self._topics)
+
+    def messages(self, topics: Collection[str] | None = None,
+                 strict: bool = True) -> Iterator[BagMessage]:
+        """Yield the messages of ``topics`` (all if None) in bag-time order.
+
+        Raises
+        ------
+        BagDamagedError
+            After the last readable message of a damaged bag, when ``strict``.
+
+        """
+        try:
+            if self._indexed is not None:
+                yield from self._indexed_messages(self._indexed, topics)
+            else:
+                yield from self._scanned_messages(topics)
+        except BagDamagedError as damage:
+            self.damage = damage
+            if strict:
+                raise
+
+    def _indexed_messages(self, reader: AnyReader,
+                          topics: Collection[str] | None) -> Iterator[BagMessage]:
+        connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        if not connections:
+            return
+        try:
+            for connection, timestamp, data in reader.messages(connections):
+                yield BagMessage(connection.topic, connection.msgtype, timestamp,
+                                 reader.deserialize(data, connection.msgtype))
+        except READ_ERRORS as err:
+            raise self._locate_damage(str(err)) from None
+
+    def _scanned_messages(self, topics: Collection[str] | None) -> Iterator[BagMessage]:
+        decoder = _Decoder(self.is_ros1)
+        for raw in scan(self.storage):
+            if topics is None or raw.topic in topics:
+                try:
+                    message = decoder.decode(raw)
+                except READ_ERRORS as err:
+                    raise BagDamagedError(self.storage, f'message at {raw.timestamp_ns} ns on '
+                                     f'{raw.topic}', f'does not deserialize: {err}') from None
+                yield BagMessage(raw.topic, raw.msgtype, raw.timestamp_ns, message)
+
+    def _scan_topics(self) -> dict[str, TopicInfo]:
+        counts: dict[str, TopicInfo] = {}
+        try:
+            for raw in scan(self.storage):
+                seen = counts.get(raw.topic)
+                counts[raw.topic] = TopicInfo(raw.msgtype, 1 + (seen.count if seen else 0))
+        except BagDamagedError as damage:
+            self.damage = damage
+        return counts
+
+    def _locate_damage(self, reason: str) -> BagDamagedError:
+        """Return the scanner's account of where the bag breaks, else the index reader's."""
+        try:
+            for _ in scan(self.storage):
+                pass
+        except BagDamagedError as damage:
+            return damage
+        return BagDamagedError(self.storage, 'reading through the index', reason)
+
+
+class _Decoder:
+    """Deserialize scanned messages with the definitions the bag stores, else the defaults."""
+
+    def __init__(self, is_ros1: bool) -> None:
+        self.is_ros1 = is_ros1
+        self.default = ros1_typestore() if is_ros1 else ros2_typestore()
+        self.stored = get_typestore(Stores.EMPTY)
+
+    def decode(self, raw: RawMessage) -> Any:
+        store = self._store_for(raw)
+        if self.is_ros1:
+            return store.deserialize_ros1(raw.data, raw.msgtype)
+        return store.deserialize_cdr(raw.data, raw.msgtype)
+
+    def _store_for(self, raw: RawMessage) -> Typestore:
+        if raw.msgtype in self.stored.types:
+            return self.stored
+        if raw.definition:
+            self.stored.register(get_types_from_msg(raw.definition, raw.msgtype))
+            return self.stored
+        return self.default
+
+
+def _storage_file(path: Path) -> Path:
+    """Return the storage file of a bag: the path itself, or the one in a bag directory."""
+    if not path.is_dir():
+        return path
+    files = sorted(p for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
+    if len(files) != 1:
+        raise BagNotFoundError(f'{path}: a ROS 2 bag directory holds one .mcap or .db3 file, '
+                          f'found {len(files)}')
+    return files[0]

@@ -33,6 +33,9 @@ feature_localizer_python_executable(position_rotation_transform_node
 feature_localizer_python_executable(feature-localizer feature_localizer.cli.main DESTINATION bin)
 
 install(DIRECTORY config launch DESTINATION share/${PROJECT_NAME})
+# the scenario manifests, not the datasets generated beside them
+file(GLOB SCENARIO_MANIFESTS ${CMAKE_CURRENT_SOURCE_DIR}/bags/*.yaml)
+install(FILES ${SCENARIO_MANIFESTS} bags/README.md DESTINATION share/${PROJECT_NAME}/bags)
 
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()

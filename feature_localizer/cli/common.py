@@ -33,8 +33,8 @@ def read_image(path: str | os.PathLike[str]) -> NDArray[np.uint8]:
     return np.asarray(image, np.uint8)
 
 
-def write_image(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> None:
-    """Write an image file, its format chosen by the extension."""
+def write_image(path: str | os.PathLike[str], image: NDArray[Any]) -> None:
+    """Write an image file (8 or 16 bit), its format chosen by the extension."""
     if not cv2.imwrite(os.fspath(path), image):
         raise CommandError(f'{path}: cannot write the image')
 

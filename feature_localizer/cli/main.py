@@ -7,10 +7,16 @@ from collections.abc import Sequence
 import sys
 
 from feature_localizer import __version__
-from feature_localizer.cli import features_command, match_command, mpp_command
+from feature_localizer.cli import (
+    extract_command,
+    features_command,
+    match_command,
+    mpp_command,
+    synth_command,
+)
 from feature_localizer.errors import FeatureLocalizerError
 
-SUBCOMMANDS = (features_command, match_command, mpp_command)
+SUBCOMMANDS = (features_command, match_command, mpp_command, synth_command, extract_command)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -91,6 +91,21 @@ def _camchain_camera(entry: Any, key: str, path: Path) -> CamchainCamera:
                           nested.transform('T_cn_cnm1'), float(timeshift), tuple(overlaps))
 
 
+def camchain_entry(model: CameraModel, rostopic: str | None = None) -> dict[str, Any]:
+    """Return the ``camN`` entry of a Kalibr camchain for ``model`` (`load_camchain` reads it)."""
+    K = model.K
+    entry: dict[str, Any] = {
+        'camera_model': 'pinhole',
+        'intrinsics': [float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])],
+        'distortion_model': model.distortion_model,
+        'distortion_coeffs': [float(v) for v in model.distortion_coeffs] or [0.0] * 4,
+        'resolution': [model.width, model.height],
+    }
+    if rostopic is not None:
+        entry['rostopic'] = rostopic
+    return entry
+
+
 def load_camera_info_yaml(path: Path) -> CameraModel:
     """Read a ROS camera_info yaml (as camera_calibration_parsers writes it).
 

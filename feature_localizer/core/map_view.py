@@ -76,3 +76,9 @@ def load_map_pose(path: str | os.PathLike[str]) -> RigidTransform:
         return RigidTransform.from_pose(position, orientation)
     except ValueError as err:
         raise ConfigError(path, 'orientation', str(err)) from err
+
+
+def map_pose_document(T_world_cam: RigidTransform) -> dict[str, list[float]]:
+    """Return the ``map_pose.yaml`` document of a map camera pose (`load_map_pose` reads it)."""
+    return {'position': [float(v) for v in T_world_cam.t],
+            'orientation': [float(v) for v in T_world_cam.quat_xyzw]}

@@ -8,6 +8,7 @@ two forms (matrices are row-major nested lists)::
     topic: /vicon/mav/pose          # optional: where the bag holds the mocap poses
     T_world_mocap: [[...4...], [...4...], [...4...], [0, 0, 0, 1]]
     T_body_cam: [[...], [...], [...], [0, 0, 0, 1]]   # optional, identity if absent
+    time_offset_s: 0.0              # optional: mocap clock minus camera clock, seconds
 
     # the thesis's position_rotation_transform form: rotate, then translate
     R: [[...3...], [...3...], [...3...]]
@@ -33,6 +34,8 @@ class MocapTransform:
     T_world_mocap: RigidTransform
     T_body_cam: RigidTransform = field(default_factory=RigidTransform.identity)
     topic: str | None = None
+    #: Mocap clock minus camera clock: the mocap pose of a frame stamped t is the one at t + this.
+    time_offset_s: float = 0.0
 
     def camera_in_world(self, T_mocap_body: RigidTransform) -> RigidTransform:
         """``T_world_cam`` of a mocap measurement ``T_mocap_body``."""
@@ -68,7 +71,21 @@ def load_mocap_transform(path: str | os.PathLike[str]) -> MocapTransform:
     topic = doc.get('topic')
     if topic is not None and not (isinstance(topic, str) and topic):
         raise ConfigError(path, 'topic', 'expected a topic name')
-    return MocapTransform(T_world_mocap, T_body_cam, topic)
+    offset = doc.get('time_offset_s', 0.0)
+    if not isinstance(offset, (int, float)) or isinstance(offset, bool) or offset != offset:
+        raise ConfigError(path, 'time_offset_s', 'expected a number of seconds')
+    return MocapTransform(T_world_mocap, T_body_cam, topic, float(offset))
+
+
+def mocap_transform_document(mocap: MocapTransform) -> dict[str, Any]:
+    """Return the yaml document of ``mocap`` in the dataset folder's form (the loader reads it)."""
+    doc: dict[str, Any] = {}
+    if mocap.topic is not None:
+        doc['topic'] = mocap.topic
+    doc['T_world_mocap'] = mocap.T_world_mocap.as_matrix().tolist()
+    doc['T_body_cam'] = mocap.T_body_cam.as_matrix().tolist()
+    doc['time_offset_s'] = mocap.time_offset_s
+    return doc
 
 
 def _transform_from_matrix(

@@ -75,6 +75,7 @@ class BagReader:
         self.damage: BagDamagedError | None = None
         self._indexed: AnyReader | None = None
         self._topics: dict[str, TopicInfo] = {}
+        self._start_ns: int | None = None
 
     def __enter__(self) -> BagReader:
         """Open the bag through its index, or else scan it for what is readable."""
@@ -88,6 +89,7 @@ class BagReader:
             self._indexed = reader
             self._topics = {name: TopicInfo(info.msgtype or '', info.msgcount)
                             for name, info in reader.topics.items()}
+            self._start_ns = reader.start_time if reader.message_count else None
         return self
 
     def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
@@ -95,6 +97,11 @@ class BagReader:
         """Close the bag."""
         if self._indexed is not None:
             self._indexed.close()
+
+    @property
+    def start_time_ns(self) -> int | None:
+        """Bag time of the first message (None for an empty bag)."""
+        return self._start_ns
 
     @property
     def topics(self) -> dict[str, TopicInfo]:
@@ -150,6 +157,8 @@ class BagReader:
             for raw in scan(self.storage):
                 seen = counts.get(raw.topic)
                 counts[raw.topic] = TopicInfo(raw.msgtype, 1 + (seen.count if seen else 0))
+                if self._start_ns is None or raw.timestamp_ns < self._start_ns:
+                    self._start_ns = raw.timestamp_ns
         except BagDamagedError as damage:
             self.damage = damage
         return counts

@@ -39,8 +39,9 @@ class CameraRenderer:
             normalized = cv2.perspectiveTransform(pixels[None], np.linalg.inv(camera.K))[0]
         #: Normalized ray ``(X/Z, Y/Z)`` of every sample point, shape (H·s, W·s, 2), float32.
         self.rays = normalized.reshape(camera.height * s, camera.width * s, 2).astype(np.float32)
-        self._border_rays = np.concatenate([self.rays[0], self.rays[-1], self.rays[:, 0],
-                                            self.rays[:, -1]]).astype(np.float64)
+        border = np.concatenate([self.rays[0], self.rays[-1], self.rays[:, 0], self.rays[:, -1]])
+        #: Ray directions (camera frame) along the image border: they must all hit the ground.
+        self._border_directions = np.column_stack([border, np.ones(len(border))])
         self._pyramid: list[NDArray[np.uint8]] = [texture.image]
 
     def render(self, T_world_cam: RigidTransform) -> NDArray[np.uint8]:
@@ -81,8 +82,7 @@ class CameraRenderer:
     def _check_sees_only_ground(self, T_world_cam: RigidTransform) -> None:
         if T_world_cam.t[2] <= 0:
             raise ValueError(f'camera at height {T_world_cam.t[2]:.3f} m is not above the ground')
-        directions = np.column_stack([self._border_rays, np.ones(len(self._border_rays))])
-        if np.any((directions @ T_world_cam.R.T) @ UP >= 0):
+        if np.any(self._border_directions @ (T_world_cam.R.T @ UP) >= 0):
             raise ValueError('part of the view is above the horizon; only views of the ground '
                              'can be rendered')
 

@@ -1,0 +1,166 @@
+"""The dataset folder: a bag, the cameras, the map image and its pose, the mocap transform.
+
+::
+
+    DATASET/
+      bag/ (ROS 2 bag directory) or bag.bag (ROS 1)
+      camchain.yaml    cam0 = MAV camera (rostopic = image topic), cam1 = map camera
+      map.png          taken by cam1
+      map_pose.yaml    cam1's optical frame in the world: position [x, y, z],
+                       orientation [x, y, z, w]
+      mocap.yaml       topic, T_world_mocap, optional T_body_cam and time_offset_s
+
+Every missing or malformed part is a `ConfigError` naming the file (and the key).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+import yaml
+
+from feature_localizer.core.calibration_files import camchain_entry, CamchainCamera, load_camchain
+from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.ground_truth import PoseTrack
+from feature_localizer.core.map_view import load_map_pose, map_pose_document, MapView
+from feature_localizer.core.mocap_transform import (
+    load_mocap_transform,
+    mocap_transform_document,
+    MocapTransform,
+)
+from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.errors import ConfigError
+from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.pose_messages import pose_of_message
+
+DEFAULT_IMAGE_TOPIC = '/cam0/image_raw'
+DEFAULT_MOCAP_TOPIC = '/vicon/mav/pose'
+NS_PER_S = 1e9
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A dataset folder, its small files read; the bag is opened on demand."""
+
+    root: Path
+    bag: Path
+    cameras: dict[str, CamchainCamera]
+    map_pose: RigidTransform
+    mocap: MocapTransform
+
+    @property
+    def camera(self) -> CameraModel:
+        """The MAV camera (cam0)."""
+        return self.cameras['cam0'].model
+
+    @property
+    def image_topic(self) -> str:
+        """cam0's ``rostopic``, else ``/cam0/image_raw``."""
+        return self.cameras['cam0'].rostopic or DEFAULT_IMAGE_TOPIC
+
+    @property
+    def mocap_topic(self) -> str:
+        """mocap.yaml's ``topic``, else ``/vicon/mav/pose``."""
+        return self.mocap.topic or DEFAULT_MOCAP_TOPIC
+
+    def map_view(self) -> MapView:
+        """Return the map image with cam1 and its pose."""
+        path = self.root / 'map.png'
+        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise ConfigError(path, None, 'missing or not an image')
+        try:
+            return MapView(np.asarray(image, np.uint8), self.cameras['cam1'].model,
+                           self.map_pose)
+        except ValueError as err:
+            raise ConfigError(self.root / 'camchain.yaml', 'cam1', str(err)) from err
+
+    def ground_truth(self) -> PoseTrack:
+        """Camera poses in the world frame from the bag's mocap topic, on the camera's clock.
+
+        Stamps are the messages' header stamps minus ``time_offset_s``, in seconds.
+        """
+        stamps: list[float] = []
+        poses: list[RigidTransform] = []
+        with BagReader(self.bag) as bag:
+            if self.mocap_topic not in bag.topics:
+                raise ConfigError(self.root / 'mocap.yaml', 'topic',
+                                  f'{self.mocap_topic} is not in {self.bag}; its topics: '
+                                  f"{', '.join(sorted(bag.topics))}")
+            for item in bag.messages([self.mocap_topic]):
+                stamp, T_mocap_body = pose_of_message(item.message)
+                stamps.append(stamp - self.mocap.time_offset_s)
+                poses.append(self.mocap.camera_in_world(T_mocap_body))
+        return PoseTrack.from_transforms(stamps, poses)
+
+
+def load_dataset(root: str | os.PathLike[str]) -> Dataset:
+    """Read a dataset folder's small files and find its bag.
+
+    Raises
+    ------
+    ConfigError
+        Naming the missing or malformed file (and key).
+
+    """
+    folder = Path(root)
+    if not folder.is_dir():
+        raise ConfigError(folder, None, 'not a dataset folder (no such directory)')
+    bag = find_bag(folder)
+    cameras = load_camchain(folder / 'camchain.yaml')
+    for key in ('cam0', 'cam1'):
+        if key not in cameras:
+            raise ConfigError(folder / 'camchain.yaml', key,
+                              'missing (cam0 = MAV camera, cam1 = map camera)')
+    return Dataset(folder, bag, cameras, load_map_pose(folder / 'map_pose.yaml'),
+                   load_mocap_transform(folder / 'mocap.yaml'))
+
+
+def find_bag(folder: Path) -> Path:
+    """Return the dataset's bag: ``bag/`` (ROS 2) or ``bag.bag`` (ROS 1)."""
+    for candidate in (folder / 'bag', folder / 'bag.bag'):
+        if candidate.exists():
+            return candidate
+    raise ConfigError(folder / 'bag', None, 'missing: a dataset holds bag/ (ROS 2) or bag.bag')
+
+
+def is_dataset(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` looks like a dataset folder (has a camchain.yaml)."""
+    return (Path(path) / 'camchain.yaml').is_file()
+
+
+def write_dataset_files(root: Path, camera: CameraModel, image_topic: str, map_view: MapView,
+                        mocap: MocapTransform, extra: dict[str, Any] | None = None) -> None:
+    """Write camchain.yaml, map.png, map_pose.yaml and mocap.yaml (the bag is written apart).
+
+    ``extra`` documents are written as ``NAME.yaml`` beside them.
+    """
+    root.mkdir(parents=True, exist_ok=True)
+    camchain = {'cam0': camchain_entry(camera, image_topic),
+                'cam1': camchain_entry(map_view.camera)}
+    _write_yaml(root / 'camchain.yaml', camchain,
+                '# cam0: the MAV camera (its rostopic is the image topic); cam1: the map camera')
+    _write_image(root / 'map.png', map_view.image)
+    _write_yaml(root / 'map_pose.yaml', map_pose_document(map_view.T_world_cam),
+                '# map camera optical frame in the world frame; metres, quaternion [x, y, z, w]')
+    _write_yaml(root / 'mocap.yaml', mocap_transform_document(mocap),
+                '# T_world_cam = T_world_mocap · T_mocap_body · T_body_cam (row-major 4×4);\n'
+                '# time_offset_s = mocap clock - camera clock')
+    for name, document in (extra or {}).items():
+        _write_yaml(root / f'{name}.yaml', document)
+
+
+def _write_yaml(path: Path, document: Any, comment: str = '') -> None:
+    text = yaml.safe_dump(document, sort_keys=False, default_flow_style=None)
+    path.write_text(f'{comment}\n{text}' if comment else text, encoding='utf-8')
+
+
+def _write_image(path: Path, image: NDArray[np.uint8]) -> None:
+    if not cv2.imwrite(str(path), image):
+        raise OSError(f'{path}: cannot write the image')

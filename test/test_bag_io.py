@@ -14,8 +14,12 @@ from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.bag_reader import BagNotFoundError, BagReader
 from feature_localizer.io.bag_recovery import BagDamagedError
 from feature_localizer.io.bag_writer import BagWriteError, BagWriter
-from feature_localizer.io.image_messages import (compressed_to_array, image_to_array,
-                                                 ImageEncodingError, to_opencv)
+from feature_localizer.io.image_messages import (
+    compressed_to_array,
+    image_to_array,
+    ImageEncodingError,
+    to_opencv,
+)
 from feature_localizer.io.pose_messages import pose_of_message, stamp_seconds
 
 CAMERA = CameraModel.pinhole(64, 48, 50.0, 51.0, 31.5, 23.5, 'radtan',

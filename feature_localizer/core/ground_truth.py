@@ -108,6 +108,8 @@ class PoseError:
         Difference of the headings (the image x axis projected on the ground), in [0, 180].
     tilt_deg : float
         Angle between the optical axes, degrees.
+    rotation_deg : float
+        Angle of the rotation between the two orientations, degrees.
 
     """
 
@@ -115,6 +117,7 @@ class PoseError:
     position_rel_height: float
     yaw_deg: float
     tilt_deg: float
+    rotation_deg: float
 
 
 def pose_error(T_world_est: RigidTransform, T_world_true: RigidTransform) -> PoseError:
@@ -123,8 +126,10 @@ def pose_error(T_world_est: RigidTransform, T_world_true: RigidTransform) -> Pos
     height = float(T_world_true.t[2])
     yaw = abs(_wrap_deg(heading_deg(T_world_est) - heading_deg(T_world_true)))
     cosine = float(np.clip(np.dot(T_world_est.R[:, 2], T_world_true.R[:, 2]), -1.0, 1.0))
+    trace = float(np.trace(T_world_est.R.T @ T_world_true.R))
+    rotation = math.degrees(math.acos(float(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))))
     return PoseError(distance, distance / height if height > 0 else math.inf, yaw,
-                     math.degrees(math.acos(cosine)))
+                     math.degrees(math.acos(cosine)), rotation)
 
 
 def heading_deg(T_world_cam: RigidTransform) -> float:
@@ -146,7 +151,7 @@ def rmse(values: Iterable[float]) -> float:
 def summarize(errors: Sequence[PoseError]) -> dict[str, float]:
     """RMSE, median and maximum of each error kind over frames (NaN without frames)."""
     summary: dict[str, float] = {}
-    for name in ('position_m', 'position_rel_height', 'yaw_deg', 'tilt_deg'):
+    for name in ('position_m', 'position_rel_height', 'yaw_deg', 'tilt_deg', 'rotation_deg'):
         values = [getattr(e, name) for e in errors]
         summary[f'{name}_rmse'] = rmse(values)
         summary[f'{name}_median'] = float(np.median(values)) if values else math.nan

@@ -106,7 +106,7 @@ def survey(duration: float, height: float = 1.0, width: float = 1.2, length: flo
             x = centre[0] + direction * width * 0.5
             y, yaw = y_lane + y_step * _smooth(v), math.pi * (lane + _smooth(v))
             pitch, roll = 0.0, 0.8 * tilt * math.sin(2 * math.pi * v)
-        gust = 0.2 * tilt
+        gust = 0.15 * tilt
         R = attitude(roll + gust * math.sin(2.1 * t), pitch + gust * math.sin(1.7 * t), yaw)
         return RigidTransform.from_rotation_translation(
             R, [x, y, height + 0.03 * math.sin(0.9 * t)])

@@ -9,6 +9,8 @@ import sys
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE_CONTENT = ['package.xml', 'CMakeLists.txt', 'cmake', 'msg', 'feature_localizer', 'config',
                    'launch']
+#: What git holds of bags/: the manifests and the README (datasets generated there are ignored).
+BAGS_CONTENT = ['README.md', 'hover_rotate.yaml', 'z_sweep.yaml', 'survey.yaml']
 
 
 def test_colcon_build_in_a_workspace_installs_message_executables_and_share(tmp_path):
@@ -20,6 +22,9 @@ def test_colcon_build_in_a_workspace_installs_message_executables_and_share(tmp_
             shutil.copytree(src, source / name, ignore=shutil.ignore_patterns('__pycache__'))
         else:
             shutil.copy2(src, source / name)
+    (source / 'bags').mkdir()
+    for name in BAGS_CONTENT:
+        shutil.copy2(REPO / 'bags' / name, source / 'bags' / name)
     venv = Path(sys.prefix)
     env = dict(os.environ, AMENT_PREFIX_PATH=str(venv), CMAKE_PREFIX_PATH=str(venv))
     for variable in ('PYTHONPATH', 'COLCON_PREFIX_PATH'):
@@ -35,7 +40,7 @@ def test_colcon_build_in_a_workspace_installs_message_executables_and_share(tmp_
     assert executable.is_file() and os.access(executable, os.X_OK)
     share = prefix / 'share' / 'feature_localizer'
     for installed in ('package.xml', 'config/mocap.yaml', 'msg/DecomposedHomography.msg',
-                      'launch/position_rotation_transform.launch.py'):
+                      'launch/position_rotation_transform.launch.py', 'bags/survey.yaml'):
         assert (share / installed).is_file(), installed
 
     probe = ('from feature_localizer.msg import DecomposedHomography\n'

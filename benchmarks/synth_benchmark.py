@@ -44,8 +44,8 @@ def main() -> None:
         scenario = load_scenario(name, duration_s=args.seconds)
         frames = FrameRenderer(scenario, load_texture(scenario))
         pose = frames.camera_pose(1.0)
-        render = median_ms(lambda: frames.renderer.render(pose))
-        effects = median_ms(lambda: frames.frame(1.0))
+        render = median_ms(lambda frames=frames, pose=pose: frames.renderer.render(pose))
+        effects = median_ms(lambda frames=frames: frames.frame(1.0))
         with tempfile.TemporaryDirectory() as scratch:
             report = write_flight(scenario, Path(scratch) / name)
         print(f'| {name} | {render:.1f} | {effects:.1f} | {report.frames_per_second:.1f} '

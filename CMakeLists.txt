@@ -12,6 +12,8 @@ drop_missing_include_dirs(std_msgs geometry_msgs builtin_interfaces)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   msg/DecomposedHomography.msg
+  msg/FrameStatistics.msg
+  msg/LocalizationError.msg
   DEPENDENCIES std_msgs geometry_msgs
 )
 keep_source_tree_includes_out_of_export(${PROJECT_NAME}__rosidl_generator_py)

@@ -11,6 +11,10 @@ from numpy.typing import ArrayLike, NDArray
 from feature_localizer.core.features import Features, Image
 
 GREEN, RED, YELLOW, WHITE = (60, 200, 60), (40, 40, 230), (0, 215, 255), (255, 255, 255)
+#: Colour of the projected footprint points (BGR magenta: no texture or match line has it).
+FOOTPRINT = (255, 0, 255)
+#: At most this many match lines are drawn (a random, fixed subset beyond that).
+MAX_LINES = 400
 _cv: Any = cv2
 
 
@@ -93,3 +97,33 @@ def draw_text(canvas: NDArray[np.uint8], lines: list[str]) -> None:
 
 def _pixel(p: NDArray[np.float64]) -> tuple[int, int]:
     return int(round(float(p[0]))), int(round(float(p[1])))
+
+
+def annotate_localization(frame: Image, map_image: Image, frame_xy: ArrayLike | None,
+                          map_xy: ArrayLike | None, inlier_mask: ArrayLike | None,
+                          footprint_xy: ArrayLike | None, lines: list[str]) -> NDArray[np.uint8]:
+    """Frame (left) and map (right) with match lines, the five footprint points and text.
+
+    The footprint points (centre, then the square) are drawn in `FOOTPRINT` colour in the map,
+    joined by the square's outline; at most `MAX_LINES` match lines are drawn.
+    """
+    if frame_xy is None or map_xy is None:
+        canvas, offset = side_by_side(frame, map_image)
+    else:
+        a = np.asarray(frame_xy, np.float64).reshape(-1, 2)
+        b = np.asarray(map_xy, np.float64).reshape(-1, 2)
+        mask = (np.ones(len(a), bool) if inlier_mask is None
+                else np.asarray(inlier_mask, bool).reshape(-1))
+        if len(a) > MAX_LINES:
+            keep = np.random.default_rng(0).choice(len(a), MAX_LINES, replace=False)
+            a, b, mask = a[keep], b[keep], mask[keep]
+        canvas = draw_matches(frame, map_image, a, b, mask)
+        offset = to_bgr(frame).shape[1]
+    if footprint_xy is not None:
+        points = np.asarray(footprint_xy, np.float64).reshape(-1, 2)
+        if np.all(np.isfinite(points)):
+            square = np.round(points[1:] + [offset, 0]).astype(np.int32)
+            cv2.polylines(canvas, [square], True, FOOTPRINT, 2, cv2.LINE_AA)
+            draw_points(canvas, points, offset, FOOTPRINT)
+    draw_text(canvas, lines)
+    return canvas

@@ -7,6 +7,7 @@ interpolation of the unit quaternion in rotation, Shoemake 1985).
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 import math
@@ -32,6 +33,13 @@ def slerp(q0: ArrayLike, q1: ArrayLike, u: float) -> FloatArray:
     theta = math.acos(dot)
     q = (math.sin((1 - u) * theta) * a + math.sin(u * theta) * b) / math.sin(theta)
     return q / np.linalg.norm(q)
+
+
+def interpolate_pose(p0: ArrayLike, q0: ArrayLike, p1: ArrayLike, q1: ArrayLike,
+                     u: float) -> RigidTransform:
+    """Pose a fraction ``u`` of the way from (p0, q0) to (p1, q1): linear and slerp."""
+    position = (1 - u) * np.asarray(p0, np.float64) + u * np.asarray(p1, np.float64)
+    return RigidTransform(quat_xyzw_to_matrix(slerp(q0, q1, u)), position)
 
 
 @dataclass(frozen=True)
@@ -85,13 +93,57 @@ class PoseTrack:
         t0, t1 = self.stamps[i], self.stamps[i + 1]
         if t1 - t0 > max_gap_s:
             return None
-        u = (stamp - t0) / (t1 - t0)
-        position = (1 - u) * self.positions[i] + u * self.positions[i + 1]
-        quat = slerp(self.quats_xyzw[i], self.quats_xyzw[i + 1], u)
-        return RigidTransform(quat_xyzw_to_matrix(quat), position)
+        return interpolate_pose(self.positions[i], self.quats_xyzw[i], self.positions[i + 1],
+                                self.quats_xyzw[i + 1], (stamp - t0) / (t1 - t0))
 
     def _pose(self, i: int) -> RigidTransform:
         return RigidTransform(quat_xyzw_to_matrix(self.quats_xyzw[i]), self.positions[i].copy())
+
+
+class PoseBuffer:
+    """Poses arriving in time order (a live ground-truth stream), kept for ``horizon_s``.
+
+    `interpolate` answers like `PoseTrack.interpolate`; out-of-order samples are ignored and
+    samples older than the horizon dropped, so memory stays bounded on a long stream.
+    """
+
+    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.1) -> None:
+        self.horizon_s, self.max_gap_s = horizon_s, max_gap_s
+        self._stamps: list[float] = []
+        self._poses: list[RigidTransform] = []
+
+    def __len__(self) -> int:
+        """Return the number of samples held."""
+        return len(self._stamps)
+
+    @property
+    def latest_stamp(self) -> float | None:
+        """Stamp of the newest sample, None before the first."""
+        return self._stamps[-1] if self._stamps else None
+
+    def append(self, stamp: float, T: RigidTransform) -> bool:
+        """Add a sample; return False (and keep nothing) unless it is newer than the last."""
+        if self._stamps and stamp <= self._stamps[-1]:
+            return False
+        self._stamps.append(stamp)
+        self._poses.append(T)
+        old = bisect.bisect_left(self._stamps, stamp - self.horizon_s)
+        if old > 0:
+            del self._stamps[:old], self._poses[:old]
+        return True
+
+    def interpolate(self, stamp: float) -> RigidTransform | None:
+        """Pose at ``stamp``; None outside the samples held or across a gap over max_gap_s."""
+        i = bisect.bisect_right(self._stamps, stamp) - 1
+        if i < 0 or stamp > self._stamps[-1]:
+            return None
+        if self._stamps[i] == stamp:
+            return self._poses[i]
+        t0, t1 = self._stamps[i], self._stamps[i + 1]
+        if t1 - t0 > self.max_gap_s:
+            return None
+        a, b = self._poses[i], self._poses[i + 1]
+        return interpolate_pose(a.t, a.quat_xyzw, b.t, b.quat_xyzw, (stamp - t0) / (t1 - t0))
 
 
 @dataclass(frozen=True)

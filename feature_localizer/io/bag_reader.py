@@ -33,6 +33,7 @@ from rosbags.typesys.store import Typestore
 
 from feature_localizer.errors import FeatureLocalizerError
 from feature_localizer.io.bag_recovery import BagDamagedError, RawMessage, scan
+from feature_localizer.io.ros1_conversion import Ros1ToRos2
 from feature_localizer.io.typestores import ros1_typestore, ros2_typestore
 
 #: What a damaged bag makes `rosbags` (or the file system under it) raise.
@@ -108,9 +109,11 @@ class BagReader:
         """Topic name → type and message count (of the readable part, if damaged)."""
         return dict(self._topics)
 
-    def messages(self, topics: Collection[str] | None = None,
-                 strict: bool = True) -> Iterator[BagMessage]:
+    def messages(self, topics: Collection[str] | None = None, strict: bool = True,
+                 keep_raw: bool = False) -> Iterator[BagMessage]:
         """Yield the messages of ``topics`` (all if None) in bag-time order.
+
+        With ``keep_raw`` each `BagMessage.message` is a pair (message, stored bytes).
 
         Raises
         ------
@@ -120,27 +123,42 @@ class BagReader:
         """
         try:
             if self._indexed is not None:
-                yield from self._indexed_messages(self._indexed, topics)
+                yield from self._indexed_messages(self._indexed, topics, keep_raw)
             else:
-                yield from self._scanned_messages(topics)
+                yield from self._scanned_messages(topics, keep_raw)
         except BagDamagedError as damage:
             self.damage = damage
             if strict:
                 raise
 
-    def _indexed_messages(self, reader: AnyReader,
-                          topics: Collection[str] | None) -> Iterator[BagMessage]:
+    def serialized_messages(self, topics: Collection[str] | None = None,
+                            strict: bool = True) -> Iterator[tuple[BagMessage, bytes]]:
+        """Yield each message with its ROS 2 CDR serialization, as DDS would carry it.
+
+        A ROS 2 bag's data is its storage's, byte for byte; a ROS 1 message is converted to
+        its ROS 2 type first (`Ros1ToRos2`).
+        """
+        converter = Ros1ToRos2(ros2_typestore()) if self.is_ros1 else None
+        for item in self.messages(topics, strict, keep_raw=True):
+            message, raw = item.message
+            plain = BagMessage(item.topic, item.msgtype, item.timestamp_ns, message)
+            yield plain, converter.cdr(message, item.msgtype) if converter else raw
+
+    def _indexed_messages(self, reader: AnyReader, topics: Collection[str] | None,
+                          keep_raw: bool) -> Iterator[BagMessage]:
         connections = [c for c in reader.connections if topics is None or c.topic in topics]
         if not connections:
             return
         try:
             for connection, timestamp, data in reader.messages(connections):
+                message = reader.deserialize(data, connection.msgtype)
                 yield BagMessage(connection.topic, connection.msgtype, timestamp,
-                                 reader.deserialize(data, connection.msgtype))
+                                 (message, bytes(data)) if keep_raw else message)
         except READ_ERRORS as err:
             raise self._locate_damage(str(err)) from None
 
-    def _scanned_messages(self, topics: Collection[str] | None) -> Iterator[BagMessage]:
+    def _scanned_messages(self, topics: Collection[str] | None,
+                          keep_raw: bool) -> Iterator[BagMessage]:
         decoder = _Decoder(self.is_ros1)
         for raw in scan(self.storage):
             if topics is None or raw.topic in topics:
@@ -149,7 +167,8 @@ class BagReader:
                 except READ_ERRORS as err:
                     raise BagDamagedError(self.storage, f'message at {raw.timestamp_ns} ns on '
                                      f'{raw.topic}', f'does not deserialize: {err}') from None
-                yield BagMessage(raw.topic, raw.msgtype, raw.timestamp_ns, message)
+                yield BagMessage(raw.topic, raw.msgtype, raw.timestamp_ns,
+                                 (message, raw.data) if keep_raw else message)
 
     def _scan_topics(self) -> dict[str, TopicInfo]:
         counts: dict[str, TopicInfo] = {}

@@ -1,0 +1,29 @@
+# What one MAV camera frame gave the localizer (picture_align, extractor_descriptor_evaluator),
+# one message per processed frame, for plotting features, matches and inliers against time.
+
+# Stamp of the frame; frame_id is the frame's.
+std_msgs/Header header
+
+# Feature algorithm in use (SIFT, SURF, USURF, ORB, AKAZE, BRISK, DETECTOR+DESCRIPTOR, ...).
+string algorithm
+
+uint32 features_map        # keypoints of the map image for this algorithm
+uint32 features_frame      # keypoints of the frame
+uint32 matches             # matches that passed the ratio test
+uint32 inliers             # matches supporting the homography (RANSAC/MAGSAC inliers)
+float32 inlier_ratio       # inliers / matches (0 without matches)
+bool localized             # a metric pose was found
+string failure             # why not, if not localized; empty otherwise
+
+# Milliseconds per pipeline stage (0 for a stage that did not run).
+float32 detect_ms
+float32 match_ms
+float32 homography_ms
+float32 decompose_ms
+float32 refine_ms
+float32 total_ms
+
+# Camera frames received and not processed so far because processing was busy (newest wins).
+uint64 frames_dropped
+# Frames processed so far.
+uint64 frames_processed

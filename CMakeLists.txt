@@ -29,8 +29,11 @@ install(DIRECTORY ${PROJECT_NAME}/
 
 include(cmake/python_executable.cmake)
 # Node executables, found by `ros2 run feature_localizer <name>`.
-feature_localizer_python_executable(position_rotation_transform_node
-  feature_localizer.nodes.position_rotation_transform_node)
+foreach(node bag_replay_node image_undistort_node picture_align_node
+    extractor_descriptor_evaluator_node position_rotation_transform_node
+    camera_visualisation_node)
+  feature_localizer_python_executable(${node} feature_localizer.nodes.${node})
+endforeach()
 # The command line, on PATH once the install space is sourced.
 feature_localizer_python_executable(feature-localizer feature_localizer.cli.main DESTINATION bin)
 

@@ -10,13 +10,15 @@ from feature_localizer import __version__
 from feature_localizer.cli import (
     extract_command,
     features_command,
+    launch_command,
     match_command,
     mpp_command,
     synth_command,
 )
 from feature_localizer.errors import FeatureLocalizerError
 
-SUBCOMMANDS = (features_command, match_command, mpp_command, synth_command, extract_command)
+SUBCOMMANDS = (features_command, match_command, mpp_command, synth_command, extract_command,
+               launch_command)
 
 
 def build_parser() -> argparse.ArgumentParser:

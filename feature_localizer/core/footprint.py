@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from feature_localizer.core.rigid_transform import FloatArray
+from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
 
 def frame_corners(width: int, height: int) -> FloatArray:
@@ -63,3 +63,29 @@ def is_convex(points_xy: ArrayLike) -> bool:
     angles = np.arctan2(edges[:, 1], edges[:, 0])
     total = np.sum(np.angle(np.exp(1j * (np.roll(angles, -1) - angles))))
     return bool(abs(abs(total) - 2 * np.pi) < 1e-6)
+
+
+def frustum_segments(K: ArrayLike, width: int, height: int, T_world_cam: RigidTransform,
+                     far_m: float = 1.0) -> FloatArray:
+    """Line segments drawing a camera's viewing pyramid down to the ground plane.
+
+    Each image corner's ray ends where it meets the plane z = 0, or ``far_m`` metres along it
+    if it never does; the segments are the four rays and the outline joining their ends.
+
+    Returns
+    -------
+    ndarray, shape (8, 2, 3)
+        Start and end point of each segment in the world frame.
+
+    """
+    corners = np.column_stack([frame_corners(width, height), np.ones(4)])
+    directions = (T_world_cam.R @ (np.linalg.inv(np.asarray(K, np.float64)) @ corners.T)).T
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    centre = T_world_cam.t
+    ends = []
+    for d in directions:
+        reach = -centre[2] / d[2] if d[2] < 0 else far_m
+        ends.append(centre + d * (reach if reach > 0 else far_m))
+    rays = [(centre, end) for end in ends]
+    outline = [(ends[i], ends[(i + 1) % 4]) for i in range(4)]
+    return np.array(rays + outline)

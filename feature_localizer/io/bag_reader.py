@@ -110,10 +110,11 @@ class BagReader:
         return dict(self._topics)
 
     def messages(self, topics: Collection[str] | None = None, strict: bool = True,
-                 keep_raw: bool = False) -> Iterator[BagMessage]:
+                 keep_raw: bool = False, decode: bool = True) -> Iterator[BagMessage]:
         """Yield the messages of ``topics`` (all if None) in bag-time order.
 
-        With ``keep_raw`` each `BagMessage.message` is a pair (message, stored bytes).
+        With ``keep_raw`` each `BagMessage.message` is a pair (message, stored bytes); without
+        ``decode`` the message is None.
 
         Raises
         ------
@@ -123,9 +124,9 @@ class BagReader:
         """
         try:
             if self._indexed is not None:
-                yield from self._indexed_messages(self._indexed, topics, keep_raw)
+                yield from self._indexed_messages(self._indexed, topics, keep_raw, decode)
             else:
-                yield from self._scanned_messages(topics, keep_raw)
+                yield from self._scanned_messages(topics, keep_raw, decode)
         except BagDamagedError as damage:
             self.damage = damage
             if strict:
@@ -135,35 +136,36 @@ class BagReader:
                             strict: bool = True) -> Iterator[tuple[BagMessage, bytes]]:
         """Yield each message with its ROS 2 CDR serialization, as DDS would carry it.
 
-        A ROS 2 bag's data is its storage's, byte for byte; a ROS 1 message is converted to
-        its ROS 2 type first (`Ros1ToRos2`).
+        A ROS 2 bag's data is its storage's, byte for byte, and is not decoded (the
+        `BagMessage.message` is None); a ROS 1 message is decoded and converted to its ROS 2
+        type (`Ros1ToRos2`).
         """
         converter = Ros1ToRos2(ros2_typestore()) if self.is_ros1 else None
-        for item in self.messages(topics, strict, keep_raw=True):
+        for item in self.messages(topics, strict, keep_raw=True, decode=self.is_ros1):
             message, raw = item.message
             plain = BagMessage(item.topic, item.msgtype, item.timestamp_ns, message)
             yield plain, converter.cdr(message, item.msgtype) if converter else raw
 
     def _indexed_messages(self, reader: AnyReader, topics: Collection[str] | None,
-                          keep_raw: bool) -> Iterator[BagMessage]:
+                          keep_raw: bool, decode: bool) -> Iterator[BagMessage]:
         connections = [c for c in reader.connections if topics is None or c.topic in topics]
         if not connections:
             return
         try:
             for connection, timestamp, data in reader.messages(connections):
-                message = reader.deserialize(data, connection.msgtype)
+                message = reader.deserialize(data, connection.msgtype) if decode else None
                 yield BagMessage(connection.topic, connection.msgtype, timestamp,
                                  (message, bytes(data)) if keep_raw else message)
         except READ_ERRORS as err:
             raise self._locate_damage(str(err)) from None
 
-    def _scanned_messages(self, topics: Collection[str] | None,
-                          keep_raw: bool) -> Iterator[BagMessage]:
+    def _scanned_messages(self, topics: Collection[str] | None, keep_raw: bool,
+                          decode: bool) -> Iterator[BagMessage]:
         decoder = _Decoder(self.is_ros1)
         for raw in scan(self.storage):
             if topics is None or raw.topic in topics:
                 try:
-                    message = decoder.decode(raw)
+                    message = decoder.decode(raw) if decode else None
                 except READ_ERRORS as err:
                     raise BagDamagedError(self.storage, f'message at {raw.timestamp_ns} ns on '
                                      f'{raw.topic}', f'does not deserialize: {err}') from None

@@ -71,15 +71,8 @@ class Dataset:
 
     def map_view(self) -> MapView:
         """Return the map image with cam1 and its pose."""
-        path = self.root / 'map.png'
-        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if image is None:
-            raise ConfigError(path, None, 'missing or not an image')
-        try:
-            return MapView(np.asarray(image, np.uint8), self.cameras['cam1'].model,
-                           self.map_pose)
-        except ValueError as err:
-            raise ConfigError(self.root / 'camchain.yaml', 'cam1', str(err)) from err
+        return load_map_view(self.root / 'map.png', self.cameras['cam1'].model, self.map_pose,
+                             self.root / 'camchain.yaml')
 
     def ground_truth(self) -> PoseTrack:
         """Camera poses in the world frame from the bag's mocap topic, on the camera's clock.
@@ -120,6 +113,27 @@ def load_dataset(root: str | os.PathLike[str]) -> Dataset:
                               'missing (cam0 = MAV camera, cam1 = map camera)')
     return Dataset(folder, bag, cameras, load_map_pose(folder / 'map_pose.yaml'),
                    load_mocap_transform(folder / 'mocap.yaml'))
+
+
+def load_map_view(image_path: Path, camera: CameraModel, T_world_cam: RigidTransform,
+                  camchain_path: Path) -> MapView:
+    """Read a map image and pair it with its camera and pose (errors name the files)."""
+    image = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise ConfigError(image_path, None, 'missing or not an image')
+    try:
+        return MapView(np.asarray(image, np.uint8), camera, T_world_cam)
+    except ValueError as err:
+        raise ConfigError(camchain_path, 'cam1', str(err)) from err
+
+
+def load_map_files(image_path: Path, camchain_path: Path, map_pose_path: Path) -> MapView:
+    """Read a map from three files: the image, a camchain whose cam1 took it, its pose."""
+    cameras = load_camchain(camchain_path)
+    if 'cam1' not in cameras:
+        raise ConfigError(camchain_path, 'cam1', 'missing (the map camera)')
+    return load_map_view(image_path, cameras['cam1'].model, load_map_pose(map_pose_path),
+                         camchain_path)
 
 
 def find_bag(folder: Path) -> Path:

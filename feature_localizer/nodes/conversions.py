@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+from array import array
 import math
+from typing import Any
 
 from geometry_msgs.msg import Pose, Transform
-from sensor_msgs.msg import CameraInfo
+import numpy as np
+from numpy.typing import NDArray
+from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from feature_localizer.core.calibration_files import camera_from_info_fields, camera_info_fields
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.io.image_messages import array_to_image_fields
 
 
 def pose_is_finite(pose: Pose) -> bool:
@@ -68,4 +73,15 @@ def model_to_camera_info(model: CameraModel, header: Header) -> CameraInfo:
     msg.width, msg.height = fields['width'], fields['height']
     msg.distortion_model = fields['distortion_model']
     msg.d, msg.k, msg.r, msg.p = fields['d'], fields['k'], fields['r'], fields['p']
+    return msg
+
+
+def image_message(pixels: NDArray[Any], encoding: str, header: Header) -> Image:
+    """``sensor_msgs/Image`` of an array (``encoding`` as `image_messages.ENCODINGS`)."""
+    fields = array_to_image_fields(pixels, encoding)
+    msg = Image()
+    msg.header = header
+    msg.height, msg.width, msg.encoding = fields['height'], fields['width'], encoding
+    msg.is_bigendian, msg.step = fields['is_bigendian'], fields['step']
+    msg.data = array('B', np.asarray(fields['data']).tobytes())
     return msg

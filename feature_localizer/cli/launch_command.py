@@ -1,0 +1,144 @@
+"""``feature-localizer launch``: start a node graph as processes where ``ros2 launch`` is missing.
+
+Each node runs as its installed executable (``lib/feature_localizer/<node>``, as ``ros2 run``
+starts it) with the graph's parameter file and the dataset's settings. The graph ends when the
+bag has been played (plus ``--linger`` seconds for the last frames), when a node fails, or on
+Ctrl-C; every node is then interrupted (SIGINT, as ``ros2 launch`` does) and waited for.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from feature_localizer.cli.common import CommandError
+from feature_localizer.graphs import graph_nodes, GRAPHS, NodeSpec, parameter_file
+from feature_localizer.package_files import package_file, PackageFileNotFoundError
+
+#: Seconds a node gets to exit after SIGINT before it is killed.
+STOP_TIMEOUT_S = 10.0
+
+
+def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register the subcommand."""
+    parser = subcommands.add_parser(
+        'launch', help='start a node graph (picture_align or evaluator) on a dataset',
+        description="Starts the nodes of a graph as processes with the graph's parameter file "
+                    '(config/GRAPH.yaml) and ends them cleanly when the bag is played, a node '
+                    'fails, or on Ctrl-C.')
+    parser.add_argument('graph', choices=GRAPHS)
+    parser.add_argument('--dataset', required=True, metavar='DIR', help='dataset folder')
+    parser.add_argument('--params-file', metavar='YAML',
+                        help="parameter file (default: the package's config/GRAPH.yaml)")
+    parser.add_argument('--set', action='append', default=[], metavar='NODE:NAME=VALUE',
+                        help='override one parameter of one node (repeatable)')
+    parser.add_argument('--linger', type=float, default=2.0, metavar='S',
+                        help='seconds to keep the graph up after the bag is played')
+    parser.add_argument('--keep-running', action='store_true',
+                        help='do not end the graph when the bag is played')
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status (1 if a node failed)."""
+    specs = graph_nodes(args.graph, args.dataset)
+    params_file = Path(args.params_file) if args.params_file else _package_params(args.graph)
+    if not params_file.is_file():
+        raise CommandError(f'{params_file}: no such parameter file')
+    overrides = _overrides(args.set, {spec.executable for spec in specs})
+    processes: dict[str, subprocess.Popen[bytes]] = {}
+    interrupted = False
+    try:
+        for spec in specs:
+            processes[spec.executable] = subprocess.Popen(
+                _command(spec, params_file, overrides.get(spec.executable, [])))
+        print(f'{args.graph}: started {", ".join(processes)}', flush=True)
+        status = _supervise(processes, args.linger, args.keep_running)
+    except KeyboardInterrupt:
+        interrupted, status = True, 0
+    finally:
+        _stop(processes)
+    if interrupted:
+        print(f'{args.graph}: interrupted, every node stopped', flush=True)
+    return status
+
+
+def _supervise(processes: dict[str, subprocess.Popen[bytes]], linger: float,
+               keep_running: bool) -> int:
+    """Wait until the replay is done (or a node fails); return the exit status."""
+    while True:
+        for name, process in processes.items():
+            code = process.poll()
+            if code is None:
+                continue
+            if name == 'bag_replay_node' and code == 0 and not keep_running:
+                time.sleep(linger)  # the last frames are still on their way through the graph
+                print('graph: bag played, stopping', flush=True)
+                return 0
+            if code != 0 or name != 'bag_replay_node':
+                print(f'graph: {name} exited with status {code}, stopping', file=sys.stderr,
+                      flush=True)
+                return 1
+        time.sleep(0.1)
+
+
+def _stop(processes: dict[str, subprocess.Popen[bytes]]) -> None:
+    for process in processes.values():
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + STOP_TIMEOUT_S
+    for process in processes.values():
+        try:
+            process.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
+
+
+def _command(spec: NodeSpec, params_file: Path, overrides: list[str]) -> list[str]:
+    command = [*_executable(spec.executable), '--ros-args', '--params-file', str(params_file)]
+    for name, value in spec.parameters.items():
+        text = ('[' + ', '.join(f"'{v}'" for v in value) + ']' if isinstance(value, list)
+                else str(value))
+        command += ['-p', f'{name}:={text}']
+    for pair in overrides:
+        command += ['-p', pair]
+    for source, target in spec.remappings:
+        command += ['-r', f'{source}:={target}']
+    return command
+
+
+def _executable(name: str) -> list[str]:
+    """Return the installed executable of a node, else its module run by this Python."""
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = Path(prefix) / 'lib' / 'feature_localizer' / name
+        if prefix and candidate.is_file() and os.access(candidate, os.X_OK):
+            return [str(candidate)]
+    return [sys.executable, '-c', f'import sys; from feature_localizer.nodes.{name} import '
+                                  'main; sys.exit(main())']
+
+
+def _package_params(graph: str) -> Path:
+    try:
+        return package_file(parameter_file(graph))
+    except PackageFileNotFoundError as err:
+        raise CommandError(str(err)) from None
+
+
+def _overrides(pairs: list[str], nodes: set[str]) -> dict[str, list[str]]:
+    result: dict[str, list[str]] = {}
+    for pair in pairs:
+        node, sep, assignment = pair.partition(':')
+        name, equals, value = assignment.partition('=')
+        if not sep or not equals or not name:
+            raise CommandError(f'--set {pair}: expected NODE:NAME=VALUE')
+        if node not in nodes:
+            raise CommandError(f"--set {pair}: no node '{node}' in this graph; it has "
+                               f"{', '.join(sorted(nodes))}")
+        result.setdefault(node, []).append(f'{name}:={value}')
+    return result

@@ -1,0 +1,71 @@
+"""The thesis's two node graphs, defined once for the launch files and `feature-localizer launch`.
+
+- ``picture_align``: bag_replay_node → image_undistort_node → picture_align_node.
+- ``evaluator``: bag_replay_node → image_undistort_node → extractor_descriptor_evaluator_node,
+  with position_rotation_transform_node turning the bag's mocap poses into ground truth and
+  camera_visualisation_node drawing the cameras.
+
+Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
+depends on the dataset folder (bag, camchain, mocap transform, map) is set from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from feature_localizer.io.dataset import load_dataset
+
+GRAPHS = ('picture_align', 'evaluator')
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node of a graph: its executable (the node name too), parameters and remappings."""
+
+    executable: str
+    parameters: dict[str, str | list[str]] = field(default_factory=dict)
+    remappings: list[tuple[str, str]] = field(default_factory=list)
+
+
+def parameter_file(graph: str) -> str:
+    """Package-relative path of the graph's parameter file."""
+    return f'config/{graph}.yaml'
+
+
+def graph_nodes(graph: str, dataset: str | Path) -> list[NodeSpec]:
+    """Return the nodes of ``graph`` (one of `GRAPHS`) for a dataset folder.
+
+    Raises
+    ------
+    ValueError
+        For an unknown graph.
+    ConfigError
+        If the dataset folder is incomplete.
+
+    """
+    if graph not in GRAPHS:
+        raise ValueError(f"unknown graph '{graph}'; known: {', '.join(GRAPHS)}")
+    folder = load_dataset(dataset)
+    root = str(folder.root.resolve())
+    image_topic = folder.image_topic
+    camera_ns = image_topic.rsplit('/', 1)[0]
+    rect = [('image_rect', f'{camera_ns}/image_rect'),
+            ('camera_info_rect', f'{camera_ns}/camera_info_rect')]
+    # the replay starts once the graph's inputs have subscribers, so no frame is lost
+    wait_for = [image_topic, f'{camera_ns}/image_rect']
+    replay = NodeSpec('bag_replay_node', {'bag': root, 'wait_for_topics': wait_for})
+    undistort = NodeSpec('image_undistort_node',
+                         {'camchain_file': str(folder.root.resolve() / 'camchain.yaml')},
+                         [('image_raw', image_topic), ('camera_info', f'{camera_ns}/camera_info'),
+                          *rect])
+    if graph == 'picture_align':
+        return [NodeSpec('picture_align_node', {'dataset': root}, rect), undistort, replay]
+    evaluator = NodeSpec('extractor_descriptor_evaluator_node', {'dataset': root}, rect)
+    transform = NodeSpec('position_rotation_transform_node',
+                         {'transform_file': str(folder.root.resolve() / 'mocap.yaml')},
+                         [('vicon/mav/pose', folder.mocap_topic)])
+    visualisation = NodeSpec('camera_visualisation_node', {'dataset': root},
+                             [('estimated_pose', '/extractor_descriptor_evaluator_node/pose')])
+    wait_for += [folder.mocap_topic, '/mav/pose_ground_truth']
+    return [evaluator, transform, visualisation, undistort, replay]

@@ -1,0 +1,115 @@
+"""Camera frustums for RViz: the map camera, the estimated MAV camera, the ground-truth camera.
+
+Publishes ``~/frustums`` (``visualization_msgs/MarkerArray``, frame ``world_frame``) at
+``rate_hz``: each camera's viewing pyramid down to the ground (`footprint.frustum_segments`) in
+its colour — map camera blue, estimated MAV camera green, ground truth red — and the estimated
+path (the last ``path_length`` positions, green line strip). Inputs: ``estimated_pose``
+(``PoseStamped``, the evaluator's ``~/pose``; remap it) and ``mav/pose_ground_truth``. The map
+camera and both camera models come from ``dataset`` (camchain cam1 and cam0, undistorted).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+
+from geometry_msgs.msg import Point, PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.footprint import frustum_segments
+from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.errors import ConfigError
+from feature_localizer.io.dataset import load_dataset
+from feature_localizer.nodes.conversions import pose_to_rigid
+from feature_localizer.nodes.node_runner import run_node
+
+NODE_NAME = 'camera_visualisation_node'
+COLOURS = {'map_camera': (0.2, 0.4, 1.0), 'estimated': (0.1, 0.9, 0.2),
+           'ground_truth': (1.0, 0.2, 0.2)}
+
+
+class CameraVisualisationNode(Node):
+    """Draws the three cameras and the estimated path."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        read_only = ParameterDescriptor(read_only=True)
+        dataset = self.declare_parameter('dataset', '', read_only).value
+        self.world_frame = self.declare_parameter('world_frame', 'world', read_only).value
+        rate = float(self.declare_parameter('rate_hz', 10.0, read_only).value)
+        self.path_length = int(self.declare_parameter('path_length', 2000, read_only).value)
+        if not dataset:
+            raise ConfigError('<parameters>', 'dataset', 'must name the dataset folder (map '
+                              'camera, its pose and the MAV camera)')
+        if not rate > 0:
+            raise ConfigError('<parameters>', 'rate_hz', f'must be positive, got {rate}')
+        folder = load_dataset(dataset)
+        self.map_camera = folder.cameras['cam1'].model
+        self.mav_camera = folder.camera
+        self.poses: dict[str, RigidTransform | None] = {
+            'map_camera': folder.map_pose, 'estimated': None, 'ground_truth': None}
+        self.path: deque[RigidTransform] = deque(maxlen=self.path_length)
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._markers = self.create_publisher(MarkerArray, '~/frustums', reliable)
+        self.create_subscription(PoseStamped, 'estimated_pose', self._on_estimate, reliable)
+        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth, reliable)
+        self.create_timer(1.0 / rate, self._publish)
+        self.published = 0
+
+    def _on_estimate(self, msg: PoseStamped) -> None:
+        T = pose_to_rigid(msg.pose)
+        self.poses['estimated'] = T
+        self.path.append(T)
+
+    def _on_truth(self, msg: PoseStamped) -> None:
+        self.poses['ground_truth'] = pose_to_rigid(msg.pose)
+
+    def _publish(self) -> None:
+        markers = MarkerArray()
+        for index, (name, T) in enumerate(self.poses.items()):
+            if T is None:
+                continue
+            camera = self.map_camera if name == 'map_camera' else self.mav_camera
+            markers.markers.append(self._frustum(index, name, camera, T))
+        if len(self.path) > 1:
+            markers.markers.append(self._path())
+        if markers.markers:
+            self._markers.publish(markers)
+            self.published += 1
+
+    def _marker(self, index: int, name: str, kind: int) -> Marker:
+        marker = Marker()
+        marker.header.frame_id = self.world_frame
+        marker.header.stamp = self.get_clock().now().to_msg()
+        marker.ns, marker.id, marker.type, marker.action = name, index, kind, Marker.ADD
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = 0.01
+        r, g, b = COLOURS['estimated' if name == 'path' else name]
+        marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
+        return marker
+
+    def _frustum(self, index: int, name: str, camera: CameraModel,
+                 T: RigidTransform) -> Marker:
+        marker = self._marker(index, name, Marker.LINE_LIST)
+        for start, end in frustum_segments(camera.K, camera.width, camera.height, T):
+            marker.points.extend([_point(start), _point(end)])
+        return marker
+
+    def _path(self) -> Marker:
+        marker = self._marker(len(self.poses), 'path', Marker.LINE_STRIP)
+        marker.points = [_point(T.t) for T in self.path]
+        return marker
+
+
+def _point(xyz: Sequence[float]) -> Point:
+    return Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2]))
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Run the node until Ctrl-C; exit status 1 on a missing dataset."""
+    return run_node(CameraVisualisationNode, NODE_NAME, args)

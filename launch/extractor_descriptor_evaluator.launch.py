@@ -1,0 +1,18 @@
+"""Start the thesis's evaluator graph on a dataset folder (full ROS 2 installs).
+
+``ros2 launch feature_localizer extractor_descriptor_evaluator.launch.py dataset:=DIR``.
+Where ``ros2 launch`` is missing, ``feature-localizer launch evaluator --dataset DIR`` starts
+the same graph, with the same parameter file, as processes.
+"""
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(__file__))
+
+from graph_launch import graph_launch_description  # noqa: E402
+
+
+def generate_launch_description():
+    """Return the launch description of the evaluator graph."""
+    return graph_launch_description('evaluator')

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 import os
 from pathlib import Path
+import signal
 import subprocess
 import time
 
@@ -69,14 +70,15 @@ def installed_executable(name: str) -> Path:
 
 
 class Started:
-    """A process started by `start_process`, its output kept in files."""
+    """A process started by `start_process` in its own process group, its output in files."""
 
     def __init__(self, argv: list[str], directory: Path, index: int) -> None:
         self.stdout_path = directory / f'process{index}.out'
         self.stderr_path = directory / f'process{index}.err'
         with open(self.stdout_path, 'w') as out, open(self.stderr_path, 'w') as err:
             self.process = subprocess.Popen(
-                argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, text=True)
+                argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, text=True,
+                start_new_session=True)
 
     def wait(self, timeout_s: float = 30.0) -> int:
         """Wait for the process to end; its exit status."""
@@ -86,10 +88,24 @@ class Started:
         """Return what the process wrote so far: (stdout, stderr)."""
         return self.stdout_path.read_text(), self.stderr_path.read_text()
 
+    def interrupt(self, timeout_s: float = 30.0) -> int:
+        """Send Ctrl-C (SIGINT) and wait for the process to end; its exit status."""
+        self.process.send_signal(signal.SIGINT)
+        return self.wait(timeout_s)
+
     def stop(self) -> None:
-        """End a still running process, the hard way if Ctrl-C is not enough."""
+        """End the process and whatever it started: Ctrl-C first, then SIGKILL."""
         if self.process.poll() is None:
-            self.process.kill()
+            self.process.send_signal(signal.SIGINT)
+            try:
+                self.process.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                pass
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)  # children left behind, if any
+        except ProcessLookupError:
+            pass
+        if self.process.poll() is None:
             self.process.wait(timeout=10)
 
 

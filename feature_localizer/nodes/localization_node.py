@@ -2,7 +2,8 @@
 
 Subscribes ``image_rect`` (undistorted frames, sensor-data QoS) and ``camera_info_rect`` (their
 pinhole model); publishes ``~/stats`` (`FrameStatistics`), ``~/matches`` (the annotated image,
-only while someone subscribes) and ``~/footprint`` (``PolygonStamped``: the five footprint
+only while someone subscribes;
+best-effort QoS) and ``~/footprint`` (``PolygonStamped``: the five footprint
 points in map pixels, z = 0). The map comes from ``dataset`` (map.png, map_pose.yaml and
 camchain cam1) or from ``map_image`` + ``map_camchain`` (its cam1) + ``map_pose``.
 
@@ -23,7 +24,7 @@ from geometry_msgs.msg import Point32, PolygonStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -70,7 +71,8 @@ class LocalizationNode(Node):
         self._stopping = False
 
         self._stats = self.create_publisher(FrameStatistics, '~/stats', 50)
-        self._matches = self.create_publisher(Image, '~/matches', QoSProfile(depth=2))
+        # best effort: a slow viewer of the big annotated images must never stall this node
+        self._matches = self.create_publisher(Image, '~/matches', qos_profile_sensor_data)
         self._footprint = self.create_publisher(PolygonStamped, '~/footprint', 10)
         self.create_subscription(CameraInfo, 'camera_info_rect', self._on_camera_info,
                                  qos_profile_sensor_data)

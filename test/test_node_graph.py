@@ -1,0 +1,154 @@
+"""The evaluator graph as real processes over DDS, replaying a synthetic hover_rotate bag.
+
+One run of `feature-localizer launch evaluator` (five node processes) is watched by a test node:
+decomposed homographies and poses arrive and match ground truth, the annotated image shows the
+footprint where the footprint topic says, the frustum markers come, and ``algorithm`` is
+switched mid-run through the parameter service (refused for an unknown name).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from feature_localizer.core.drawing import FOOTPRINT
+from feature_localizer.core.ground_truth import pose_error
+from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.io.dataset import load_dataset
+from feature_localizer.io.image_messages import image_to_array
+from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+ARTIFACTS = REPO / 'test-artifacts'
+EVALUATOR = 'extractor_descriptor_evaluator_node'
+
+
+@pytest.fixture(scope='module')
+def hover_dataset(tmp_path_factory) -> Path:
+    """12 s of hover_rotate (241 frames, 120° of yaw)."""
+    out = tmp_path_factory.mktemp('graph') / 'hover'
+    write_flight(load_scenario('hover_rotate', duration_s=12.0), out)
+    return out
+
+
+def feature_localizer_command() -> str:
+    command = shutil.which('feature-localizer')
+    assert command is not None, 'feature-localizer is not on PATH'
+    return command
+
+
+def stamp_of(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def set_parameter(node, spin_until, name: str, value: str):
+    """Set a string parameter of the evaluator through its service; return the result."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    client = node.create_client(SetParameters, f'/{EVALUATOR}/set_parameters')
+    assert spin_until([node], client.service_is_ready)
+    request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
+        type=ParameterType.PARAMETER_STRING, string_value=value))])
+    future = client.call_async(request)
+    assert spin_until([node], future.done)
+    return future.result().results[0]
+
+
+def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_until,
+                                           start_process, tmp_path):
+    import rclpy
+    from rclpy.qos import qos_profile_sensor_data
+    from geometry_msgs.msg import PolygonStamped, PoseStamped
+    from sensor_msgs.msg import Image
+    from visualization_msgs.msg import MarkerArray
+
+    from feature_localizer.msg import DecomposedHomography, FrameStatistics, LocalizationError
+
+    node = rclpy.create_node('graph_test', context=ros_context)
+    got: dict[str, list] = {k: [] for k in ('decomposed', 'pose', 'error', 'stats', 'matches',
+                                            'footprint', 'frustums')}
+    subscriptions = [
+        (DecomposedHomography, '/decomposed_homography', 'decomposed'),
+        (PoseStamped, f'/{EVALUATOR}/pose', 'pose'),
+        (LocalizationError, f'/{EVALUATOR}/error', 'error'),
+        (FrameStatistics, f'/{EVALUATOR}/stats', 'stats'),
+        (Image, f'/{EVALUATOR}/matches', 'matches'),
+        (PolygonStamped, f'/{EVALUATOR}/footprint', 'footprint'),
+        (MarkerArray, '/camera_visualisation_node/frustums', 'frustums'),
+    ]
+    for kind, topic, key in subscriptions:
+        qos = qos_profile_sensor_data if key == 'matches' else 100
+        node.create_subscription(kind, topic, got[key].append, qos)
+    results_csv = tmp_path / 'results.csv'
+    graph = start_process(feature_localizer_command(), 'launch', 'evaluator', '--dataset',
+                          hover_dataset, '--set', f'{EVALUATOR}:results_csv={results_csv}',
+                          '--linger', '3')
+
+    assert spin_until([node], lambda: len(got['decomposed']) >= 20, 90), graph.output()
+    refused = set_parameter(node, spin_until, 'algorithm', 'NOT_AN_ALGORITHM')
+    assert not refused.successful and 'SIFT' in refused.reason and 'ORB' in refused.reason
+    assert set_parameter(node, spin_until, 'algorithm', 'AKAZE').successful
+    assert spin_until([node], lambda: any(s.algorithm == 'AKAZE' for s in got['stats']), 60)
+    assert spin_until([node], lambda: sum(s.algorithm == 'AKAZE' and s.localized
+                                          for s in got['stats']) >= 3, 60)
+    # keep taking messages until the bag is played and the graph has ended by itself
+    assert spin_until([node], lambda: graph.process.poll() is not None, 120), graph.output()
+    assert graph.wait() == 0, graph.output()
+    node.destroy_node()
+
+    # the algorithm in use before the switch was the parameter file's, and the switch held
+    algorithms = [s.algorithm for s in got['stats']]
+    assert algorithms[0] == 'ORB' and algorithms[-1] == 'AKAZE'
+    assert algorithms.index('AKAZE') == len(algorithms) - algorithms[::-1].index('ORB')
+
+    # metric poses against the ground truth of the bag
+    track = load_dataset(hover_dataset).ground_truth()
+    errors = []
+    for msg in got['pose']:
+        p, q = msg.pose.position, msg.pose.orientation
+        estimate = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+        errors.append(pose_error(estimate, track.interpolate(stamp_of(msg))))
+    assert len(errors) >= 40
+    assert max(e.position_rel_height for e in errors) < 0.01
+    assert max(e.rotation_deg for e in errors) < 1.0
+    assert len(got['error']) == len(got['pose'])
+    assert max(m.position_rel_height for m in got['error']) < 0.01
+
+    # the decomposition alone (before refinement on the plane) is metric too
+    dataset = load_dataset(hover_dataset)
+    normal_errors = []
+    for msg in got['decomposed']:
+        r, t = msg.rotation_cam1_cam2, msg.translation_cam1_cam2
+        T_map_cam = RigidTransform.from_pose([t.x, t.y, t.z], [r.x, r.y, r.z, r.w])
+        error = pose_error(dataset.map_pose @ T_map_cam, track.interpolate(stamp_of(msg)))
+        assert error.position_rel_height < 0.05 and error.rotation_deg < 5.0
+        n = np.array([msg.normalvector.x, msg.normalvector.y, msg.normalvector.z])
+        normal_errors.append(np.degrees(np.arccos(np.clip(n @ [0, 0, 1], -1, 1))))
+    # the map camera looks straight down: the ground normal in cam1 is its optical axis
+    assert np.median(normal_errors) < 3.0 and max(normal_errors) < 10.0
+
+    # one row per processed frame in the CSV
+    rows = results_csv.read_text().splitlines()
+    assert rows[0].startswith('stamp,algorithm,') and len(rows) - 1 == len(got['stats'])
+
+    # the annotated image shows the footprint where the footprint topic puts it
+    footprints = {stamp_of(m): m for m in got['footprint']}
+    image = next(m for m in reversed(got['matches']) if stamp_of(m) in footprints)
+    canvas = image_to_array(image)
+    ARTIFACTS.mkdir(exist_ok=True)
+    cv2.imwrite(str(ARTIFACTS / 'evaluator_matches.png'), canvas)
+    frame_width = dataset.camera.width
+    points = [(p.x + frame_width, p.y) for p in footprints[stamp_of(image)].polygon.points]
+    assert len(points) == 5
+    for x, y in points:
+        assert tuple(int(v) for v in canvas[round(y), round(x)]) == FOOTPRINT, (x, y)
+
+    # frustums of the three cameras, and the path
+    namespaces = {m.ns for array in got['frustums'] for m in array.markers}
+    assert {'map_camera', 'estimated', 'ground_truth', 'path'} <= namespaces

@@ -62,9 +62,9 @@ def set_parameter(node, spin_until, name: str, value: str):
 
 def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_until,
                                            start_process, tmp_path):
+    from geometry_msgs.msg import PolygonStamped, PoseStamped
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
-    from geometry_msgs.msg import PolygonStamped, PoseStamped
     from sensor_msgs.msg import Image
     from visualization_msgs.msg import MarkerArray
 

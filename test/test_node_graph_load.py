@@ -1,0 +1,91 @@
+"""Load test: the evaluator graph replaying 2 100 frames at five times the recorded rate.
+
+The graph must keep up or drop frames, no node may die, and every node's resident memory after
+2 000 frames (counted by the bag time the replay publishes on /clock) must be within 10 % of
+what it was after 200: frames are never queued without bound.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+import shutil
+
+import pytest
+
+from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.scenario import load_scenario
+
+EVALUATOR = 'extractor_descriptor_evaluator_node'
+
+
+@pytest.fixture(scope='module')
+def long_dataset(tmp_path_factory) -> Path:
+    """105 s of hover_rotate at 20 Hz: 2 101 frames (about 760 MB of mono8 images)."""
+    out = tmp_path_factory.mktemp('load') / 'hover'
+    write_flight(load_scenario('hover_rotate', duration_s=105.0), out)
+    return out
+
+
+def children(pid: int) -> list[int]:
+    """Direct child processes of ``pid`` (Linux /proc)."""
+    found: list[int] = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        text = (task / 'children').read_text().split()
+        found += [int(child) for child in text]
+    return found
+
+
+def resident_kib(pid: int) -> int:
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1])
+    raise AssertionError(f'no VmRSS for {pid}')
+
+
+def process_name(pid: int) -> str:
+    arguments = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+    return next((Path(a.decode()).name for a in arguments if a.endswith(b'_node')),
+                arguments[0].decode())
+
+
+def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
+        long_dataset, ros_context, spin_until, start_process):
+    import rclpy
+    from rosgraph_msgs.msg import Clock
+
+    from feature_localizer.msg import FrameStatistics
+
+    node = rclpy.create_node('load_test', context=ros_context)
+    stats: list[FrameStatistics] = []
+    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 100)
+    clock: list[float] = []
+    node.create_subscription(Clock, '/clock', lambda m: clock.append(
+        m.clock.sec + m.clock.nanosec * 1e-9), 100)
+    start_s = load_scenario('hover_rotate').start_time_s
+    command = shutil.which('feature-localizer')
+    assert command is not None
+    graph = start_process(command, 'launch', 'evaluator', '--dataset', long_dataset,
+                          '--set', 'bag_replay_node:rate=5.0', '--linger', '3')
+
+    def frames_played() -> int:
+        """Frames the replay has published: bag time since the start, at 20 Hz."""
+        return int((clock[-1] - start_s) * 20) if clock else 0
+
+    assert spin_until([node], lambda: frames_played() >= 200, 120), graph.output()
+    nodes = {process_name(pid): pid for pid in children(graph.process.pid)}
+    assert len(nodes) == 5, nodes
+    early = {name: resident_kib(pid) for name, pid in nodes.items()}
+    assert spin_until([node], lambda: frames_played() >= 2000, 120), graph.output()
+    late = {name: resident_kib(pid) for name, pid in nodes.items()}  # all still alive
+    assert spin_until([node], lambda: graph.process.poll() is not None, 60), graph.output()
+    node.destroy_node()
+
+    assert graph.wait() == 0, graph.output()  # the graph ended because the bag was played
+    assert 'exited with status' not in graph.output()[1]
+    for name, kib in late.items():
+        assert kib <= 1.10 * early[name], (name, early[name], kib)
+    last = stats[-1]
+    assert last.frames_processed >= 150
+    print(f'played {frames_played()} frames; the evaluator processed {last.frames_processed}, '
+          f'dropped {last.frames_dropped} from its mailbox; resident KiB after 200 / 2000 '
+          f'frames: {early} / {late}')

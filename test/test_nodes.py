@@ -1,0 +1,184 @@
+"""The nodes one at a time as real processes: replay, undistortion, picture_align, bad input."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import installed_executable
+import numpy as np
+import pytest
+
+from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.undistortion import Undistorter
+from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.bag_writer import BagWriter
+from feature_localizer.io.image_messages import image_to_array
+from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.scenario import load_scenario
+
+CAMERA = CameraModel.pinhole(160, 120, 120.0, 121.0, 79.5, 59.5, 'radtan',
+                             [-0.28, 0.07, 0.0002, 1.8e-5], 'cam0')
+
+
+@pytest.fixture(scope='module')
+def small_dataset(tmp_path_factory) -> Path:
+    """3 s of z_sweep as a dataset folder."""
+    out = tmp_path_factory.mktemp('nodes') / 'sweep'
+    write_flight(load_scenario('z_sweep', duration_s=3.0), out)
+    return out
+
+
+def stamp_ns(msg) -> int:
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+
+
+def test_replay_of_a_ros1_bag_plays_the_chosen_topics_from_the_offset_with_clock_and_done(
+        tmp_path, ros_context, spin_until, start_process):
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import CameraInfo, Image
+    from std_msgs.msg import String
+
+    bag = tmp_path / 'flight.bag'
+    frames = [np.full((120, 160), i, np.uint8) + np.arange(160, dtype=np.uint8)
+              for i in range(20)]
+    with BagWriter(bag, 'ros1') as writer:
+        for i, frame in enumerate(frames):
+            stamp = 5 * 10**9 + i * 50_000_000
+            writer.write('/cam0/image_raw', stamp,
+                         writer.build.image(stamp, 'cam0', frame, 'mono8'))
+            writer.write('/other', stamp, writer.build.camera_info(stamp, 'cam0', CAMERA))
+    node = rclpy.create_node('replay_test', context=ros_context)
+    images, clocks, done, others = [], [], [], []
+    node.create_subscription(Image, '/cam0/image_raw', images.append, 50)
+    node.create_subscription(CameraInfo, '/other', others.append, 50)
+    node.create_subscription(Clock, '/clock', clocks.append, 200)
+    node.create_subscription(String, '/bag_replay_node/done', done.append, QoSProfile(
+        depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    replay = start_process(
+        installed_executable('bag_replay_node'), '--ros-args', '-p', f'bag:={bag}',
+        '-p', 'rate:=4.0', '-p', 'start_offset:=0.5', '-p', "topics:=['/cam0/image_raw']",
+        '-p', "wait_for_topics:=['/cam0/image_raw', '/clock']", '-p', 'exit_when_done:=false')
+    assert spin_until([node], lambda: len(done) == 1, 60), replay.output()
+    # 0.5 s of 1 s skipped: frames 10..19, bit-exact, in order, each after its /clock
+    assert [stamp_ns(m) for m in images] == [5 * 10**9 + i * 50_000_000 for i in range(10, 20)]
+    for msg, frame in zip(images, frames[10:], strict=True):
+        assert np.array_equal(image_to_array(msg), frame)
+    assert [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks] == [
+        stamp_ns(m) for m in images]
+    assert others == [] and 'played 10 messages of 1 topics' in done[0].data
+    assert replay.process.poll() is None  # exit_when_done false: still up
+    assert replay.interrupt() == 0
+    node.destroy_node()
+
+
+def test_replay_refuses_a_topic_the_bag_lacks(tmp_path, start_process):
+    bag = tmp_path / 'bag'
+    with BagWriter(bag) as writer:
+        writer.write('/a', 1, writer.build.camera_info(1, 'cam0', CAMERA))
+    replay = start_process(installed_executable('bag_replay_node'), '--ros-args', '-p',
+                           f'bag:={bag}', '-p', "topics:=['/b']")
+    assert replay.wait(30) == 1
+    assert '/b not in' in replay.output()[1] and "key 'topics'" in replay.output()[1]
+
+
+def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
+        ros_context, spin_until, start_process):
+    import rclpy
+    from sensor_msgs.msg import CameraInfo, Image
+    from std_msgs.msg import Header
+
+    from feature_localizer.nodes.conversions import image_message, model_to_camera_info
+
+    node = rclpy.create_node('undistort_test', context=ros_context)
+    rectified, infos = [], []
+    node.create_subscription(Image, 'image_rect', rectified.append, 10)
+    node.create_subscription(CameraInfo, 'camera_info_rect', infos.append, 10)
+    images = node.create_publisher(Image, 'image_raw', 10)
+    camera_info = node.create_publisher(CameraInfo, 'camera_info', 10)
+    undistort = start_process(installed_executable('image_undistort_node'))
+    assert spin_until([node], lambda: images.get_subscription_count() > 0
+                      and camera_info.get_subscription_count() > 0
+                      and node.count_publishers('image_rect') > 0), undistort.output()
+    rng = np.random.default_rng(3)
+    frame = rng.integers(0, 256, (120, 160), dtype=np.uint8)
+    header = Header(frame_id='cam0')
+    header.stamp.sec = 7
+
+    def send(pixels):
+        camera_info.publish(model_to_camera_info(CAMERA, header))
+        images.publish(image_message(pixels, 'mono8', header))
+
+    # until the model has arrived frames are skipped; send until one comes back
+    assert spin_until([node], lambda: send(np.zeros((60, 80), np.uint8)) or send(frame)
+                      or (len(rectified) > 0 and len(infos) > 0), 30), undistort.output()
+    expected = Undistorter(CAMERA).undistort_image(frame)
+    assert np.array_equal(image_to_array(rectified[-1]), expected)
+    assert list(infos[-1].d) == [] or not any(infos[-1].d)
+    assert np.allclose(np.asarray(infos[-1].k).reshape(3, 3), CAMERA.K)
+    assert all(m.width == 160 for m in rectified)  # the 80×60 frames never came through
+    assert 'frame is 80×60, the calibration 160×120' in undistort.output()[1]
+    assert undistort.process.poll() is None
+    node.destroy_node()
+
+
+def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, ros_context,
+                                                                 spin_until, start_process):
+    import shutil
+
+    from geometry_msgs.msg import PolygonStamped
+    import rclpy
+
+    from feature_localizer.msg import FrameStatistics
+
+    node = rclpy.create_node('picture_align_test', context=ros_context)
+    stats, footprints = [], []
+    node.create_subscription(FrameStatistics, '/picture_align_node/stats', stats.append, 100)
+    node.create_subscription(PolygonStamped, '/picture_align_node/footprint', footprints.append,
+                             100)
+    # the replay also waits for this test's subscription, so no statistics are missed
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'picture_align',
+                          '--dataset', small_dataset, '--set',
+                          'picture_align_node:algorithm=SIFT', '--set',
+                          "bag_replay_node:wait_for_topics=['/cam0/image_raw', "
+                          "'/cam0/image_rect', '/picture_align_node/stats']", '--linger', '3')
+    assert spin_until([node], lambda: graph.process.poll() is not None, 120), graph.output()
+    assert graph.wait() == 0, graph.output()
+    node.destroy_node()
+    assert len(stats) >= 10 and all(s.algorithm == 'SIFT' for s in stats)
+    localized = [s for s in stats if s.localized]
+    assert len(localized) >= 0.8 * len(stats)
+    assert all(s.inliers <= s.matches <= s.features_frame for s in stats)
+    assert all(s.total_ms >= s.detect_ms > 0 for s in localized)
+    assert len(footprints) >= len(localized)
+    with BagReader(small_dataset / 'bag') as bag:
+        frames = bag.topics['/cam0/image_raw'].count
+    assert stats[-1].frames_processed + stats[-1].frames_dropped <= frames
+
+
+@pytest.mark.parametrize(('arguments', 'complaint'), [
+    (['-p', 'dataset:=/nonexistent/dataset'], '/nonexistent/dataset: not a dataset folder'),
+    (['-p', 'algorithm:=HARRIS'], "unknown feature algorithm 'HARRIS'"),
+    ([], 'give dataset, or all of map_image, map_camchain and map_pose'),
+])
+def test_picture_align_node_refuses_bad_start_up_input_with_one_clear_line(
+        small_dataset, start_process, arguments, complaint):
+    if arguments and arguments[1].startswith('algorithm'):
+        arguments = ['-p', f'dataset:={small_dataset}', *arguments]
+    node = start_process(installed_executable('picture_align_node'), '--ros-args', *arguments)
+    assert node.wait(60) == 1
+    assert complaint in node.output()[1], node.output()
+    assert 'Traceback' not in node.output()[1]
+
+
+def test_missing_map_image_is_named(small_dataset, tmp_path, start_process):
+    import shutil
+
+    broken = tmp_path / 'broken'
+    shutil.copytree(small_dataset, broken)
+    (broken / 'map.png').unlink()
+    node = start_process(installed_executable('extractor_descriptor_evaluator_node'),
+                         '--ros-args', '-p', f'dataset:={broken}')
+    assert node.wait(60) == 1
+    assert f'{broken}/map.png: missing or not an image' in node.output()[1]

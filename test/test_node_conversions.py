@@ -48,3 +48,24 @@ def test_pose_messages_round_trip():
     np.testing.assert_allclose(pose_to_rigid(pose).as_matrix(), T.as_matrix(), atol=1e-12)
     pose.orientation.w = float('nan')
     assert not pose_is_finite(pose)
+
+
+@pytest.mark.parametrize('frame_id', ['', 'a', 'mocap', 'abcdefg', 'abcdefgh', 'wörld'])
+def test_pose_stamped_cdr_matches_rclpy_serialization_for_every_frame_id_padding(frame_id):
+    """Our direct CDR reading/writing of PoseStamped agrees with rclpy's, whatever the padding."""
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from feature_localizer.io.pose_cdr import parse_pose_stamped, serialize_pose_stamped
+
+    msg = PoseStamped()
+    msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec = frame_id, 17, 999
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = 1.5, -2.0, 3.25
+    q = msg.pose.orientation
+    q.x, q.y, q.z, q.w = 0.1, -0.5, 0.3, 0.8
+    pose = parse_pose_stamped(serialize_message(msg))
+    assert (pose.sec, pose.nanosec, pose.frame_id) == (17, 999, frame_id)
+    assert pose.position == (1.5, -2.0, 3.25) and pose.orientation == (0.1, -0.5, 0.3, 0.8)
+    assert deserialize_message(serialize_pose_stamped(pose), PoseStamped) == msg
+    with pytest.raises(ValueError, match='malformed'):
+        parse_pose_stamped(serialize_message(msg)[:30])

@@ -1,9 +1,10 @@
 """Camera frustums for RViz: the map camera, the estimated MAV camera, the ground-truth camera.
 
 Publishes ``~/frustums`` (``visualization_msgs/MarkerArray``, frame ``world_frame``) at
-``rate_hz``: each camera's viewing pyramid down to the ground (`footprint.frustum_segments`) in
-its colour — map camera blue, estimated MAV camera green, ground truth red — and the estimated
-path (the last ``path_length`` positions, green line strip). Inputs: ``estimated_pose``
+``rate_hz`` when something changed: each camera's viewing pyramid down to the ground
+(`footprint.frustum_segments`) in its colour — map camera blue, estimated MAV camera green,
+ground truth red — and the estimated path (the last ``path_length`` positions, green line
+strip). Inputs: ``estimated_pose``
 (``PoseStamped``, the evaluator's ``~/pose``; remap it) and ``mav/pose_ground_truth``. The map
 camera and both camera models come from ``dataset`` (camchain cam1 and cam0, undistorted).
 """
@@ -25,6 +26,7 @@ from feature_localizer.core.footprint import frustum_segments
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.errors import ConfigError
 from feature_localizer.io.dataset import load_dataset
+from feature_localizer.io.pose_cdr import parse_pose_stamped
 from feature_localizer.nodes.conversions import pose_to_rigid
 from feature_localizer.nodes.node_runner import run_node
 
@@ -53,23 +55,35 @@ class CameraVisualisationNode(Node):
         self.mav_camera = folder.camera
         self.poses: dict[str, RigidTransform | None] = {
             'map_camera': folder.map_pose, 'estimated': None, 'ground_truth': None}
-        self.path: deque[RigidTransform] = deque(maxlen=self.path_length)
+        #: The estimated path as marker points, kept built: a long path costs nothing per tick.
+        self.path: deque[Point] = deque(maxlen=self.path_length)
+        self._changed = True
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self._truth: bytes | None = None
         self._markers = self.create_publisher(MarkerArray, '~/frustums', reliable)
         self.create_subscription(PoseStamped, 'estimated_pose', self._on_estimate, reliable)
-        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth, reliable)
+        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth, reliable,
+                                 raw=True)
         self.create_timer(1.0 / rate, self._publish)
         self.published = 0
 
     def _on_estimate(self, msg: PoseStamped) -> None:
-        T = pose_to_rigid(msg.pose)
-        self.poses['estimated'] = T
-        self.path.append(T)
+        self.poses['estimated'] = pose_to_rigid(msg.pose)
+        self.path.append(msg.pose.position)
+        self._changed = True
 
-    def _on_truth(self, msg: PoseStamped) -> None:
-        self.poses['ground_truth'] = pose_to_rigid(msg.pose)
+    def _on_truth(self, data: bytes) -> None:
+        self._truth = data  # decoded at the next tick only: truth comes at the mocap rate
+        self._changed = True
 
     def _publish(self) -> None:
+        if not self._changed:
+            return
+        self._changed = False
+        if self._truth is not None:
+            truth = parse_pose_stamped(self._truth)
+            self.poses['ground_truth'] = RigidTransform.from_pose(truth.position,
+                                                                  truth.orientation)
         markers = MarkerArray()
         for index, (name, T) in enumerate(self.poses.items()):
             if T is None:
@@ -102,7 +116,7 @@ class CameraVisualisationNode(Node):
 
     def _path(self) -> Marker:
         marker = self._marker(len(self.poses), 'path', Marker.LINE_STRIP)
-        marker.points = [_point(T.t) for T in self.path]
+        marker.points = list(self.path)
         return marker
 
 

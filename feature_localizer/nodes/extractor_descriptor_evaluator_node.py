@@ -29,9 +29,10 @@ from std_msgs.msg import Header
 from feature_localizer.core.ground_truth import pose_error, PoseBuffer
 from feature_localizer.core.localizer import LocalizationResult
 from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.io.pose_cdr import parse_pose_stamped
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import DecomposedHomography, LocalizationError
-from feature_localizer.nodes.conversions import pose_to_rigid, rigid_to_pose
+from feature_localizer.nodes.conversions import rigid_to_pose
 from feature_localizer.nodes.localization_node import LocalizationNode, STAGE_FIELDS
 from feature_localizer.nodes.node_runner import run_node
 
@@ -61,7 +62,8 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                                                  reliable)
         self._pose = self.create_publisher(PoseStamped, '~/pose', reliable)
         self._error = self.create_publisher(LocalizationError, '~/error', reliable)
-        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth, reliable)
+        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth, reliable,
+                                 raw=True)
         self._csv_file: TextIO | None = None
         if csv_path:
             Path(csv_path).parent.mkdir(parents=True, exist_ok=True)
@@ -75,8 +77,10 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         if self._csv_file is not None:
             self._csv_file.close()
 
-    def _on_truth(self, msg: PoseStamped) -> None:
-        self.truth.append(stamp_seconds(msg.header), pose_to_rigid(msg.pose))
+    def _on_truth(self, data: bytes) -> None:
+        pose = parse_pose_stamped(data)  # raw: ground truth comes at the mocap rate
+        self.truth.append(pose.stamp_s, RigidTransform.from_pose(pose.position,
+                                                                 pose.orientation))
 
     def publish_result(self, header: Header, result: LocalizationResult) -> None:
         """Publish decomposition, pose and error; append the CSV row."""

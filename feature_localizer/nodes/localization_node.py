@@ -7,9 +7,10 @@ best-effort QoS) and ``~/footprint`` (``PolygonStamped``: the five footprint
 points in map pixels, z = 0). The map comes from ``dataset`` (map.png, map_pose.yaml and
 camchain cam1) or from ``map_image`` + ``map_camchain`` (its cam1) + ``map_pose``.
 
-Frames are handed to one worker thread through a one-frame mailbox: when matching is slower
-than the camera, the frame waiting in the mailbox is replaced by the newer one and counted as
-dropped, so nothing queues up and memory stays flat. ``algorithm`` (and ``max_features``,
+Frames are handed, still serialized, to one worker thread through a one-frame mailbox: when
+matching is slower than the camera, the frame waiting in the mailbox is replaced by the newer
+one and counted as dropped, so nothing queues up, memory stays flat, and a dropped frame costs
+no decoding. ``algorithm`` (and ``max_features``,
 ``ratio``) can be set while running; an unknown algorithm is refused with the list of known
 ones and the old one stays in use.
 """
@@ -25,6 +26,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
@@ -66,7 +68,7 @@ class LocalizationNode(Node):
         self.frames_received = self.frames_processed = self.frames_dropped = 0
         self.frames_skipped = 0
         self._lock = threading.Lock()           # guards the localizer and its settings
-        self._mailbox: Image | None = None
+        self._mailbox: bytes | None = None
         self._mail = threading.Condition()
         self._stopping = False
 
@@ -76,7 +78,9 @@ class LocalizationNode(Node):
         self._footprint = self.create_publisher(PolygonStamped, '~/footprint', 10)
         self.create_subscription(CameraInfo, 'camera_info_rect', self._on_camera_info,
                                  qos_profile_sensor_data)
-        self.create_subscription(Image, 'image_rect', self._on_image, qos_profile_sensor_data)
+        # raw: a frame is deserialized only if the worker takes it, not when it is dropped
+        self.create_subscription(Image, 'image_rect', self._on_image, qos_profile_sensor_data,
+                                 raw=True)
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
         self._worker = threading.Thread(target=self._work, name='localizer', daemon=True)
@@ -105,7 +109,7 @@ class LocalizationNode(Node):
                     self.frame_model.K != model.K).any():
                 self.frame_model, self.localizer = model, None
 
-    def _on_image(self, msg: Image) -> None:
+    def _on_image(self, msg: bytes) -> None:
         with self._mail:
             self.frames_received += 1
             if self._mailbox is not None:
@@ -120,9 +124,9 @@ class LocalizationNode(Node):
                     self._mail.wait()
                 if self._stopping:
                     return
-                msg, self._mailbox = self._mailbox, None
+                data, self._mailbox = self._mailbox, None
             try:
-                self._process(msg)
+                self._process(deserialize_message(data, Image))
             except Exception as err:  # noqa: BLE001 - no frame may kill the node
                 self._skip(f'{type(err).__name__}: {err}')
 

@@ -11,6 +11,7 @@ republished.
 from __future__ import annotations
 
 from collections.abc import Sequence
+import math
 
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -22,9 +23,8 @@ from std_msgs.msg import Header
 from feature_localizer.core.mocap_transform import load_mocap_transform
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.errors import ConfigError
+from feature_localizer.io.pose_cdr import parse_pose_stamped, serialize_pose_stamped, StampedPose
 from feature_localizer.nodes.conversions import (
-    pose_is_finite,
-    pose_to_rigid,
     rigid_to_pose,
     transform_is_finite,
     transform_to_rigid,
@@ -67,8 +67,9 @@ class PositionRotationTransformNode(Node):
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._publisher = self.create_publisher(PoseStamped, 'mav/pose_ground_truth', reliable)
         if input_type == 'PoseStamped':
-            self.create_subscription(
-                PoseStamped, 'vicon/mav/pose', self._on_pose, qos_profile_sensor_data)
+            # raw: at mocap rates, decoding into message objects would cost the most
+            self.create_subscription(PoseStamped, 'vicon/mav/pose', self._on_raw_pose,
+                                     qos_profile_sensor_data, raw=True)
         else:
             self.create_subscription(
                 TransformStamped, 'vicon/mav/pose', self._on_transform, qos_profile_sensor_data)
@@ -76,11 +77,22 @@ class PositionRotationTransformNode(Node):
             f'republishing {input_type} poses through {transform_file} in frame '
             f"'{self._frame_id}'")
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        if not pose_is_finite(msg.pose):
-            self._drop(msg.header.frame_id)
+    def _on_raw_pose(self, data: bytes) -> None:
+        try:
+            pose = parse_pose_stamped(data)
+        except ValueError:
+            self._drop('?')
             return
-        self._publish(msg.header, pose_to_rigid(msg.pose))
+        values = (*pose.position, *pose.orientation)
+        if not all(math.isfinite(v) for v in values) or not any(pose.orientation):
+            self._drop(pose.frame_id)
+            return
+        T = self._transform.camera_in_world(
+            RigidTransform.from_pose(pose.position, pose.orientation))
+        self._publisher.publish(serialize_pose_stamped(StampedPose(
+            pose.sec, pose.nanosec, self._frame_id, tuple(float(v) for v in T.t),
+            tuple(float(v) for v in T.quat_xyzw))))
+        self.republished += 1
 
     def _on_transform(self, msg: TransformStamped) -> None:
         if not transform_is_finite(msg.transform):

@@ -1,0 +1,136 @@
+"""The node graph against the core pipeline on the same bag: throughput and added latency.
+
+    scripts/with_env python benchmarks/graph_benchmark.py [--seconds 30] [--algorithm ORB]
+
+- Offline: read the bag's frames, undistort, localize (the core `Localizer`, as the evaluator
+  node runs it) in one process: frames per second.
+- Graph: `feature-localizer launch evaluator` with the bag replayed at each of ``--rates``;
+  poses out per second between the first and the last pose. The best of them over the offline
+  rate is the cost of running as a graph (transport, message conversion, five processes on
+  two cores); beyond its capacity the graph drops frames.
+- Graph, not saturated (replay at ``--slow-rate``): per frame, the time from the replay
+  publishing the frame (its /clock tick, sent just before the frame) to the pose arriving here,
+  minus the localizer's own time for that frame (``~/stats`` total_ms): the latency the graph
+  adds.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from feature_localizer.core.localizer import Localizer
+from feature_localizer.core.undistortion import Undistorter
+from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.dataset import load_dataset
+from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.scenario import load_scenario
+
+EVALUATOR = 'extractor_descriptor_evaluator_node'
+
+
+def offline(dataset: Path, algorithm: str) -> tuple[float, int]:
+    """Frames per second of read + undistort + localize, and the frames localized."""
+    folder = load_dataset(dataset)
+    undistorter = Undistorter(folder.camera)
+    localizer = Localizer(folder.map_view(), undistorter.output, algorithm)
+    started, frames, localized = time.perf_counter(), 0, 0
+    with BagReader(folder.bag) as bag:
+        for item in bag.messages([folder.image_topic]):
+            result = localizer.localize(undistorter.undistort_image(to_opencv(item.message)))
+            frames += 1
+            localized += result.localized
+    return frames / (time.perf_counter() - started), localized
+
+
+def run_graph(dataset: Path, algorithm: str, rate: float,
+              latency: bool) -> dict[str, list[tuple[int, float]]]:
+    """Run the evaluator graph once; wall-clock arrival times here, per stamp and topic.
+
+    Only with ``latency`` are /clock and the statistics taken too (they cost this process
+    CPU that the graph would otherwise have).
+    """
+    from geometry_msgs.msg import PoseStamped
+    from rosgraph_msgs.msg import Clock
+
+    from feature_localizer.msg import FrameStatistics
+
+    rclpy.init()
+    node = rclpy.create_node('graph_benchmark')
+    seen: dict[str, list[tuple[int, float]]] = {'clock': [], 'pose': [], 'total_ms': []}
+
+    def stamp(t) -> int:
+        return t.sec * 10**9 + t.nanosec
+
+    node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', lambda m: seen['pose'].append(
+        (stamp(m.header.stamp), time.perf_counter())), 1000)
+    if latency:
+        node.create_subscription(Clock, '/clock', lambda m: seen['clock'].append(
+            (stamp(m.clock), time.perf_counter())), 1000)
+        node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', lambda m: seen[
+            'total_ms'].append((stamp(m.header.stamp), m.total_ms)), 1000)
+    graph = subprocess.Popen([
+        shutil.which('feature-localizer') or 'feature-localizer', 'launch', 'evaluator',
+        '--dataset', str(dataset), '--set', f'bag_replay_node:rate={rate}',
+        '--set', f'{EVALUATOR}:algorithm={algorithm}',
+        '--set', "bag_replay_node:wait_for_topics=['/cam0/image_rect', "
+                 f"'/mav/pose_ground_truth', '/{EVALUATOR}/pose']"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    while graph.poll() is None:
+        executor.spin_once(timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.shutdown()
+    return seen
+
+
+def main() -> None:
+    """Print the comparison."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--seconds', type=float, default=30.0)
+    parser.add_argument('--algorithm', default='ORB')
+    parser.add_argument('--rates', type=float, nargs='+', default=[1.0, 1.25, 1.5, 2.0, 3.0],
+                        help='replay rates to measure the graph at')
+    parser.add_argument('--slow-rate', type=float, default=0.5)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as scratch:
+        dataset = Path(scratch) / 'hover'
+        write_flight(load_scenario('hover_rotate', duration_s=args.seconds), dataset)
+        offline_fps, localized = offline(dataset, args.algorithm)
+        graph_fps = {}
+        for rate in args.rates:
+            poses = run_graph(dataset, args.algorithm, rate, latency=False)['pose']
+            graph_fps[rate] = (len(poses) - 1) / (poses[-1][1] - poses[0][1])
+        slow = run_graph(dataset, args.algorithm, args.slow_rate, latency=True)
+    published = dict(slow['clock'])
+    total_ms = dict(slow['total_ms'])
+    added = [1000 * (arrived - published[s]) - total_ms[s] for s, arrived in slow['pose']
+             if s in published and s in total_ms]
+    print(f'{args.algorithm}, {args.seconds:g} s hover_rotate bag, {localized} frames '
+          'localized offline')
+    print('| measure | value |')
+    print('| --- | ---: |')
+    print(f'| offline read + undistort + localize (frames/s) | {offline_fps:.1f} |')
+    for rate, fps in graph_fps.items():
+        print(f'| graph, replay at {rate:g}× = {20 * rate:g} frames/s in (poses/s) '
+              f'| {fps:.1f} |')
+    best = max(graph_fps.values())
+    print(f'| graph at its best / offline | {best / offline_fps:.2f} |')
+    print(f'| added latency at {args.slow_rate:g}×, median (ms) '
+          f'| {statistics.median(added):.1f} |')
+    print(f'| added latency at {args.slow_rate:g}×, 90th percentile (ms) | '
+          f'{statistics.quantiles(added, n=10)[-1]:.1f} |')
+
+
+if __name__ == '__main__':
+    main()

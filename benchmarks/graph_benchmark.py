@@ -38,18 +38,19 @@ from feature_localizer.sim.scenario import load_scenario
 EVALUATOR = 'extractor_descriptor_evaluator_node'
 
 
-def offline(dataset: Path, algorithm: str) -> tuple[float, int]:
-    """Frames per second of read + undistort + localize, and the frames localized."""
+def offline(dataset: Path, algorithm: str) -> tuple[float, int, float]:
+    """Frames per second of read + undistort + localize, frames localized, median ms/frame."""
     folder = load_dataset(dataset)
     undistorter = Undistorter(folder.camera)
     localizer = Localizer(folder.map_view(), undistorter.output, algorithm)
-    started, frames, localized = time.perf_counter(), 0, 0
+    started, frames, localized, totals = time.perf_counter(), 0, 0, []
     with BagReader(folder.bag) as bag:
         for item in bag.messages([folder.image_topic]):
             result = localizer.localize(undistorter.undistort_image(to_opencv(item.message)))
             frames += 1
             localized += result.localized
-    return frames / (time.perf_counter() - started), localized
+            totals.append(result.timings_ms['total'])
+    return frames / (time.perf_counter() - started), localized, statistics.median(totals)
 
 
 def run_graph(dataset: Path, algorithm: str, rate: float,
@@ -106,7 +107,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as scratch:
         dataset = Path(scratch) / 'hover'
         write_flight(load_scenario('hover_rotate', duration_s=args.seconds), dataset)
-        offline_fps, localized = offline(dataset, args.algorithm)
+        offline_fps, localized, offline_ms = offline(dataset, args.algorithm)
         graph_fps = {}
         for rate in args.rates:
             poses = run_graph(dataset, args.algorithm, rate, latency=False)['pose']
@@ -126,6 +127,9 @@ def main() -> None:
               f'| {fps:.1f} |')
     best = max(graph_fps.values())
     print(f'| graph at its best / offline | {best / offline_fps:.2f} |')
+    print(f'| localizer time per frame offline, median (ms) | {offline_ms:.1f} |')
+    print(f'| localizer time per frame in the graph at {args.slow_rate:g}×, median (ms) '
+          f'| {statistics.median(total_ms.values()):.1f} |')
     print(f'| added latency at {args.slow_rate:g}×, median (ms) '
           f'| {statistics.median(added):.1f} |')
     print(f'| added latency at {args.slow_rate:g}×, 90th percentile (ms) | '

@@ -182,3 +182,29 @@ def test_missing_map_image_is_named(small_dataset, tmp_path, start_process):
                          '--ros-args', '-p', f'dataset:={broken}')
     assert node.wait(60) == 1
     assert f'{broken}/map.png: missing or not an image' in node.output()[1]
+
+
+def test_ctrl_c_on_the_launcher_stops_every_node_cleanly(small_dataset, ros_context,
+                                                          spin_until, start_process):
+    import shutil
+
+    import rclpy
+
+    from feature_localizer.msg import FrameStatistics
+
+    node = rclpy.create_node('launcher_test', context=ros_context)
+    stats = []
+    node.create_subscription(FrameStatistics, '/picture_align_node/stats', stats.append, 10)
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'picture_align',
+                          '--dataset', small_dataset, '--keep-running', '--set',
+                          'bag_replay_node:loop=true')
+    assert spin_until([node], lambda: len(stats) >= 3, 90), graph.output()
+    children = [int(pid) for pid in
+                Path(f'/proc/{graph.process.pid}/task/{graph.process.pid}/children')
+                .read_text().split()]
+    assert len(children) == 3
+    assert graph.interrupt(60) == 0, graph.output()
+    node.destroy_node()
+    assert 'interrupted, every node stopped' in graph.output()[0]
+    assert not [pid for pid in children if Path(f'/proc/{pid}').exists()]
+    assert 'Traceback' not in graph.output()[1]

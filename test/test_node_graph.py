@@ -117,7 +117,11 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     assert len(errors) >= 40
     assert max(e.position_rel_height for e in errors) < 0.01
     assert max(e.rotation_deg for e in errors) < 1.0
-    assert len(got['error']) == len(got['pose'])
+    # an error for every pose (ground truth covers the flight); the first few messages of
+    # each topic may go before this test's subscriptions are matched
+    pose_stamps = {stamp_of(m) for m in got['pose']}
+    assert {stamp_of(m) for m in got['error']} <= pose_stamps
+    assert len(got['error']) >= len(got['pose']) - 5
     assert max(m.position_rel_height for m in got['error']) < 0.01
 
     # the decomposition alone (before refinement on the plane) is metric too
@@ -135,7 +139,8 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
 
     # one row per processed frame in the CSV
     rows = results_csv.read_text().splitlines()
-    assert rows[0].startswith('stamp,algorithm,') and len(rows) - 1 == len(got['stats'])
+    assert rows[0].startswith('stamp,algorithm,')
+    assert len(rows) - 1 == got['stats'][-1].frames_processed
 
     # the annotated image shows the footprint where the footprint topic puts it
     footprints = {stamp_of(m): m for m in got['footprint']}

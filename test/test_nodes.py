@@ -10,7 +10,6 @@ import pytest
 
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.undistortion import Undistorter
-from feature_localizer.io.bag_reader import BagReader
 from feature_localizer.io.bag_writer import BagWriter
 from feature_localizer.io.image_messages import image_to_array
 from feature_localizer.sim.flight_writer import write_flight
@@ -137,24 +136,24 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     node.create_subscription(FrameStatistics, '/picture_align_node/stats', stats.append, 100)
     node.create_subscription(PolygonStamped, '/picture_align_node/footprint', footprints.append,
                              100)
-    # the replay also waits for this test's subscription, so no statistics are missed
+    # the bag loops, so whenever this test's subscriptions are matched, frames keep coming
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'picture_align',
                           '--dataset', small_dataset, '--set',
                           'picture_align_node:algorithm=SIFT', '--set',
-                          "bag_replay_node:wait_for_topics=['/cam0/image_raw', "
-                          "'/cam0/image_rect', '/picture_align_node/stats']", '--linger', '3')
-    assert spin_until([node], lambda: graph.process.poll() is not None, 120), graph.output()
-    assert graph.wait() == 0, graph.output()
+                          'bag_replay_node:loop=true', '--keep-running')
+    assert spin_until([node], lambda: len(stats) >= 12 and len(footprints) >= 10, 120), \
+        graph.output()
+    assert graph.interrupt(60) == 0, graph.output()
     node.destroy_node()
-    assert len(stats) >= 10 and all(s.algorithm == 'SIFT' for s in stats)
+    assert all(s.algorithm == 'SIFT' for s in stats)
     localized = [s for s in stats if s.localized]
     assert len(localized) >= 0.8 * len(stats)
     assert all(s.inliers <= s.matches <= s.features_frame for s in stats)
     assert all(s.total_ms >= s.detect_ms > 0 for s in localized)
-    assert len(footprints) >= len(localized)
-    with BagReader(small_dataset / 'bag') as bag:
-        frames = bag.topics['/cam0/image_raw'].count
-    assert stats[-1].frames_processed + stats[-1].frames_dropped <= frames
+    assert all(s.features_map == stats[0].features_map > 1000 for s in stats)
+    processed = [s.frames_processed for s in stats]
+    assert processed == sorted(processed) and len(set(processed)) == len(processed)
+    assert all(len(f.polygon.points) == 5 for f in footprints)
 
 
 @pytest.mark.parametrize(('arguments', 'complaint'), [

@@ -8,6 +8,7 @@ import sys
 
 from feature_localizer import __version__
 from feature_localizer.cli import (
+    evaluate_command,
     extract_command,
     features_command,
     launch_command,
@@ -18,7 +19,7 @@ from feature_localizer.cli import (
 from feature_localizer.errors import FeatureLocalizerError
 
 SUBCOMMANDS = (features_command, match_command, mpp_command, synth_command, extract_command,
-               launch_command)
+               evaluate_command, launch_command)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,78 @@
+"""``feature-localizer evaluate``: every algorithm over a dataset, against mocap ground truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import sys
+
+from feature_localizer.cli.common import CommandError
+from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.evaluation.report import (
+    markdown_table,
+    write_csv,
+    write_json,
+    write_trajectories,
+)
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate, Progress
+from feature_localizer.io.dataset import load_dataset
+
+
+def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register the subcommand."""
+    parser = subcommands.add_parser(
+        'evaluate', help='localize every frame of a dataset and compare with ground truth',
+        description='Runs the camera frames of a dataset folder through the pipeline for each '
+                    'algorithm and compares the poses with the interpolated mocap ground truth. '
+                    'Prints a table; writes JSON, CSV, plots and TUM trajectories on request.')
+    parser.add_argument('dataset', metavar='DATASET')
+    parser.add_argument('--algorithm', action='append', metavar='NAME',
+                        help=f"repeatable (default: {', '.join(DEFAULT_ALGORITHMS)})")
+    parser.add_argument('--every', type=int, default=1, metavar='N',
+                        help='evaluate every N-th frame only (default 1: all)')
+    parser.add_argument('--json', metavar='OUT', help='results and per-frame records')
+    parser.add_argument('--csv', metavar='OUT', help='one row per frame and algorithm')
+    parser.add_argument('--plots', metavar='DIR', help='write the figures here')
+    parser.add_argument('--tum', metavar='DIR',
+                        help='write ground_truth.tum and ALGORITHM.tum here (for evo_ape tum)')
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status."""
+    if args.every < 1:
+        raise CommandError(f'--every must be at least 1, got {args.every}')
+    algorithms = args.algorithm or list(DEFAULT_ALGORITHMS)
+    for name in algorithms:  # refuse a typo before spending minutes on the others
+        create_feature_algorithm(name)
+    dataset = load_dataset(args.dataset)
+    reports = []
+    for name in algorithms:
+        reports.append(evaluate(dataset, name, args.every, _bar(name)))
+    print(markdown_table(reports))
+    if args.json:
+        write_json(args.json, reports)
+    if args.csv:
+        write_csv(args.csv, reports)
+    if args.tum:
+        write_trajectories(Path(args.tum), reports)
+    if args.plots:
+        from feature_localizer.evaluation.plots import write_plots
+
+        written = write_plots(Path(args.plots), reports, dataset.map_view(),
+                              dataset.root.name)
+        print(f'plots: {Path(args.plots).resolve()} ({len(written)} figures)')
+    return 0
+
+
+def _bar(name: str) -> Progress | None:
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        filled = 30 * done // max(total, 1)
+        end = '\n' if done == total else ''
+        print(f'\r{name:>8} [{"#" * filled}{"." * (30 - filled)}] {done}/{total}', end=end,
+              file=sys.stderr, flush=True)
+
+    return show

@@ -1,0 +1,1 @@
+"""Offline evaluation against ground truth: runs, tables, trajectories and plots."""

@@ -1,0 +1,105 @@
+"""What an evaluation leaves: the results table, the JSON document, TUM trajectory files."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from feature_localizer.core.ground_truth import write_tum
+from feature_localizer.evaluation.run import AlgorithmReport
+
+COLUMNS = ('algorithm', 'frames', 'localized %', 'pos RMSE m', 'pos RMSE % h', 'yaw RMSE °',
+           'tilt RMSE °', 'median ms')
+
+
+def table_rows(reports: Sequence[AlgorithmReport]) -> list[list[str]]:
+    """One row of `COLUMNS` per report."""
+    rows = []
+    for report in reports:
+        s = report.summary()
+        rows.append([s['algorithm'], str(s['frames']), f"{100 * s['success_rate']:.1f}",
+                     _number(s['position_rmse_m'], 4),
+                     _number(100 * s['position_rmse_rel_height'], 2),
+                     _number(s['yaw_rmse_deg'], 2), _number(s['tilt_rmse_deg'], 2),
+                     _number(s['median_ms'], 1)])
+    return rows
+
+
+def markdown_table(reports: Sequence[AlgorithmReport],
+                   first: tuple[str, str] | None = None) -> str:
+    """Return the results as a Markdown table; ``first`` = (column, value) leads each row."""
+    lead_header, lead = ([first[0]], [first[1]]) if first else ([], [])
+    header = lead_header + list(COLUMNS)
+    align = ['---'] * (len(lead) + 1) + ['---:'] * (len(COLUMNS) - 1)
+    lines = ['| ' + ' | '.join(header) + ' |', '| ' + ' | '.join(align) + ' |']
+    lines += ['| ' + ' | '.join(lead + row) + ' |' for row in table_rows(reports)]
+    return '\n'.join(lines)
+
+
+def write_json(path: str | os.PathLike[str], reports: Sequence[AlgorithmReport]) -> None:
+    """One report's document, or a list of them for several algorithms."""
+    documents: Any = [r.document() for r in reports]
+    if len(documents) == 1:
+        documents = documents[0]
+    Path(path).write_text(json.dumps(documents, indent=1, allow_nan=True) + '\n',
+                          encoding='utf-8')
+
+
+def write_csv(path: str | os.PathLike[str], reports: Sequence[AlgorithmReport]) -> None:
+    """Every frame of every algorithm, one row each."""
+    import csv
+
+    with open(path, 'w', newline='', encoding='utf-8') as stream:
+        writer = None
+        for report in reports:
+            for frame in report.frames:
+                row = {'algorithm': report.algorithm, **frame.document()}
+                if writer is None:
+                    writer = csv.DictWriter(stream, fieldnames=list(row))
+                    writer.writeheader()
+                writer.writerow(row)
+
+
+def write_trajectories(folder: Path, reports: Sequence[AlgorithmReport]) -> list[Path]:
+    """``ground_truth.tum`` and ``ALGORITHM.tum`` (localized frames) for ``evo_ape tum``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    written = []
+    if reports:
+        truth = [f for f in reports[0].frames if f.T_world_true is not None]
+        path = folder / 'ground_truth.tum'
+        write_tum(path, [f.stamp for f in truth], [f.T_world_true for f in truth])
+        written.append(path)
+    for report in reports:
+        estimated = [f for f in report.frames if f.T_world_est is not None]
+        path = folder / f"{report.algorithm.replace('+', '_')}.tum"
+        write_tum(path, [f.stamp for f in estimated], [f.T_world_est for f in estimated])
+        written.append(path)
+    return written
+
+
+def _number(value: float, digits: int) -> str:
+    return '—' if value is None or math.isnan(value) else f'{value:.{digits}f}'
+
+
+#: Scale-change bins (frame GSD over map GSD) of `scale_bin_table`.
+SCALE_BINS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.5)
+
+
+def scale_bin_table(reports: Sequence[AlgorithmReport]) -> str:
+    """Localized % per scale-change bin (frame GSD / map GSD) and algorithm, as Markdown."""
+    bins = list(zip(SCALE_BINS[:-1], SCALE_BINS[1:], strict=True))
+    header = ['algorithm'] + [f'{a:g}–{b:g}×' for a, b in bins]
+    lines = ['| ' + ' | '.join(header) + ' |',
+             '| --- |' + ' ---: |' * len(bins)]
+    for report in reports:
+        cells = [report.algorithm]
+        for low, high in bins:
+            inside = [f for f in report.frames if f.scale > 0 and low <= 1 / f.scale < high]
+            cells.append(f'{100 * sum(f.localized for f in inside) / len(inside):.0f} '
+                         f'({len(inside)})' if inside else '—')
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)

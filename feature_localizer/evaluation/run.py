@@ -1,0 +1,182 @@
+"""Run a dataset's camera frames through the core pipeline and compare with mocap ground truth.
+
+The same `Localizer` the nodes run, on every (or every n-th) frame of the dataset's image topic:
+undistorted with the camchain's cam0 model, localized against the map, and compared with the
+ground-truth camera pose interpolated at the frame's stamp (`Dataset.ground_truth`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+import math
+from typing import Any
+
+import numpy as np
+
+from feature_localizer.core.ground_truth import heading_deg, pose_error, PoseTrack, rmse
+from feature_localizer.core.localizer import Localizer
+from feature_localizer.core.map_view import MapView
+from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.core.undistortion import Undistorter
+from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.dataset import Dataset
+from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.io.pose_messages import stamp_seconds
+
+#: Algorithms evaluated when none are named: the thesis's four and the other single ones.
+DEFAULT_ALGORITHMS = ('SIFT', 'SURF', 'USURF', 'ORB', 'AKAZE', 'BRISK')
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """One frame's result; errors are None when not localized or without ground truth."""
+
+    index: int
+    stamp: float
+    height_m: float
+    scale: float
+    yaw_gt_deg: float
+    yaw_diff_deg: float
+    features_map: int
+    features_frame: int
+    matches_ratio: int
+    inliers: int
+    inlier_ratio: float
+    localized: bool
+    position_error_m: float | None
+    position_error_rel_height: float | None
+    yaw_error_deg: float | None
+    tilt_error_deg: float | None
+    ms: float
+    T_world_est: RigidTransform | None = field(default=None, repr=False)
+    T_world_true: RigidTransform | None = field(default=None, repr=False)
+
+    def document(self) -> dict[str, Any]:
+        """Return the per-frame JSON object."""
+        keys = ('index', 'stamp', 'height_m', 'scale', 'yaw_gt_deg', 'yaw_diff_deg',
+                'features_map', 'features_frame', 'matches_ratio', 'inliers', 'inlier_ratio',
+                'localized', 'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
+                'tilt_error_deg', 'ms')
+        return {key: getattr(self, key) for key in keys}
+
+
+@dataclass(frozen=True)
+class AlgorithmReport:
+    """Every frame of one algorithm on one dataset, and the summary of them."""
+
+    algorithm: str
+    frames: tuple[FrameRecord, ...]
+
+    @property
+    def localized(self) -> int:
+        """Frames with a metric pose."""
+        return sum(f.localized for f in self.frames)
+
+    @property
+    def success_rate(self) -> float:
+        """Localized frames over frames."""
+        return self.localized / len(self.frames) if self.frames else 0.0
+
+    def _errors(self, name: str) -> list[float]:
+        return [v for f in self.frames if (v := getattr(f, name)) is not None]
+
+    def summary(self) -> dict[str, Any]:
+        """Return the JSON summary (without the per-frame list)."""
+        ms = [f.ms for f in self.frames]
+        ratios = [f.inlier_ratio for f in self.frames if f.matches_ratio]
+        return {
+            'algorithm': self.algorithm, 'frames': len(self.frames), 'localized': self.localized,
+            'success_rate': self.success_rate,
+            'position_rmse_m': rmse(self._errors('position_error_m')),
+            'position_rmse_rel_height': rmse(self._errors('position_error_rel_height')),
+            'yaw_rmse_deg': rmse(self._errors('yaw_error_deg')),
+            'tilt_rmse_deg': rmse(self._errors('tilt_error_deg')),
+            'median_ms': float(np.median(ms)) if ms else math.nan,
+            'mean_inlier_ratio': float(np.mean(ratios)) if ratios else 0.0,
+        }
+
+    def document(self) -> dict[str, Any]:
+        """Return the JSON object of the report: the summary and ``per_frame``."""
+        return {**self.summary(), 'per_frame': [f.document() for f in self.frames]}
+
+
+def evaluate(dataset: Dataset, algorithm: str, every: int = 1,
+             progress: Progress | None = None) -> AlgorithmReport:
+    """Localize every ``every``-th frame of ``dataset`` with ``algorithm``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown algorithm (before any frame is read).
+
+    """
+    map_view = dataset.map_view()
+    undistorter = Undistorter(dataset.camera)
+    localizer = Localizer(map_view, undistorter.output, algorithm)
+    truth = dataset.ground_truth()
+    with BagReader(dataset.bag) as bag:
+        total = (bag.topics[dataset.image_topic].count + every - 1) // every
+        records = []
+        for index, item in enumerate(bag.messages([dataset.image_topic])):
+            if index % every:
+                continue
+            frame = undistorter.undistort_image(to_opencv(item.message))
+            stamp = stamp_seconds(item.message.header)
+            result = localizer.localize(frame)
+            records.append(_record(index, stamp, result, truth, map_view, undistorter))
+            if progress is not None:
+                progress(len(records), total)
+    return AlgorithmReport(localizer.algorithm.name, tuple(records))
+
+
+def _record(index: int, stamp: float, result: Any, truth: PoseTrack, map_view: MapView,
+            undistorter: Undistorter) -> FrameRecord:
+    T_true = truth.interpolate(stamp)
+    height = float(T_true.t[2]) if T_true is not None else math.nan
+    error = (pose_error(result.T_world_cam, T_true)
+             if result.T_world_cam is not None and T_true is not None else None)
+    yaw = heading_deg(T_true) if T_true is not None else math.nan
+    return FrameRecord(
+        index=index, stamp=stamp, height_m=height,
+        scale=_scale(map_view, undistorter, T_true), yaw_gt_deg=yaw,
+        yaw_diff_deg=_wrap(yaw - heading_deg(map_view.T_world_cam)),
+        features_map=result.features_map, features_frame=result.features_frame,
+        matches_ratio=result.matches_ratio, inliers=result.inliers,
+        inlier_ratio=float(result.inlier_ratio), localized=result.localized,
+        position_error_m=error.position_m if error else None,
+        position_error_rel_height=error.position_rel_height if error else None,
+        yaw_error_deg=error.yaw_deg if error else None,
+        tilt_error_deg=error.tilt_deg if error else None,
+        ms=float(result.timings_ms.get('total', math.nan)),
+        T_world_est=result.T_world_cam, T_world_true=T_true)
+
+
+def _scale(map_view: MapView, undistorter: Undistorter, T_true: RigidTransform | None) -> float:
+    """Map GSD over frame GSD: ground metres per pixel along each camera's optical axis."""
+    if T_true is None:
+        return math.nan
+    frame_gsd = _axis_distance(T_true) / float(np.mean(np.diag(undistorter.output.K)[:2]))
+    map_gsd = _axis_distance(map_view.T_world_cam) / float(
+        np.mean(np.diag(map_view.camera.K)[:2]))
+    return map_gsd / frame_gsd
+
+
+def _axis_distance(T_world_cam: RigidTransform) -> float:
+    """Distance from the camera to the ground along its optical axis."""
+    down = -float(T_world_cam.R[2, 2])
+    return float(T_world_cam.t[2]) / down if down > 1e-6 else math.inf
+
+
+def _wrap(angle: float) -> float:
+    return (angle + 180.0) % 360.0 - 180.0
+
+
+def evaluate_all(dataset: Dataset, algorithms: Sequence[str], every: int = 1,
+                 progress: Callable[[str], Progress | None] | None = None,
+                 ) -> list[AlgorithmReport]:
+    """`evaluate` for each algorithm; ``progress(name)`` gives each one's progress callback."""
+    return [evaluate(dataset, name, every, progress(name) if progress else None)
+            for name in algorithms]

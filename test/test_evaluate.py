@@ -1,0 +1,129 @@
+"""`feature-localizer evaluate` on a short rendered flight: JSON shape and values, plots, TUM."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+import shutil
+import subprocess
+
+import cv2
+import numpy as np
+import pytest
+
+from feature_localizer.core.ground_truth import read_tum
+from feature_localizer.io.dataset import load_dataset
+from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.scenario import load_scenario
+
+SUMMARY_KEYS = {'algorithm': str, 'frames': int, 'localized': int, 'success_rate': float,
+                'position_rmse_m': float, 'position_rmse_rel_height': float,
+                'yaw_rmse_deg': float, 'tilt_rmse_deg': float, 'median_ms': float,
+                'mean_inlier_ratio': float}
+FRAME_KEYS = {'index': int, 'stamp': float, 'height_m': float, 'scale': float,
+              'yaw_gt_deg': float, 'features_map': int, 'features_frame': int,
+              'matches_ratio': int, 'inliers': int, 'inlier_ratio': float, 'localized': bool,
+              'ms': float}
+
+
+@pytest.fixture(scope='module')
+def sweep(tmp_path_factory) -> Path:
+    """z_sweep shortened to 3 s: the camera goes 0.3 m → 2.4 m → 0.3 m (scale change 0.5–4×)."""
+    out = tmp_path_factory.mktemp('evaluate') / 'sweep'
+    write_flight(load_scenario('z_sweep', duration_s=3.0), out)
+    return out
+
+
+@pytest.fixture(scope='module')
+def evaluated(sweep, tmp_path_factory):
+    out = tmp_path_factory.mktemp('evaluated')
+    command = shutil.which('feature-localizer')
+    assert command is not None
+    run = subprocess.run([command, 'evaluate', str(sweep), '--algorithm', 'ORB', '--algorithm',
+                          'SIFT', '--every', '2', '--json', str(out / 'e.json'), '--csv',
+                          str(out / 'e.csv'), '--plots', str(out / 'plots'), '--tum',
+                          str(out / 'tum')], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    return run, out
+
+
+def test_json_has_the_documented_shape_for_each_algorithm(evaluated):
+    _, out = evaluated
+    documents = json.loads((out / 'e.json').read_text())
+    assert [d['algorithm'] for d in documents] == ['ORB', 'SIFT']
+    for document in documents:
+        for key, kind in SUMMARY_KEYS.items():
+            assert isinstance(document[key], kind), key
+        assert document['frames'] == len(document['per_frame']) == 31  # 61 frames, every 2nd
+        for frame in document['per_frame']:
+            for key, kind in FRAME_KEYS.items():
+                assert isinstance(frame[key], kind), key
+            for key in ('position_error_m', 'yaw_error_deg'):
+                assert frame[key] is None or isinstance(frame[key], float)
+            assert frame['localized'] == (frame['position_error_m'] is not None)
+        assert [f['index'] for f in document['per_frame']] == list(range(0, 61, 2))
+
+
+def test_values_agree_with_the_rendered_ground_truth(evaluated, sweep):
+    """Heights and scales are the renderer's; errors small where the geometry says so."""
+    _, out = evaluated
+    scenario = load_scenario('z_sweep', duration_s=3.0)
+    documents = json.loads((out / 'e.json').read_text())
+    sift = next(d for d in documents if d['algorithm'] == 'SIFT')
+    assert sift['success_rate'] >= 0.9 and sift['position_rmse_rel_height'] < 0.01
+    assert sift['yaw_rmse_deg'] < 0.5
+    for document in documents:
+        # up to a 2× scale change every algorithm is accurate (ORB degrades beyond 2.5×)
+        near = [f for f in document['per_frame'] if 1 / f['scale'] <= 2.0]
+        assert len(near) >= 10 and all(f['localized'] for f in near)
+        assert max(f['position_error_m'] / f['height_m'] for f in near) < 0.01
+        for frame in document['per_frame']:
+            t = frame['stamp'] - scenario.start_time_s
+            camera = scenario.trajectory.pose(t) @ scenario.mocap.T_body_cam
+            assert frame['height_m'] == pytest.approx(camera.t[2], abs=1e-6)
+            # same focal length for both cameras: the scale is map height over frame height
+            assert frame['scale'] == pytest.approx(0.6 / camera.t[2], rel=0.01)
+            assert frame['inliers'] <= frame['matches_ratio'] <= frame['features_frame']
+    summary_line = next(line for line in evaluated[0].stdout.splitlines()
+                        if line.startswith('| SIFT'))
+    assert '| 31 | ' in summary_line
+
+
+def test_plots_are_non_empty_images(evaluated):
+    run, out = evaluated
+    names = {p.name for p in (out / 'plots').iterdir()}
+    assert names == {'counts_ORB.png', 'counts_SIFT.png', 'matches_vs_scale.png',
+                     'matches_vs_yaw.png', 'position_error.png', 'trajectory.png'}
+    for name in names:
+        image = cv2.imread(str(out / 'plots' / name))
+        assert image is not None and image.shape[0] > 200 and image.shape[1] > 300
+        assert image.std() > 10  # not a blank canvas
+    assert str((out / 'plots').resolve()) in run.stdout
+
+
+def test_tum_files_parse_and_line_up_with_the_ground_truth(evaluated, sweep):
+    _, out = evaluated
+    stamps_true, truth = read_tum(out / 'tum' / 'ground_truth.tum')
+    stamps_est, estimated = read_tum(out / 'tum' / 'SIFT.tum')
+    assert len(stamps_true) == 31 and set(stamps_est) <= set(stamps_true)
+    track = load_dataset(sweep).ground_truth()
+    for stamp, T in zip(stamps_true, truth, strict=True):
+        assert np.allclose(T.t, track.interpolate(stamp).t, atol=1e-6)
+    positions = {s: T.t for s, T in zip(stamps_true, truth, strict=True)}
+    errors = [np.linalg.norm(T.t - positions[s]) for s, T in zip(stamps_est, estimated,
+                                                                   strict=True)]
+    assert max(errors) < 0.02
+
+
+def test_csv_has_a_row_per_frame_and_algorithm(evaluated):
+    _, out = evaluated
+    lines = (out / 'e.csv').read_text().splitlines()
+    assert lines[0].startswith('algorithm,index,stamp,')
+    assert len(lines) == 1 + 2 * 31
+
+
+def test_unknown_algorithm_is_refused_before_any_work(sweep):
+    run = subprocess.run([shutil.which('feature-localizer'), 'evaluate', str(sweep),
+                          '--algorithm', 'ORB', '--algorithm', 'NOPE'],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2 and "unknown feature algorithm 'NOPE'" in run.stderr

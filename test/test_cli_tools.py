@@ -85,11 +85,14 @@ def test_bad_input_is_one_clear_line_and_exit_status_2(args, message, graffiti):
     assert run.stderr.startswith(f'feature-localizer {args[0]}: error:')
 
 
-def test_mpp_prints_the_thesis_height_for_hirise():
-    run = feature_localizer('mpp', '--focal', '373', '--resolution', '752')
-    assert run.returncode == 0
+def test_mpp_prints_the_thesis_height_for_hirise_and_plots_fig_5_4(tmp_path):
+    plot = tmp_path / 'mpp.png'
+    run = feature_localizer('mpp', '--focal', '373', '--resolution', '752', '--plot', plot)
+    assert run.returncode == 0, run.stderr
     assert '0.3 m/px is reached at 111.9 m' in run.stdout
     assert 'MPP = 0.00268 · h' in run.stdout
+    image = cv2.imread(str(plot))
+    assert image is not None and image.shape[1] > 500 and image.std() > 10
 
 
 def test_mpp_takes_the_camera_from_a_camchain():

@@ -32,6 +32,9 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         default=[0.5, 1, 2, 5, 10, 20, 50, 100, 200])
     parser.add_argument('--orbital-mpp', type=float, default=HIRISE_MPP, metavar='M',
                         help='orbital image resolution to match (default 0.3, HiRISE)')
+    parser.add_argument('--plot', metavar='OUT.png',
+                        help="meters per pixel against height with the orbital resolution's "
+                             "height marked (the thesis's Fig. 5.4)")
     parser.set_defaults(run=run)
 
 
@@ -53,5 +56,34 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'height m':>10}  {'m/px':>10}")
     for height in args.heights:
         print(f'{height:>10g}  {camera.meters_per_pixel(height):>10.5f}')
-    print(f'{args.orbital_mpp:g} m/px is reached at {camera.height_for(args.orbital_mpp):.1f} m')
+    match = camera.height_for(args.orbital_mpp)
+    print(f'{args.orbital_mpp:g} m/px is reached at {match:.1f} m')
+    if args.plot:
+        _plot(args.plot, camera, max(max(args.heights), 1.2 * match), args.orbital_mpp, match)
     return 0
+
+
+def _plot(path: str, camera: NadirCamera, top: float, orbital_mpp: float, match: float) -> None:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    heights = np.linspace(0.0, top, 200)
+    figure, axes = plt.subplots(figsize=(7, 4.5))
+    axes.plot(heights, [camera.meters_per_pixel(h) for h in heights],
+              label=f'camera, f = {camera.focal_px:g} px')
+    axes.axhline(orbital_mpp, color='grey', linestyle='--', label=f'orbital {orbital_mpp:g} m/px')
+    axes.plot([match], [orbital_mpp], 'o', color='black')
+    axes.annotate(f'{match:.1f} m', (match, orbital_mpp), textcoords='offset points',
+                  xytext=(8, -14))
+    axes.set_xlabel('height above ground (m)')
+    axes.set_ylabel('meters per pixel')
+    axes.set_title('Ground resolution against height')
+    axes.grid(alpha=0.3)
+    axes.legend(loc='upper left')
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    print(f'plot: {path}')

@@ -127,3 +127,44 @@ def test_unknown_algorithm_is_refused_before_any_work(sweep):
                           '--algorithm', 'ORB', '--algorithm', 'NOPE'],
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 2 and "unknown feature algorithm 'NOPE'" in run.stderr
+
+
+def test_breakdown_is_the_last_value_before_the_first_failing_one():
+    from feature_localizer.evaluation.experiments import breakdown, SweepPoint
+
+    points = [SweepPoint(v, 10, c, 0.0, 0.0) for v, c in
+              [(0.5, 10), (1.0, 10), (1.5, 9), (2.0, 10), (2.5, 8), (3.0, 10)]]
+    assert breakdown(points, 1.0) == 2.0  # 2.5 fails (80 %), so 3.0 does not count
+    assert breakdown([SweepPoint(1.0, 4, 3, 0.0, 0.0)], 1.0) is None
+
+
+def test_scale_experiment_finds_sift_correct_where_the_geometry_allows(tmp_path):
+    out = tmp_path / 'scale.json'
+    plot = tmp_path / 'scale.png'
+    run = subprocess.run([shutil.which('feature-localizer'), 'experiment', 'scale',
+                          '--algorithm', 'SIFT', '--values', '1', '2', '--trials', '2',
+                          '--json', str(out), '--plot', str(plot)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    (result,) = json.loads(out.read_text())
+    assert result['algorithm'] == 'SIFT' and result['breakdown'] == 2.0
+    assert [p['value'] for p in result['points']] == [1.0, 2.0]
+    assert all(p['correct_rate'] == 1.0 and p['trials'] == 2 for p in result['points'])
+    # a frame twice as high sees the map's area at half the size: fewer matches
+    assert result['points'][1]['median_matches'] < result['points'][0]['median_matches']
+    assert '| SIFT | 2× |' in run.stdout
+    image = cv2.imread(str(plot))
+    assert image is not None and image.std() > 10
+
+
+def test_bench_prints_a_row_of_stage_medians_per_algorithm(sweep):
+    run = subprocess.run([shutil.which('feature-localizer'), 'bench', str(sweep),
+                          '--algorithm', 'ORB', '--every', '6'],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    header, _, row = run.stdout.strip().splitlines()
+    assert 'detect ms' in header and 'refine ms' in header and 'frames/s' in header
+    cells = [c.strip() for c in row.strip('|').split('|')]
+    assert cells[0] == 'ORB' and cells[1] == '11'
+    detect, total = float(cells[2]), float(cells[7])
+    assert 0 < detect < total

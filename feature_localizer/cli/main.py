@@ -8,7 +8,9 @@ import sys
 
 from feature_localizer import __version__
 from feature_localizer.cli import (
+    bench_command,
     evaluate_command,
+    experiment_command,
     extract_command,
     features_command,
     launch_command,
@@ -19,7 +21,7 @@ from feature_localizer.cli import (
 from feature_localizer.errors import FeatureLocalizerError
 
 SUBCOMMANDS = (features_command, match_command, mpp_command, synth_command, extract_command,
-               evaluate_command, launch_command)
+               evaluate_command, experiment_command, bench_command, launch_command)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -51,6 +51,8 @@ class FrameRecord:
     yaw_error_deg: float | None
     tilt_error_deg: float | None
     ms: float
+    #: Milliseconds per pipeline stage (`Localizer` STAGES that ran).
+    stage_ms: dict[str, float] = field(default_factory=dict)
     T_world_est: RigidTransform | None = field(default=None, repr=False)
     T_world_true: RigidTransform | None = field(default=None, repr=False)
 
@@ -59,7 +61,7 @@ class FrameRecord:
         keys = ('index', 'stamp', 'height_m', 'scale', 'yaw_gt_deg', 'yaw_diff_deg',
                 'features_map', 'features_frame', 'matches_ratio', 'inliers', 'inlier_ratio',
                 'localized', 'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
-                'tilt_error_deg', 'ms')
+                'tilt_error_deg', 'ms', 'stage_ms')
         return {key: getattr(self, key) for key in keys}
 
 
@@ -151,6 +153,7 @@ def _record(index: int, stamp: float, result: Any, truth: PoseTrack, map_view: M
         yaw_error_deg=error.yaw_deg if error else None,
         tilt_error_deg=error.tilt_deg if error else None,
         ms=float(result.timings_ms.get('total', math.nan)),
+        stage_ms={k: float(v) for k, v in result.timings_ms.items()},
         T_world_est=result.T_world_cam, T_world_true=T_true)
 
 

@@ -1,0 +1,50 @@
+"""``feature-localizer bench``: per-stage median timings of the pipeline per algorithm."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from feature_localizer.cli.common import CommandError
+from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.core.localizer import STAGES
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate
+from feature_localizer.io.dataset import load_dataset
+
+
+def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register the subcommand."""
+    parser = subcommands.add_parser(
+        'bench', help='per-stage median timings per algorithm on a dataset',
+        description='Localizes the frames of a dataset folder with each algorithm and prints '
+                    'the median milliseconds of every pipeline stage (detect, match, '
+                    'homography, decompose, refine, total) and the frames per second.')
+    parser.add_argument('dataset', metavar='DATASET')
+    parser.add_argument('--algorithm', action='append', metavar='NAME',
+                        help=f"repeatable (default: {', '.join(DEFAULT_ALGORITHMS)})")
+    parser.add_argument('--every', type=int, default=1, metavar='N',
+                        help='time every N-th frame only (default 1: all)')
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status."""
+    if args.every < 1:
+        raise CommandError(f'--every must be at least 1, got {args.every}')
+    algorithms = args.algorithm or list(DEFAULT_ALGORITHMS)
+    for name in algorithms:
+        create_feature_algorithm(name)
+    dataset = load_dataset(args.dataset)
+    print('| algorithm | frames | ' + ' | '.join(f'{s} ms' for s in STAGES) + ' | frames/s |')
+    print('| --- | ---: |' + ' ---: |' * (len(STAGES) + 1))
+    for name in algorithms:
+        report = evaluate(dataset, name, args.every)
+        cells = []
+        for stage in STAGES:
+            values = [f.stage_ms[stage] for f in report.frames if stage in f.stage_ms]
+            cells.append(f'{np.median(values):.1f}' if values else '—')
+        total = np.median([f.ms for f in report.frames])
+        print(f'| {report.algorithm} | {len(report.frames)} | ' + ' | '.join(cells)
+              + f' | {1000 / total:.1f} |')
+    return 0

@@ -1,0 +1,96 @@
+"""``feature-localizer experiment scale|rotation``: where matching breaks down, per algorithm."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import asdict
+import json
+from pathlib import Path
+import sys
+
+from feature_localizer.cli.common import CommandError
+from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.evaluation.experiments import breakdown, MAP_HEIGHT_M, sweep, SweepPoint
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
+
+
+def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register the subcommand."""
+    parser = subcommands.add_parser(
+        'experiment', help='scale (0.5–6×) or rotation (0–180°) sweep on a rendered orthophoto',
+        description='Renders nadir views of the NEON orthophoto at each scale change (frame '
+                    f"height over the map's {MAP_HEIGHT_M} m) or yaw difference, localizes "
+                    'them with each algorithm and reports the breakdown point: the largest '
+                    'value up to which at least 90 %% of the trials were correct (pose within '
+                    '2 %% of the height and 2°).')
+    parser.add_argument('kind', choices=('scale', 'rotation'))
+    parser.add_argument('--algorithm', action='append', metavar='NAME',
+                        help=f"repeatable (default: {', '.join(DEFAULT_ALGORITHMS)})")
+    parser.add_argument('--values', type=float, nargs='+', metavar='V',
+                        help='scales or angles to test (default 0.5–6 by 0.25, or 0–180 by 15)')
+    parser.add_argument('--trials', type=int, default=4, help='views per value (default 4)')
+    parser.add_argument('--json', metavar='OUT')
+    parser.add_argument('--plot', metavar='OUT.png')
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the subcommand; returns the exit status."""
+    if args.trials < 1:
+        raise CommandError(f'--trials must be at least 1, got {args.trials}')
+    algorithms = args.algorithm or list(DEFAULT_ALGORITHMS)
+    for name in algorithms:
+        create_feature_algorithm(name)
+    results = sweep(args.kind, algorithms, args.values, args.trials,
+                    progress=_progress if sys.stderr.isatty() else None)
+    start = 1.0 if args.kind == 'scale' else 0.0
+    unit = '×' if args.kind == 'scale' else '°'
+    values = [p.value for p in next(iter(results.values()))]
+    print('| algorithm | breakdown | ' + ' | '.join(f'{v:g}{unit}' for v in values) + ' |')
+    print('| --- | ---: |' + ' ---: |' * len(values))
+    for name, points in results.items():
+        point = breakdown(points, start)
+        cells = [f'{100 * p.correct_rate:.0f} % / {p.median_matches:.0f}' for p in points]
+        print(f"| {name} | {'—' if point is None else f'{point:g}{unit}'} | "
+              + ' | '.join(cells) + ' |')
+    print('(cells: correct trials / median ratio-test matches)')
+    if args.json:
+        Path(args.json).write_text(json.dumps(
+            [{'algorithm': name, 'breakdown': breakdown(points, start),
+              'points': [asdict(p) | {'correct_rate': p.correct_rate} for p in points]}
+             for name, points in results.items()], indent=1) + '\n', encoding='utf-8')
+    if args.plot:
+        _plot(args.plot, args.kind, results)
+    return 0
+
+
+def _plot(path: str, kind: str, results: dict[str, list[SweepPoint]]) -> None:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    for name, points in results.items():
+        x = [p.value for p in points]
+        top.plot(x, [100 * p.correct_rate for p in points], 'o-', markersize=3, label=name)
+        bottom.plot(x, [p.median_matches for p in points], 'o-', markersize=3, label=name)
+    top.axhline(90, color='grey', linestyle='--', linewidth=0.8)
+    top.set_ylabel('correct localizations (%)')
+    bottom.set_ylabel('median ratio-test matches')
+    bottom.set_xlabel('scale change, frame GSD / map GSD' if kind == 'scale'
+                      else 'yaw difference between frame and map (deg)')
+    top.set_title(f'{kind} experiment on the rendered orthophoto')
+    for axes in (top, bottom):
+        axes.grid(alpha=0.3)
+    top.legend(loc='best')
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    print(f'plot: {path}')
+
+
+def _progress(done: int, total: int) -> None:
+    filled = 30 * done // max(total, 1)
+    print(f'\r[{"#" * filled}{"." * (30 - filled)}] {done}/{total}',
+          end='\n' if done == total else '', file=sys.stderr, flush=True)

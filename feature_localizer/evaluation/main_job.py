@@ -60,7 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         write_plots(out / 'plots', reports, dataset.map_view(), name)
         table = f'### {name}\n\n{markdown_table(reports)}\n'
         if name == 'z_sweep':
-            table += ('\nLocalized % (frames) per scale change, frame GSD / map GSD:\n\n'
+            table += ('\nCorrect % (position within 2 % of height; frames) per scale change, '
+                      'frame GSD / map GSD:\n\n'
                       f'{scale_bin_table(reports)}\n')
         sections.append(table)
     elapsed = time.perf_counter() - started

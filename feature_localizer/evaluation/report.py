@@ -89,8 +89,16 @@ def _number(value: float, digits: int) -> str:
 SCALE_BINS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.5)
 
 
+#: A localized frame counts as correct within this share of its height.
+CORRECT_POSITION_REL = 0.02
+
+
 def scale_bin_table(reports: Sequence[AlgorithmReport]) -> str:
-    """Localized % per scale-change bin (frame GSD / map GSD) and algorithm, as Markdown."""
+    """Correct % per scale-change bin (frame GSD / map GSD) and algorithm, as Markdown.
+
+    Correct: localized with the position within `CORRECT_POSITION_REL` of the height (a pose
+    can be "localized" from a wrong homography that passed the quality gates).
+    """
     bins = list(zip(SCALE_BINS[:-1], SCALE_BINS[1:], strict=True))
     header = ['algorithm'] + [f'{a:g}–{b:g}×' for a, b in bins]
     lines = ['| ' + ' | '.join(header) + ' |',
@@ -99,7 +107,10 @@ def scale_bin_table(reports: Sequence[AlgorithmReport]) -> str:
         cells = [report.algorithm]
         for low, high in bins:
             inside = [f for f in report.frames if f.scale > 0 and low <= 1 / f.scale < high]
-            cells.append(f'{100 * sum(f.localized for f in inside) / len(inside):.0f} '
-                         f'({len(inside)})' if inside else '—')
+            correct = sum(f.position_error_rel_height is not None
+                          and f.position_error_rel_height <= CORRECT_POSITION_REL
+                          for f in inside)
+            cells.append(f'{100 * correct / len(inside):.0f} ({len(inside)})' if inside
+                         else '—')
         lines.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)

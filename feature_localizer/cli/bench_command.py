@@ -6,8 +6,11 @@ import argparse
 
 import numpy as np
 
-from feature_localizer.cli.common import CommandError
-from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.cli.common import (
+    add_algorithm_list_option,
+    chosen_algorithms,
+    positive_every,
+)
 from feature_localizer.core.localizer import STAGES
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate
 from feature_localizer.io.dataset import load_dataset
@@ -21,8 +24,7 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                     'the median milliseconds of every pipeline stage (detect, match, '
                     'homography, decompose, refine, total) and the frames per second.')
     parser.add_argument('dataset', metavar='DATASET')
-    parser.add_argument('--algorithm', action='append', metavar='NAME',
-                        help=f"repeatable (default: {', '.join(DEFAULT_ALGORITHMS)})")
+    add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
     parser.add_argument('--every', type=int, default=1, metavar='N',
                         help='time every N-th frame only (default 1: all)')
     parser.set_defaults(run=run)
@@ -30,11 +32,8 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    if args.every < 1:
-        raise CommandError(f'--every must be at least 1, got {args.every}')
-    algorithms = args.algorithm or list(DEFAULT_ALGORITHMS)
-    for name in algorithms:
-        create_feature_algorithm(name)
+    positive_every(args.every)
+    algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     dataset = load_dataset(args.dataset)
     print('| algorithm | frames | ' + ' | '.join(f'{s} ms' for s in STAGES) + ' | frames/s |')
     print('| --- | ---: |' + ' ---: |' * (len(STAGES) + 1))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 import json
 import os
 from pathlib import Path
@@ -13,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 import yaml
 
-from feature_localizer.core.features import known_algorithms
+from feature_localizer.core.features import create_feature_algorithm, known_algorithms
 from feature_localizer.errors import FeatureLocalizerError
 
 
@@ -64,3 +65,31 @@ def algorithm_params(pairs: list[str]) -> dict[str, Any]:
             raise CommandError(f"--param takes NAME=VALUE, got '{pair}'")
         params[name] = yaml.safe_load(value)
     return params
+
+
+def add_algorithm_list_option(parser: argparse.ArgumentParser, default: Sequence[str]) -> None:
+    """Add a repeatable ``--algorithm NAME`` (default: ``default``) to a subcommand."""
+    parser.add_argument('--algorithm', action='append', metavar='NAME',
+                        help=f"repeatable (default: {', '.join(default)})")
+
+
+def chosen_algorithms(names: list[str] | None, default: Sequence[str]) -> list[str]:
+    """Return the ``--algorithm`` names (or ``default``), each checked before any work.
+
+    Raises
+    ------
+    ValueError
+        For an unknown algorithm, listing the known ones.
+
+    """
+    algorithms = names or list(default)
+    for name in algorithms:
+        create_feature_algorithm(name)
+    return algorithms
+
+
+def positive_every(every: int) -> int:
+    """Check ``--every``: at least 1."""
+    if every < 1:
+        raise CommandError(f'--every must be at least 1, got {every}')
+    return every

@@ -6,8 +6,11 @@ import argparse
 from pathlib import Path
 import sys
 
-from feature_localizer.cli.common import CommandError
-from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.cli.common import (
+    add_algorithm_list_option,
+    chosen_algorithms,
+    positive_every,
+)
 from feature_localizer.evaluation.report import (
     markdown_table,
     write_csv,
@@ -26,8 +29,7 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                     'algorithm and compares the poses with the interpolated mocap ground truth. '
                     'Prints a table; writes JSON, CSV, plots and TUM trajectories on request.')
     parser.add_argument('dataset', metavar='DATASET')
-    parser.add_argument('--algorithm', action='append', metavar='NAME',
-                        help=f"repeatable (default: {', '.join(DEFAULT_ALGORITHMS)})")
+    add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
     parser.add_argument('--every', type=int, default=1, metavar='N',
                         help='evaluate every N-th frame only (default 1: all)')
     parser.add_argument('--json', metavar='OUT', help='results and per-frame records')
@@ -40,11 +42,8 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    if args.every < 1:
-        raise CommandError(f'--every must be at least 1, got {args.every}')
-    algorithms = args.algorithm or list(DEFAULT_ALGORITHMS)
-    for name in algorithms:  # refuse a typo before spending minutes on the others
-        create_feature_algorithm(name)
+    positive_every(args.every)
+    algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     dataset = load_dataset(args.dataset)
     reports = []
     for name in algorithms:

@@ -8,8 +8,7 @@ import json
 from pathlib import Path
 import sys
 
-from feature_localizer.cli.common import CommandError
-from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.cli.common import add_algorithm_list_option, chosen_algorithms, CommandError
 from feature_localizer.evaluation.experiments import breakdown, MAP_HEIGHT_M, sweep, SweepPoint
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
 
@@ -24,8 +23,7 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                     'value up to which at least 90 %% of the trials were correct (pose within '
                     '2 %% of the height and 2°).')
     parser.add_argument('kind', choices=('scale', 'rotation'))
-    parser.add_argument('--algorithm', action='append', metavar='NAME',
-                        help=f"repeatable (default: {', '.join(DEFAULT_ALGORITHMS)})")
+    add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
     parser.add_argument('--values', type=float, nargs='+', metavar='V',
                         help='scales or angles to test (default 0.5–6 by 0.25, or 0–180 by 15)')
     parser.add_argument('--trials', type=int, default=4, help='views per value (default 4)')
@@ -38,9 +36,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     if args.trials < 1:
         raise CommandError(f'--trials must be at least 1, got {args.trials}')
-    algorithms = args.algorithm or list(DEFAULT_ALGORITHMS)
-    for name in algorithms:
-        create_feature_algorithm(name)
+    algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     results = sweep(args.kind, algorithms, args.values, args.trials,
                     progress=_progress if sys.stderr.isatty() else None)
     start = 1.0 if args.kind == 'scale' else 0.0
@@ -65,10 +61,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plot(path: str, kind: str, results: dict[str, list[SweepPoint]]) -> None:
-    import matplotlib
-
-    matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+
+    from feature_localizer.evaluation.plots import save_figure
 
     figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for name, points in results.items():
@@ -84,10 +79,7 @@ def _plot(path: str, kind: str, results: dict[str, list[SweepPoint]]) -> None:
     for axes in (top, bottom):
         axes.grid(alpha=0.3)
     top.legend(loc='best')
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    print(f'plot: {path}')
+    print(f'plot: {save_figure(figure, path)}')
 
 
 def _progress(done: int, total: int) -> None:

@@ -64,11 +64,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _plot(path: str, camera: NadirCamera, top: float, orbital_mpp: float, match: float) -> None:
-    import matplotlib
-
-    matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import numpy as np
+
+    from feature_localizer.evaluation.plots import save_figure
 
     heights = np.linspace(0.0, top, 200)
     figure, axes = plt.subplots(figsize=(7, 4.5))
@@ -83,7 +82,4 @@ def _plot(path: str, camera: NadirCamera, top: float, orbital_mpp: float, match:
     axes.set_title('Ground resolution against height')
     axes.grid(alpha=0.3)
     axes.legend(loc='upper left')
-    figure.tight_layout()
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    print(f'plot: {path}')
+    print(f'plot: {save_figure(figure, path)}')

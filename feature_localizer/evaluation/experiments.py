@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-import math
 
 import cv2
 import numpy as np
@@ -21,12 +20,11 @@ from feature_localizer.core.calibration_files import load_camchain
 from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_view import MapView
-from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.package_files import package_file
 from feature_localizer.sample_data import sample_path
 from feature_localizer.sim.camera_renderer import CameraRenderer
 from feature_localizer.sim.plane_view import GroundTexture
-from feature_localizer.sim.trajectories import attitude
+from feature_localizer.sim.trajectories import nadir_camera_pose
 
 MAP_HEIGHT_M = 0.4
 TEXTURE_GSD_M = 0.00175
@@ -35,7 +33,6 @@ ANGLES = tuple(float(a) for a in range(0, 181, 15))
 CORRECT_POSITION_REL = 0.02
 CORRECT_ROTATION_DEG = 2.0
 REQUIRED_RATE = 0.9
-NADIR = np.diag([1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -67,11 +64,6 @@ def breakdown(points: Sequence[SweepPoint], start: float) -> float | None:
     return best
 
 
-def _camera_pose(x: float, y: float, height: float, yaw_deg: float) -> RigidTransform:
-    return RigidTransform.from_rotation_translation(
-        attitude(0.0, 0.0, math.radians(yaw_deg)) @ NADIR, [x, y, height])
-
-
 def sweep(kind: str, algorithms: Sequence[str], values: Sequence[float] | None = None,
           trials: int = 4, seed: int = 0,
           progress: Callable[[int, int], None] | None = None) -> dict[str, list[SweepPoint]]:
@@ -83,7 +75,7 @@ def sweep(kind: str, algorithms: Sequence[str], values: Sequence[float] | None =
     texture = GroundTexture(np.asarray(image, np.uint8), TEXTURE_GSD_M)
     camera = load_camchain(package_file('config/camchain.yaml'))['cam1'].model
     renderer = CameraRenderer(texture, camera)
-    T_map = _camera_pose(0.0, 0.0, MAP_HEIGHT_M, 0.0)
+    T_map = nadir_camera_pose(0.0, 0.0, MAP_HEIGHT_M, 0.0)
     map_view = MapView(renderer.render(T_map), camera, T_map)
     rng = np.random.default_rng(seed)
     cases = []
@@ -92,7 +84,7 @@ def sweep(kind: str, algorithms: Sequence[str], values: Sequence[float] | None =
             dx, dy = rng.uniform(-0.25, 0.25, 2) * MAP_HEIGHT_M  # stay over the map's area
             height = MAP_HEIGHT_M * (value if kind == 'scale' else 1.0)
             yaw = value if kind == 'rotation' else 0.0
-            truth = _camera_pose(dx, dy, height, yaw)
+            truth = nadir_camera_pose(dx, dy, height, yaw)
             cases.append((value, truth, renderer.render(truth)))
     results: dict[str, list[SweepPoint]] = {}
     done = 0

@@ -38,11 +38,12 @@ def write_plots(folder: Path, reports: Sequence[AlgorithmReport], map_view: MapV
     return written
 
 
-def _save(figure: plt.Figure, path: Path) -> Path:
+def save_figure(figure: plt.Figure, path: str | Path) -> Path:
+    """Lay out, write as PNG and close a figure; return its path."""
     figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
-    return path
+    return Path(path)
 
 
 def _counts(folder: Path, report: AlgorithmReport, title: str) -> Path:
@@ -56,7 +57,7 @@ def _counts(folder: Path, report: AlgorithmReport, title: str) -> Path:
     axes.set_title(f'{title} {report.algorithm}: features, matches, inliers per frame'.strip())
     axes.legend(loc='best')
     axes.grid(alpha=0.3)
-    return _save(figure, folder / f"counts_{report.algorithm.replace('+', '_')}.png")
+    return save_figure(figure, folder / f"counts_{report.algorithm.replace('+', '_')}.png")
 
 
 def _against(folder: Path, reports: Sequence[AlgorithmReport], kind: str, title: str) -> Path:
@@ -77,7 +78,7 @@ def _against(folder: Path, reports: Sequence[AlgorithmReport], kind: str, title:
     axes.set_title(f'{title} matches against {kind}'.strip())
     axes.legend(loc='best', markerscale=3)
     axes.grid(alpha=0.3)
-    return _save(figure, folder / f'matches_vs_{kind}.png')
+    return save_figure(figure, folder / f'matches_vs_{kind}.png')
 
 
 def _position_error(folder: Path, reports: Sequence[AlgorithmReport], title: str) -> Path:
@@ -94,7 +95,7 @@ def _position_error(folder: Path, reports: Sequence[AlgorithmReport], title: str
     axes.set_title(f'{title} position error against mocap ground truth'.strip())
     axes.legend(loc='best')
     axes.grid(alpha=0.3)
-    return _save(figure, folder / 'position_error.png')
+    return save_figure(figure, folder / 'position_error.png')
 
 
 def _trajectory(folder: Path, reports: Sequence[AlgorithmReport], map_view: MapView,
@@ -119,4 +120,4 @@ def _trajectory(folder: Path, reports: Sequence[AlgorithmReport], map_view: MapV
     axes.set_title(f'{title} camera positions on the map (top down)'.strip())
     axes.legend(loc='best', markerscale=3)
     axes.axis('off')
-    return _save(figure, folder / 'trajectory.png')
+    return save_figure(figure, folder / 'trajectory.png')

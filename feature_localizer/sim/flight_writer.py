@@ -32,10 +32,7 @@ from feature_localizer.sample_data import FILES, sample_path
 from feature_localizer.sim.camera_renderer import CameraRenderer
 from feature_localizer.sim.plane_view import GroundTexture
 from feature_localizer.sim.scenario import Scenario
-from feature_localizer.sim.trajectories import attitude
-
-#: Optical frame of a nadir camera whose image top points along world +y (north up).
-NADIR = np.diag([1.0, -1.0, -1.0])
+from feature_localizer.sim.trajectories import nadir_camera_pose
 
 
 @dataclass(frozen=True)
@@ -65,9 +62,7 @@ def load_texture(scenario: Scenario) -> GroundTexture:
 def map_pose(scenario: Scenario) -> RigidTransform:
     """``T_world_cam1``: nadir, image top at ``yaw_deg`` from world +y, at ``height_m``."""
     spec = scenario.map
-    R = attitude(0.0, 0.0, math.radians(spec.yaw_deg)) @ NADIR
-    return RigidTransform.from_rotation_translation(
-        R, [spec.centre_xy[0], spec.centre_xy[1], spec.height_m])
+    return nadir_camera_pose(spec.centre_xy[0], spec.centre_xy[1], spec.height_m, spec.yaw_deg)
 
 
 def frame_times(scenario: Scenario) -> NDArray[np.float64]:

@@ -168,3 +168,35 @@ def test_bench_prints_a_row_of_stage_medians_per_algorithm(sweep):
     assert cells[0] == 'ORB' and cells[1] == '11'
     detect, total = float(cells[2]), float(cells[7])
     assert 0 < detect < total
+
+
+def test_a_dataset_from_another_tool_ros1_transformstamped_rgb_is_evaluated(sweep, tmp_path):
+    """Another writer's folder: a ROS 1 bag, rgb8 frames, mocap as TransformStamped."""
+    import cv2 as opencv
+
+    from feature_localizer.io.bag_reader import BagReader
+    from feature_localizer.io.bag_writer import BagWriter
+    from feature_localizer.io.image_messages import image_to_array
+    from feature_localizer.io.pose_messages import pose_of_message
+
+    foreign = tmp_path / 'foreign'
+    shutil.copytree(sweep, foreign, ignore=shutil.ignore_patterns('bag'))
+    with BagReader(sweep / 'bag') as source, BagWriter(foreign / 'bag.bag', 'ros1') as bag:
+        for item in source.messages(['/cam0/image_raw', '/vicon/mav/pose']):
+            header = item.message.header
+            stamp = header.stamp.sec * 10**9 + header.stamp.nanosec
+            if item.topic == '/cam0/image_raw':
+                rgb = opencv.cvtColor(image_to_array(item.message), opencv.COLOR_GRAY2RGB)
+                bag.write(item.topic, item.timestamp_ns, bag.build.image(stamp, 'cam0', rgb,
+                                                                         'rgb8'))
+            else:
+                _, T = pose_of_message(item.message)
+                bag.write(item.topic, item.timestamp_ns,
+                          bag.build.transform_stamped(stamp, 'mocap', 'mav', T))
+    run = subprocess.run([shutil.which('feature-localizer'), 'evaluate', str(foreign),
+                          '--algorithm', 'SIFT', '--every', '6', '--json',
+                          str(tmp_path / 'e.json')], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    document = json.loads((tmp_path / 'e.json').read_text())
+    assert document['frames'] == 11 and document['success_rate'] == 1.0
+    assert document['position_rmse_rel_height'] < 0.01

@@ -7,12 +7,12 @@ import argparse
 import numpy as np
 
 from feature_localizer.cli.common import (
-    add_algorithm_list_option,
+    add_dataset_run_options,
     chosen_algorithms,
     positive_every,
 )
 from feature_localizer.core.localizer import STAGES
-from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate, EvaluationInputs
 from feature_localizer.io.dataset import load_dataset
 
 
@@ -23,10 +23,7 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
         description='Localizes the frames of a dataset folder with each algorithm and prints '
                     'the median milliseconds of every pipeline stage (detect, match, '
                     'homography, decompose, refine, total) and the frames per second.')
-    parser.add_argument('dataset', metavar='DATASET')
-    add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
-    parser.add_argument('--every', type=int, default=1, metavar='N',
-                        help='time every N-th frame only (default 1: all)')
+    add_dataset_run_options(parser, DEFAULT_ALGORITHMS)
     parser.set_defaults(run=run)
 
 
@@ -34,11 +31,11 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     positive_every(args.every)
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
-    dataset = load_dataset(args.dataset)
+    inputs = EvaluationInputs.of(load_dataset(args.dataset))
     print('| algorithm | frames | ' + ' | '.join(f'{s} ms' for s in STAGES) + ' | frames/s |')
     print('| --- | ---: |' + ' ---: |' * (len(STAGES) + 1))
     for name in algorithms:
-        report = evaluate(dataset, name, args.every)
+        report = evaluate(inputs, name, args.every)
         cells = []
         for stage in STAGES:
             values = [f.stage_ms[stage] for f in report.frames if stage in f.stage_ms]

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 import json
 import os
 from pathlib import Path
+import sys
 from typing import Any
 
 import cv2
@@ -73,6 +74,14 @@ def add_algorithm_list_option(parser: argparse.ArgumentParser, default: Sequence
                         help=f"repeatable (default: {', '.join(default)})")
 
 
+def add_dataset_run_options(parser: argparse.ArgumentParser, default: Sequence[str]) -> None:
+    """Add ``DATASET``, a repeatable ``--algorithm`` and ``--every N`` to a subcommand."""
+    parser.add_argument('dataset', metavar='DATASET')
+    add_algorithm_list_option(parser, default)
+    parser.add_argument('--every', type=int, default=1, metavar='N',
+                        help='use every N-th frame only (default 1: all)')
+
+
 def chosen_algorithms(names: list[str] | None, default: Sequence[str]) -> list[str]:
     """Return the ``--algorithm`` names (or ``default``), each checked before any work.
 
@@ -93,3 +102,16 @@ def positive_every(every: int) -> int:
     if every < 1:
         raise CommandError(f'--every must be at least 1, got {every}')
     return every
+
+
+def progress_bar(label: str) -> Callable[[int, int], None] | None:
+    """Return a one-line progress bar on stderr, or None when stderr is not a terminal."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        filled = 30 * done // max(total, 1)
+        print(f'\r{label} [{"#" * filled}{"." * (30 - filled)}] {done}/{total}',
+              end='\n' if done >= total else '', file=sys.stderr, flush=True)
+
+    return show

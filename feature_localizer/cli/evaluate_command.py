@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-import sys
 
 from feature_localizer.cli.common import (
-    add_algorithm_list_option,
+    add_dataset_run_options,
     chosen_algorithms,
     positive_every,
+    progress_bar,
 )
 from feature_localizer.evaluation.report import (
     markdown_table,
@@ -17,7 +17,7 @@ from feature_localizer.evaluation.report import (
     write_json,
     write_trajectories,
 )
-from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate, Progress
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate, EvaluationInputs
 from feature_localizer.io.dataset import load_dataset
 
 
@@ -28,10 +28,7 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
         description='Runs the camera frames of a dataset folder through the pipeline for each '
                     'algorithm and compares the poses with the interpolated mocap ground truth. '
                     'Prints a table; writes JSON, CSV, plots and TUM trajectories on request.')
-    parser.add_argument('dataset', metavar='DATASET')
-    add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
-    parser.add_argument('--every', type=int, default=1, metavar='N',
-                        help='evaluate every N-th frame only (default 1: all)')
+    add_dataset_run_options(parser, DEFAULT_ALGORITHMS)
     parser.add_argument('--json', metavar='OUT', help='results and per-frame records')
     parser.add_argument('--csv', metavar='OUT', help='one row per frame and algorithm')
     parser.add_argument('--plots', metavar='DIR', help='write the figures here')
@@ -44,10 +41,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     positive_every(args.every)
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
-    dataset = load_dataset(args.dataset)
-    reports = []
-    for name in algorithms:
-        reports.append(evaluate(dataset, name, args.every, _bar(name)))
+    inputs = EvaluationInputs.of(load_dataset(args.dataset))
+    reports = [evaluate(inputs, name, args.every, progress_bar(f'{name:>8}'))
+               for name in algorithms]
     print(markdown_table(reports))
     if args.json:
         write_json(args.json, reports)
@@ -58,20 +54,8 @@ def run(args: argparse.Namespace) -> int:
     if args.plots:
         from feature_localizer.evaluation.plots import write_plots
 
-        written = write_plots(Path(args.plots), reports, dataset.map_view(),
-                              dataset.root.name)
+        written = write_plots(Path(args.plots), reports, inputs.map_view,
+                              inputs.dataset.root.name)
         print(f'plots: {Path(args.plots).resolve()} ({len(written)} figures)')
     return 0
 
-
-def _bar(name: str) -> Progress | None:
-    if not sys.stderr.isatty():
-        return None
-
-    def show(done: int, total: int) -> None:
-        filled = 30 * done // max(total, 1)
-        end = '\n' if done == total else ''
-        print(f'\r{name:>8} [{"#" * filled}{"." * (30 - filled)}] {done}/{total}', end=end,
-              file=sys.stderr, flush=True)
-
-    return show

@@ -6,9 +6,13 @@ import argparse
 from dataclasses import asdict
 import json
 from pathlib import Path
-import sys
 
-from feature_localizer.cli.common import add_algorithm_list_option, chosen_algorithms, CommandError
+from feature_localizer.cli.common import (
+    add_algorithm_list_option,
+    chosen_algorithms,
+    CommandError,
+    progress_bar,
+)
 from feature_localizer.evaluation.experiments import breakdown, MAP_HEIGHT_M, sweep, SweepPoint
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
 
@@ -38,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f'--trials must be at least 1, got {args.trials}')
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     results = sweep(args.kind, algorithms, args.values, args.trials,
-                    progress=_progress if sys.stderr.isatty() else None)
+                    progress=progress_bar(args.kind))
     start = 1.0 if args.kind == 'scale' else 0.0
     unit = '×' if args.kind == 'scale' else '°'
     values = [p.value for p in next(iter(results.values()))]
@@ -81,8 +85,3 @@ def _plot(path: str, kind: str, results: dict[str, list[SweepPoint]]) -> None:
     top.legend(loc='best')
     print(f'plot: {save_figure(figure, path)}')
 
-
-def _progress(done: int, total: int) -> None:
-    filled = 30 * done // max(total, 1)
-    print(f'\r[{"#" * filled}{"." * (30 - filled)}] {done}/{total}',
-          end='\n' if done == total else '', file=sys.stderr, flush=True)

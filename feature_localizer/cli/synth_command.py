@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-import shutil
-import sys
 
-from feature_localizer.cli.common import CommandError
+from feature_localizer.cli.common import CommandError, progress_bar
 from feature_localizer.io.bag_writer import BAG_FORMATS
 from feature_localizer.io.dataset import is_dataset
-from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.flight_writer import remove_bag, write_flight
 from feature_localizer.sim.scenario import load_scenario, scenario_names
 
 
@@ -46,21 +44,10 @@ def run(args: argparse.Namespace) -> int:
             raise CommandError(f'{out}: exists and is not empty (use --force to replace a '
                                'dataset folder)')
         for bag in (out / 'bag', out / 'bag.bag'):
-            if bag.is_dir():
-                shutil.rmtree(bag)
-            elif bag.exists():
-                bag.unlink()
-    report = write_flight(scenario, out, args.format, _progress if sys.stderr.isatty() else None)
-    if sys.stderr.isatty():
-        print(file=sys.stderr)
+            remove_bag(bag)
+    report = write_flight(scenario, out, args.format, progress_bar('rendering'))
     print(f'{scenario.name}: {report.frames} frames, {report.mocap_poses} mocap poses, '
           f'{scenario.duration_s:g} s of flight written to {out} in {report.seconds:.1f} s '
           f'({report.frames_per_second:.1f} frames/s)')
     return 0
 
-
-def _progress(done: int, total: int) -> None:
-    width = 30
-    filled = width * done // total
-    print(f'\rrendering [{"#" * filled}{"." * (width - filled)}] {done}/{total}', end='',
-          file=sys.stderr, flush=True)

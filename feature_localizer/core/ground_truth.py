@@ -176,7 +176,7 @@ def pose_error(T_world_est: RigidTransform, T_world_true: RigidTransform) -> Pos
     """Errors of an estimated camera pose against the true one (world frame, z up)."""
     distance = float(np.linalg.norm(T_world_est.t - T_world_true.t))
     height = float(T_world_true.t[2])
-    yaw = abs(_wrap_deg(heading_deg(T_world_est) - heading_deg(T_world_true)))
+    yaw = abs(wrap_deg(heading_deg(T_world_est) - heading_deg(T_world_true)))
     cosine = float(np.clip(np.dot(T_world_est.R[:, 2], T_world_true.R[:, 2]), -1.0, 1.0))
     trace = float(np.trace(T_world_est.R.T @ T_world_true.R))
     rotation = math.degrees(math.acos(float(np.clip((trace - 1.0) / 2.0, -1.0, 1.0))))
@@ -190,7 +190,8 @@ def heading_deg(T_world_cam: RigidTransform) -> float:
     return math.degrees(math.atan2(x_axis[1], x_axis[0]))
 
 
-def _wrap_deg(angle: float) -> float:
+def wrap_deg(angle: float) -> float:
+    """Return an angle in degrees brought into [-180, 180)."""
     return (angle + 180.0) % 360.0 - 180.0
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-import shutil
 import sys
 import time
 
@@ -23,9 +22,9 @@ from feature_localizer.evaluation.report import (
     write_json,
     write_trajectories,
 )
-from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate, EvaluationInputs
 from feature_localizer.io.dataset import load_dataset
-from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.flight_writer import remove_bag, write_flight
 from feature_localizer.sim.scenario import load_scenario
 
 #: Scenario → evaluate every n-th frame (about 75 frames each at the manifests' lengths).
@@ -44,20 +43,19 @@ def main(argv: list[str] | None = None) -> int:
         folder = args.bags / name
         if not (folder / 'bag' / 'metadata.yaml').is_file():
             print(f'rendering {name} into {folder} ...', flush=True)
-            if (folder / 'bag').exists():  # a half-written bag of an interrupted run
-                shutil.rmtree(folder / 'bag')
+            remove_bag(folder / 'bag')  # a half-written bag of an interrupted run
             report = write_flight(load_scenario(name), folder)
             print(f'  {report.frames} frames in {report.seconds:.0f} s', flush=True)
-        dataset = load_dataset(folder)
+        inputs = EvaluationInputs.of(load_dataset(folder))
         reports = []
         for algorithm in DEFAULT_ALGORITHMS:
             print(f'evaluating {algorithm} on {name} (every {every}th frame) ...', flush=True)
-            reports.append(evaluate(dataset, algorithm, every))
+            reports.append(evaluate(inputs, algorithm, every))
         out = args.results / name
         out.mkdir(parents=True, exist_ok=True)
         write_json(out / 'evaluation.json', reports)
         write_trajectories(out / 'tum', reports)
-        write_plots(out / 'plots', reports, dataset.map_view(), name)
+        write_plots(out / 'plots', reports, inputs.map_view, name)
         table = f'### {name}\n\n{markdown_table(reports)}\n'
         if name == 'z_sweep':
             table += ('\nCorrect % (position within 2 % of height; frames) per scale change, '

@@ -7,14 +7,14 @@ ground-truth camera pose interpolated at the frame's stamp (`Dataset.ground_trut
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 import math
 from typing import Any
 
 import numpy as np
 
-from feature_localizer.core.ground_truth import heading_deg, pose_error, PoseTrack, rmse
+from feature_localizer.core.ground_truth import heading_deg, pose_error, PoseTrack, rmse, wrap_deg
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.rigid_transform import RigidTransform
@@ -105,9 +105,28 @@ class AlgorithmReport:
         return {**self.summary(), 'per_frame': [f.document() for f in self.frames]}
 
 
-def evaluate(dataset: Dataset, algorithm: str, every: int = 1,
+@dataclass(frozen=True)
+class EvaluationInputs:
+    """What every algorithm's run over one dataset shares, read once.
+
+    The map, the undistortion of cam0, and the ground truth from the bag's mocap topic.
+    """
+
+    dataset: Dataset
+    map_view: MapView
+    undistorter: Undistorter
+    truth: PoseTrack
+
+    @classmethod
+    def of(cls, dataset: Dataset) -> EvaluationInputs:
+        """Read the map and the ground truth of ``dataset``."""
+        return cls(dataset, dataset.map_view(), Undistorter(dataset.camera),
+                   dataset.ground_truth())
+
+
+def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
              progress: Progress | None = None) -> AlgorithmReport:
-    """Localize every ``every``-th frame of ``dataset`` with ``algorithm``.
+    """Localize every ``every``-th frame of the dataset with ``algorithm``.
 
     Raises
     ------
@@ -115,10 +134,8 @@ def evaluate(dataset: Dataset, algorithm: str, every: int = 1,
         For an unknown algorithm (before any frame is read).
 
     """
-    map_view = dataset.map_view()
-    undistorter = Undistorter(dataset.camera)
-    localizer = Localizer(map_view, undistorter.output, algorithm)
-    truth = dataset.ground_truth()
+    dataset, undistorter = inputs.dataset, inputs.undistorter
+    localizer = Localizer(inputs.map_view, undistorter.output, algorithm)
     with BagReader(dataset.bag) as bag:
         total = (bag.topics[dataset.image_topic].count + every - 1) // every
         records = []
@@ -128,23 +145,23 @@ def evaluate(dataset: Dataset, algorithm: str, every: int = 1,
             frame = undistorter.undistort_image(to_opencv(item.message))
             stamp = stamp_seconds(item.message.header)
             result = localizer.localize(frame)
-            records.append(_record(index, stamp, result, truth, map_view, undistorter))
+            records.append(_record(index, stamp, result, inputs))
             if progress is not None:
                 progress(len(records), total)
     return AlgorithmReport(localizer.algorithm.name, tuple(records))
 
 
-def _record(index: int, stamp: float, result: Any, truth: PoseTrack, map_view: MapView,
-            undistorter: Undistorter) -> FrameRecord:
-    T_true = truth.interpolate(stamp)
+def _record(index: int, stamp: float, result: Any, inputs: EvaluationInputs) -> FrameRecord:
+    map_view = inputs.map_view
+    T_true = inputs.truth.interpolate(stamp)
     height = float(T_true.t[2]) if T_true is not None else math.nan
     error = (pose_error(result.T_world_cam, T_true)
              if result.T_world_cam is not None and T_true is not None else None)
     yaw = heading_deg(T_true) if T_true is not None else math.nan
     return FrameRecord(
         index=index, stamp=stamp, height_m=height,
-        scale=_scale(map_view, undistorter, T_true), yaw_gt_deg=yaw,
-        yaw_diff_deg=_wrap(yaw - heading_deg(map_view.T_world_cam)),
+        scale=_scale(map_view, inputs.undistorter, T_true), yaw_gt_deg=yaw,
+        yaw_diff_deg=wrap_deg(yaw - heading_deg(map_view.T_world_cam)),
         features_map=result.features_map, features_frame=result.features_frame,
         matches_ratio=result.matches_ratio, inliers=result.inliers,
         inlier_ratio=float(result.inlier_ratio), localized=result.localized,
@@ -172,14 +189,3 @@ def _axis_distance(T_world_cam: RigidTransform) -> float:
     down = -float(T_world_cam.R[2, 2])
     return float(T_world_cam.t[2]) / down if down > 1e-6 else math.inf
 
-
-def _wrap(angle: float) -> float:
-    return (angle + 180.0) % 360.0 - 180.0
-
-
-def evaluate_all(dataset: Dataset, algorithms: Sequence[str], every: int = 1,
-                 progress: Callable[[str], Progress | None] | None = None,
-                 ) -> list[AlgorithmReport]:
-    """`evaluate` for each algorithm; ``progress(name)`` gives each one's progress callback."""
-    return [evaluate(dataset, name, every, progress(name) if progress else None)
-            for name in algorithms]

@@ -160,13 +160,13 @@ def write_flight(scenario: Scenario, out: Path, bag_format: str = 'mcap',
             for j in range(next_pose, len(poses)):
                 write_mocap(j)
     except BaseException:
-        _remove(bag_path)
+        remove_bag(bag_path)
         raise
     return FlightReport(len(times), len(poses), time.perf_counter() - started)
 
 
-def _remove(bag_path: Path) -> None:
-    """Remove a half-written bag, so a failed run leaves no bag that looks whole."""
+def remove_bag(bag_path: Path) -> None:
+    """Remove a bag (directory or file) if there is one: a half-written or replaced one."""
     if bag_path.is_dir():
         shutil.rmtree(bag_path, ignore_errors=True)
     else:

@@ -204,3 +204,17 @@ def test_camchain_without_cameras_and_unknown_camera_are_named(tmp_path):
         load_camchain(path)
     with pytest.raises(ConfigError, match=r"key 'cam5': missing; the camchain has cam0, cam1"):
         load_camera(REPO / 'config' / 'camchain.yaml', 'cam5')
+
+
+def test_same_as_compares_size_intrinsics_and_distortion_but_not_the_name():
+    from feature_localizer.core.camera_model import CameraModel
+
+    a = CameraModel.pinhole(752, 480, 458.6, 457.3, 367.2, 248.4, 'radtan',
+                            [-0.28, 0.07, 0.0002, 1.8e-5], 'cam0')
+    assert a.same_as(CameraModel.pinhole(752, 480, 458.6, 457.3, 367.2, 248.4, 'radtan',
+                                         [-0.28, 0.07, 0.0002, 1.8e-5], 'other'))
+    assert not a.same_as(a.with_intrinsics(a.K))                   # distortion differs
+    assert not a.same_as(CameraModel.pinhole(640, 480, 458.6, 457.3, 367.2, 248.4, 'radtan',
+                                             [-0.28, 0.07, 0.0002, 1.8e-5]))
+    assert not a.same_as(CameraModel.pinhole(752, 480, 458.0, 457.3, 367.2, 248.4, 'radtan',
+                                             [-0.28, 0.07, 0.0002, 1.8e-5]))

@@ -84,6 +84,12 @@ class CameraModel:
         """Whether any distortion coefficient is non-zero."""
         return bool(np.any(self.distortion_coeffs != 0.0))
 
+    def same_as(self, other: CameraModel) -> bool:
+        """Whether both describe the same camera: size, K and distortion (not the name)."""
+        return (self.size == other.size and self.distortion_model == other.distortion_model
+                and np.array_equal(self.K, other.K)
+                and np.array_equal(self.distortion_coeffs, other.distortion_coeffs))
+
     def with_intrinsics(self, K: FloatArray) -> CameraModel:
         """Return the distortion-free pinhole model with matrix ``K``, same size and name."""
         return replace(self, K=np.array(K, dtype=np.float64), distortion_model='none',

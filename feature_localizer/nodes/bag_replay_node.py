@@ -106,6 +106,7 @@ class BagReplayNode(Node):
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._done = self.create_publisher(String, '~/done', latched)
         self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
@@ -124,8 +125,12 @@ class BagReplayNode(Node):
                 if not isinstance(value, (int, float)) or not value > 0:
                     return SetParametersResult(successful=False,
                                                reason=f'rate must be a number > 0, got {value}')
-                self.rate = float(value)
         return SetParametersResult(successful=True)
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        for parameter in parameters:
+            if parameter.name == 'rate':
+                self.rate = float(parameter.value)
 
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + self.wait_timeout

@@ -26,7 +26,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
-from feature_localizer.core.ground_truth import pose_error, PoseBuffer
+from feature_localizer.core.ground_truth import pose_error, PoseBuffer, PoseError
 from feature_localizer.core.localizer import LocalizationResult
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.pose_cdr import parse_pose_stamped
@@ -82,9 +82,12 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         self.truth.append(pose.stamp_s, RigidTransform.from_pose(pose.position,
                                                                  pose.orientation))
 
-    def publish_result(self, header: Header, result: LocalizationResult) -> None:
+    def publish_result(self, header: Header, algorithm: str,
+                       result: LocalizationResult) -> None:
         """Publish decomposition, pose and error; append the CSV row."""
         truth = self.truth.interpolate(stamp_seconds(header))
+        error = (pose_error(result.T_world_cam, truth)
+                 if result.T_world_cam is not None and truth is not None else None)
         if result.localized:
             assert result.T_world_cam is not None and result.decomposition is not None
             self._decomposed.publish(self._decomposition(header, result))
@@ -92,12 +95,12 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             pose.header.stamp, pose.header.frame_id = header.stamp, self.world_frame
             pose.pose = rigid_to_pose(result.T_world_cam)
             self._pose.publish(pose)
-            if truth is None:
+            if error is None:
                 self.without_truth += 1
             else:
-                self._error.publish(self._error_message(header, result.T_world_cam, truth))
+                self._error.publish(self._error_message(header, error))
         if self._csv_file is not None:
-            self._csv.writerow(self._row(header, result, truth))
+            self._csv.writerow(self._row(header, algorithm, result, truth, error))
             self._csv_file.flush()
 
     def _decomposition(self, header: Header, result: LocalizationResult) -> DecomposedHomography:
@@ -115,9 +118,7 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         n.x, n.y, n.z = (float(v) for v in motion.normal)
         return msg
 
-    def _error_message(self, header: Header, estimate: RigidTransform,
-                       truth: RigidTransform) -> LocalizationError:
-        error = pose_error(estimate, truth)
+    def _error_message(self, header: Header, error: PoseError) -> LocalizationError:
         msg = LocalizationError()
         msg.header.stamp, msg.header.frame_id = header.stamp, self.world_frame
         msg.position_m, msg.position_rel_height = error.position_m, error.position_rel_height
@@ -125,18 +126,13 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         msg.rotation_deg = error.rotation_deg
         return msg
 
-    def _row(self, header: Header, result: LocalizationResult,
-             truth: RigidTransform | None) -> list[Any]:
+    def _row(self, header: Header, algorithm: str, result: LocalizationResult,
+             truth: RigidTransform | None, e: PoseError | None) -> list[Any]:
         nan7 = [math.nan] * 7
         estimate = _pose_values(result.T_world_cam) if result.T_world_cam is not None else nan7
         true = _pose_values(truth) if truth is not None else nan7
-        if result.T_world_cam is not None and truth is not None:
-            e = pose_error(result.T_world_cam, truth)
-            errors = [e.position_m, e.position_rel_height, e.yaw_deg, e.tilt_deg,
-                      e.rotation_deg]
-        else:
-            errors = [math.nan] * 5
-        algorithm = self.localizer.algorithm.name if self.localizer else self.algorithm_name
+        errors = ([e.position_m, e.position_rel_height, e.yaw_deg, e.tilt_deg, e.rotation_deg]
+                  if e is not None else [math.nan] * 5)
         return ([f'{stamp_seconds(header):.9f}', algorithm, result.features_map,
                  result.features_frame, result.matches_ratio, result.inliers,
                  int(result.localized), result.failure or '']

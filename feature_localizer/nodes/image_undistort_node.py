@@ -81,7 +81,7 @@ class ImageUndistortNode(Node):
         except ValueError as err:
             self._skip(f'unusable camera_info: {err}')
             return
-        if self.model is None or not _same_model(model, self.model):
+        if self.model is None or not model.same_as(self.model):
             self._set_model(model)
             self.get_logger().info(f'camera model from camera_info: {model.width}×'
                                    f'{model.height}, {model.distortion_model}')
@@ -129,12 +129,6 @@ class ImageUndistortNode(Node):
                 self.alpha = float(parameter.value)
         if self.model is not None:
             self._set_model(self.model)
-
-
-def _same_model(a: CameraModel, b: CameraModel) -> bool:
-    return (a.size == b.size and a.distortion_model == b.distortion_model
-            and (a.K == b.K).all() and len(a.distortion_coeffs) == len(b.distortion_coeffs)
-            and (a.distortion_coeffs == b.distortion_coeffs).all())
 
 
 def main(args: Sequence[str] | None = None) -> int:

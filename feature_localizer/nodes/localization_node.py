@@ -90,8 +90,9 @@ class LocalizationNode(Node):
 
     # --- subclass interface ---------------------------------------------------------------
 
-    def publish_result(self, header: Header, result: LocalizationResult) -> None:
-        """Publish what this node adds for a processed frame (nothing here)."""
+    def publish_result(self, header: Header, algorithm: str,
+                       result: LocalizationResult) -> None:
+        """Publish what this node adds for a frame ``algorithm`` processed (nothing here)."""
 
     # --- input ------------------------------------------------------------------------------
 
@@ -105,8 +106,7 @@ class LocalizationNode(Node):
             self._skip('camera_info_rect has distortion: give this node undistorted frames')
             return
         with self._lock:
-            if self.frame_model is None or self.frame_model.size != model.size or (
-                    self.frame_model.K != model.K).any():
+            if self.frame_model is None or not model.same_as(self.frame_model):
                 self.frame_model, self.localizer = model, None
 
     def _on_image(self, msg: bytes) -> None:
@@ -165,7 +165,7 @@ class LocalizationNode(Node):
             self._footprint.publish(polygon)
         if self._matches.get_subscription_count() > 0:
             self._matches.publish(self._annotated(msg.header, frame, algorithm, result))
-        self.publish_result(msg.header, result)
+        self.publish_result(msg.header, algorithm, result)
 
     def _localizer_for(self, frame: Any) -> Localizer | None:
         """Return the localizer for the frame model (built on first use); None to skip."""

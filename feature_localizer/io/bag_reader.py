@@ -109,12 +109,9 @@ class BagReader:
         """Topic name → type and message count (of the readable part, if damaged)."""
         return dict(self._topics)
 
-    def messages(self, topics: Collection[str] | None = None, strict: bool = True,
-                 keep_raw: bool = False, decode: bool = True) -> Iterator[BagMessage]:
+    def messages(self, topics: Collection[str] | None = None,
+                 strict: bool = True) -> Iterator[BagMessage]:
         """Yield the messages of ``topics`` (all if None) in bag-time order.
-
-        With ``keep_raw`` each `BagMessage.message` is a pair (message, stored bytes); without
-        ``decode`` the message is None.
 
         Raises
         ------
@@ -122,15 +119,8 @@ class BagReader:
             After the last readable message of a damaged bag, when ``strict``.
 
         """
-        try:
-            if self._indexed is not None:
-                yield from self._indexed_messages(self._indexed, topics, keep_raw, decode)
-            else:
-                yield from self._scanned_messages(topics, keep_raw, decode)
-        except BagDamagedError as damage:
-            self.damage = damage
-            if strict:
-                raise
+        for item, _ in self._stored(topics, strict, decode=True):
+            yield item
 
     def serialized_messages(self, topics: Collection[str] | None = None,
                             strict: bool = True) -> Iterator[tuple[BagMessage, bytes]]:
@@ -140,27 +130,42 @@ class BagReader:
         `BagMessage.message` is None); a ROS 1 message is decoded and converted to its ROS 2
         type (`Ros1ToRos2`).
         """
-        converter = Ros1ToRos2(ros2_typestore()) if self.is_ros1 else None
-        for item in self.messages(topics, strict, keep_raw=True, decode=self.is_ros1):
-            message, raw = item.message
-            plain = BagMessage(item.topic, item.msgtype, item.timestamp_ns, message)
-            yield plain, converter.cdr(message, item.msgtype) if converter else raw
+        if not self.is_ros1:
+            for item, stored in self._stored(topics, strict, decode=False):
+                yield item, bytes(stored)  # no copy when the storage gave bytes already
+            return
+        converter = Ros1ToRos2(ros2_typestore())
+        for item, _ in self._stored(topics, strict, decode=True):
+            yield item, converter.cdr(item.message, item.msgtype)
+
+    def _stored(self, topics: Collection[str] | None, strict: bool,
+                decode: bool) -> Iterator[tuple[BagMessage, bytes | memoryview]]:
+        """Yield each message (None unless ``decode``) with the bytes the bag stores."""
+        try:
+            if self._indexed is not None:
+                yield from self._indexed_messages(self._indexed, topics, decode)
+            else:
+                yield from self._scanned_messages(topics, decode)
+        except BagDamagedError as damage:
+            self.damage = damage
+            if strict:
+                raise
 
     def _indexed_messages(self, reader: AnyReader, topics: Collection[str] | None,
-                          keep_raw: bool, decode: bool) -> Iterator[BagMessage]:
+                          decode: bool) -> Iterator[tuple[BagMessage, bytes | memoryview]]:
         connections = [c for c in reader.connections if topics is None or c.topic in topics]
         if not connections:
             return
         try:
             for connection, timestamp, data in reader.messages(connections):
                 message = reader.deserialize(data, connection.msgtype) if decode else None
-                yield BagMessage(connection.topic, connection.msgtype, timestamp,
-                                 (message, bytes(data)) if keep_raw else message)
+                yield (BagMessage(connection.topic, connection.msgtype, timestamp, message),
+                       data)
         except READ_ERRORS as err:
             raise self._locate_damage(str(err)) from None
 
-    def _scanned_messages(self, topics: Collection[str] | None, keep_raw: bool,
-                          decode: bool) -> Iterator[BagMessage]:
+    def _scanned_messages(self, topics: Collection[str] | None,
+                          decode: bool) -> Iterator[tuple[BagMessage, bytes | memoryview]]:
         decoder = _Decoder(self.is_ros1)
         for raw in scan(self.storage):
             if topics is None or raw.topic in topics:
@@ -168,9 +173,9 @@ class BagReader:
                     message = decoder.decode(raw) if decode else None
                 except READ_ERRORS as err:
                     raise BagDamagedError(self.storage, f'message at {raw.timestamp_ns} ns on '
-                                     f'{raw.topic}', f'does not deserialize: {err}') from None
-                yield BagMessage(raw.topic, raw.msgtype, raw.timestamp_ns,
-                                 (message, raw.data) if keep_raw else message)
+                                          f'{raw.topic}', f'does not deserialize: {err}'
+                                          ) from None
+                yield BagMessage(raw.topic, raw.msgtype, raw.timestamp_ns, message), raw.data
 
     def _scan_topics(self) -> dict[str, TopicInfo]:
         counts: dict[str, TopicInfo] = {}

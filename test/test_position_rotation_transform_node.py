@@ -179,3 +179,23 @@ def test_missing_transform_file_parameter_is_a_clear_error(start_process):
     process = start_process(installed_executable(NODE))
     assert process.wait() == 1
     assert "key 'transform_file': must name a yaml file" in process.output()[1]
+
+
+def test_a_late_subscriber_gets_the_ground_truth_published_before_it_joined(graph, spin_until):
+    """Transient-local history: an evaluator matched late still has its first frames' truth."""
+    from geometry_msgs.msg import PoseStamped
+
+    from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
+
+    process, node = graph('-p', f'transform_file:={MOCAP_YAML}')
+    publisher, received = connect(node, spin_until, PoseStamped)
+    poses = [make_pose(sec, (1.0, 2.0, 3.0), YAW_30) for sec in range(10, 15)]
+    publish_until(node, spin_until, publisher, poses,
+                  lambda: {m.header.stamp.sec for m in received} >= set(range(10, 15)))
+    late = []
+    node.create_subscription(PoseStamped, 'mav/pose_ground_truth', late.append,
+                             GROUND_TRUTH_QOS)
+    assert spin_until([node], lambda: {m.header.stamp.sec for m in late} >= set(range(10, 15)))
+    check_expected_camera_pose(late[0])
+    process.process.send_signal(signal.SIGINT)
+    assert process.wait() == 0

@@ -35,6 +35,7 @@ from feature_localizer.msg import DecomposedHomography, LocalizationError
 from feature_localizer.nodes.conversions import rigid_to_pose
 from feature_localizer.nodes.localization_node import LocalizationNode, STAGE_FIELDS
 from feature_localizer.nodes.node_runner import run_node
+from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'extractor_descriptor_evaluator_node'
 CSV_COLUMNS = (['stamp', 'algorithm', 'features_map', 'features_frame', 'matches', 'inliers',
@@ -62,8 +63,8 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                                                  reliable)
         self._pose = self.create_publisher(PoseStamped, '~/pose', reliable)
         self._error = self.create_publisher(LocalizationError, '~/error', reliable)
-        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth, reliable,
-                                 raw=True)
+        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth,
+                                 GROUND_TRUTH_QOS, raw=True)
         self._csv_file: TextIO | None = None
         if csv_path:
             Path(csv_path).parent.mkdir(parents=True, exist_ok=True)

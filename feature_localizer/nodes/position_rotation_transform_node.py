@@ -17,7 +17,7 @@ from geometry_msgs.msg import PoseStamped, TransformStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import qos_profile_sensor_data
 from std_msgs.msg import Header
 
 from feature_localizer.core.mocap_transform import load_mocap_transform
@@ -30,6 +30,7 @@ from feature_localizer.nodes.conversions import (
     transform_to_rigid,
 )
 from feature_localizer.nodes.node_runner import run_node
+from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'position_rotation_transform_node'
 INPUT_TYPES = ('PoseStamped', 'TransformStamped')
@@ -64,8 +65,8 @@ class PositionRotationTransformNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self._publisher = self.create_publisher(PoseStamped, 'mav/pose_ground_truth', reliable)
+        self._publisher = self.create_publisher(PoseStamped, 'mav/pose_ground_truth',
+                                                GROUND_TRUTH_QOS)
         if input_type == 'PoseStamped':
             # raw: at mocap rates, decoding into message objects would cost the most
             self.create_subscription(PoseStamped, 'vicon/mav/pose', self._on_raw_pose,

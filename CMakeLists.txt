@@ -32,10 +32,12 @@ include(cmake/python_executable.cmake)
 foreach(node bag_replay_node image_undistort_node picture_align_node
     extractor_descriptor_evaluator_node position_rotation_transform_node
     camera_visualisation_node)
-  feature_localizer_python_executable(${node} feature_localizer.nodes.${node})
+  feature_localizer_python_executable(${node}
+    "from feature_localizer.nodes.executables import run" "run('${node}')")
 endforeach()
 # The command line, on PATH once the install space is sourced.
-feature_localizer_python_executable(feature-localizer feature_localizer.cli.main DESTINATION bin)
+feature_localizer_python_executable(feature-localizer
+  "from feature_localizer.cli.main import main" "main()" DESTINATION bin)
 
 install(DIRECTORY config launch DESTINATION share/${PROJECT_NAME})
 # the scenario manifests, not the datasets generated beside them

@@ -47,6 +47,7 @@ def graph_nodes(graph: str, dataset: str | Path) -> list[NodeSpec]:
     if graph not in GRAPHS:
         raise ValueError(f"unknown graph '{graph}'; known: {', '.join(GRAPHS)}")
     folder = load_dataset(dataset)
+    frames = folder.image_stream()  # a graph without frames is refused here, not left silent
     root = str(folder.root.resolve())
     image_topic = folder.image_topic
     camera_ns = image_topic.rsplit('/', 1)[0]
@@ -56,11 +57,13 @@ def graph_nodes(graph: str, dataset: str | Path) -> list[NodeSpec]:
     wait_for = [image_topic, f'{camera_ns}/image_rect']
     replay = NodeSpec('bag_replay_node', {'bag': root, 'wait_for_topics': wait_for})
     undistort = NodeSpec('image_undistort_node',
-                         {'camchain_file': str(folder.root.resolve() / 'camchain.yaml')},
+                         {'camchain_file': str(folder.root.resolve() / 'camchain.yaml'),
+                          'input_type': frames.msgtype.rsplit('/', 1)[-1]},
                          [('image_raw', image_topic), ('camera_info', f'{camera_ns}/camera_info'),
                           *rect])
     if graph == 'picture_align':
         return [NodeSpec('picture_align_node', {'dataset': root}, rect), undistort, replay]
+    folder.mocap_stream()  # the evaluator graph needs ground truth: checked likewise
     evaluator = NodeSpec('extractor_descriptor_evaluator_node', {'dataset': root}, rect)
     transform = NodeSpec('position_rotation_transform_node',
                          {'transform_file': str(folder.root.resolve() / 'mocap.yaml')},

@@ -226,8 +226,13 @@ def test_missing_bag_and_non_bag_file_are_clear_errors(tmp_path):
         BagReader(tmp_path / 'nothing')
     junk = tmp_path / 'junk.mcap'
     junk.write_bytes(b'this is not a bag at all')
-    with BagReader(junk) as bag, pytest.raises(BagDamagedError, match='no magic'):
-        list(bag.messages())
+    # refused when opened: nothing in it is readable, so it is no bag (and is named as such)
+    with pytest.raises(BagDamagedError, match=f'{junk}: byte 0: not an MCAP file'):
+        BagReader(junk).__enter__()
+    empty = tmp_path / 'empty.bag'
+    empty.write_bytes(b'')
+    with pytest.raises(BagDamagedError, match=f'{empty}: byte 0: not a ROS 1 bag'):
+        BagReader(empty).__enter__()
 
 
 def test_rows_are_read_step_bytes_apart_and_big_endian_pixels_are_swapped():

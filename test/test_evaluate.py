@@ -106,7 +106,7 @@ def test_tum_files_parse_and_line_up_with_the_ground_truth(evaluated, sweep):
     stamps_true, truth = read_tum(out / 'tum' / 'ground_truth.tum')
     stamps_est, estimated = read_tum(out / 'tum' / 'SIFT.tum')
     assert len(stamps_true) == 31 and set(stamps_est) <= set(stamps_true)
-    track = load_dataset(sweep).ground_truth()
+    track = load_dataset(sweep).ground_truth().track
     for stamp, T in zip(stamps_true, truth, strict=True):
         assert np.allclose(T.t, track.interpolate(stamp).t, atol=1e-6)
     positions = {s: T.t for s, T in zip(stamps_true, truth, strict=True)}

@@ -39,15 +39,23 @@ def test_camera_info_with_an_unknown_model_is_refused():
         camera_info_to_model(msg)
 
 
-def test_pose_messages_round_trip():
-    from feature_localizer.nodes.conversions import pose_is_finite, pose_to_rigid, rigid_to_pose
+def test_pose_messages_round_trip_and_broken_poses_are_refused():
+    from geometry_msgs.msg import PoseStamped
+
+    from feature_localizer.io.pose_messages import pose_of_message
+    from feature_localizer.nodes.conversions import rigid_to_pose
 
     T = RigidTransform.from_pose([1.0, -2.0, 3.5], [0.1, 0.2, 0.3, 0.9])
-    pose = rigid_to_pose(T)
-    assert pose_is_finite(pose)
-    np.testing.assert_allclose(pose_to_rigid(pose).as_matrix(), T.as_matrix(), atol=1e-12)
-    pose.orientation.w = float('nan')
-    assert not pose_is_finite(pose)
+    msg = PoseStamped(pose=rigid_to_pose(T))
+    np.testing.assert_allclose(pose_of_message(msg)[1].as_matrix(), T.as_matrix(), atol=1e-12)
+    for broken, complaint in ((('w', float('nan')), 'non-finite'), (('w', 1e-300), 'norm'),
+                              (('x', 3.0), 'norm')):
+        bad = PoseStamped(pose=rigid_to_pose(T))
+        setattr(bad.pose.orientation, *broken)
+        if broken[0] == 'w' and broken[1] == 1e-300:
+            bad.pose.orientation.x = bad.pose.orientation.y = bad.pose.orientation.z = 0.0
+        with pytest.raises(ValueError, match=complaint):
+            pose_of_message(bad)
 
 
 @pytest.mark.parametrize('frame_id', ['', 'a', 'mocap', 'abcdefg', 'abcdefgh', 'wörld'])

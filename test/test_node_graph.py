@@ -108,7 +108,7 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     assert algorithms.index('AKAZE') == len(algorithms) - algorithms[::-1].index('ORB')
 
     # metric poses against the ground truth of the bag
-    track = load_dataset(hover_dataset).ground_truth()
+    track = load_dataset(hover_dataset).ground_truth().track
     errors = []
     for msg in got['pose']:
         p, q = msg.pose.position, msg.pose.orientation

@@ -79,7 +79,8 @@ def test_replay_refuses_a_topic_the_bag_lacks(tmp_path, start_process):
     replay = start_process(installed_executable('bag_replay_node'), '--ros-args', '-p',
                            f'bag:={bag}', '-p', "topics:=['/b']")
     assert replay.wait(30) == 1
-    assert '/b not in' in replay.output()[1] and "key 'topics'" in replay.output()[1]
+    assert "parameter 'topics': /b not in" in replay.output()[1]
+    assert 'Traceback' not in replay.output()[1]
 
 
 def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
@@ -204,6 +205,6 @@ def test_ctrl_c_on_the_launcher_stops_every_node_cleanly(small_dataset, ros_cont
     assert len(children) == 3
     assert graph.interrupt(60) == 0, graph.output()
     node.destroy_node()
-    assert 'interrupted, every node stopped' in graph.output()[0]
+    assert 'interrupted (SIGINT), every node stopped' in graph.output()[0]
     assert not [pid for pid in children if Path(f'/proc/{pid}').exists()]
     assert 'Traceback' not in graph.output()[1]

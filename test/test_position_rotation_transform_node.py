@@ -91,24 +91,59 @@ def check_expected_camera_pose(msg):
     assert msg.header.frame_id == 'world'
 
 
-def test_pose_is_republished_as_world_camera_pose_and_nan_is_dropped(graph, spin_until):
-    from geometry_msgs.msg import PoseStamped
+def skips_reported(diagnostics, kind):
+    """The newest count of skips of ``kind`` on /diagnostics (0 before any)."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            for pair in status.values:
+                if pair.key == f'skipped ({kind})':
+                    return int(pair.value)
+    return 0
 
-    process, node = graph('-p', f'transform_file:={MOCAP_YAML}')
-    publisher, received = connect(node, spin_until, PoseStamped)
-    nan_pose = make_pose(1, (math.nan, 2.0, 3.0), YAW_30)
-    zero_quat = make_pose(3, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 0.0))
+
+@pytest.mark.parametrize('input_type', ['PoseStamped', 'TransformStamped'])
+def test_broken_mocap_poses_are_dropped_and_counted_and_the_node_lives_on(graph, spin_until,
+                                                                          input_type):
+    """NaN, a zero, a 1e-300 and a far-from-unit quaternion: none republished, none fatal."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped, TransformStamped
+
+    kind = PoseStamped if input_type == 'PoseStamped' else TransformStamped
+    process, node = graph('-p', f'transform_file:={MOCAP_YAML}', '-p',
+                          f'input_type:={input_type}')
+    publisher, received = connect(node, spin_until, kind)
+    diagnostics = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 10)
+    broken = [make_pose(1, (math.nan, 2.0, 3.0), YAW_30),
+              make_pose(3, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 0.0)),
+              make_pose(4, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0, 1e-300)),
+              make_pose(6, (1.0, 2.0, 3.0), (0.0, 0.0, 3.0, 0.0)),
+              make_pose(7, (1.0, 2.0, math.inf), YAW_30)]
     good = make_pose(2, (1.0, 2.0, 3.0), YAW_30)
-    publish_until(node, spin_until, publisher, [nan_pose, zero_quat, good],
-                  lambda: any(m.header.stamp.sec == 2 for m in received))
+    messages = [m if kind is PoseStamped else as_transform(m) for m in [*broken, good]]
+    publish_until(node, spin_until, publisher, messages,
+                  lambda: any(m.header.stamp.sec == 2 for m in received)
+                  and skips_reported(diagnostics, 'broken mocap pose') >= len(broken))
 
     assert {m.header.stamp.sec for m in received} == {2}
     check_expected_camera_pose(received[0])
-
+    assert process.process.poll() is None  # alive after every broken pose
     process.process.send_signal(signal.SIGINT)
     assert process.wait() == 0
-    _, stderr = process.output()
-    assert 'dropped a mocap pose with NaN/inf values' in stderr
+    _, stderr = process.output()  # complete: the process has ended
+    assert 'skipped (broken mocap pose)' in stderr and 'Traceback' not in stderr
+
+
+def as_transform(pose):
+    from geometry_msgs.msg import TransformStamped
+
+    msg = TransformStamped()
+    msg.header = pose.header
+    p = pose.pose.position
+    msg.transform.translation.x, msg.transform.translation.y = p.x, p.y
+    msg.transform.translation.z = p.z
+    msg.transform.rotation = pose.pose.orientation
+    return msg
 
 
 def test_transform_stamped_input_gives_the_same_camera_pose(graph, spin_until):
@@ -143,7 +178,7 @@ def test_frame_id_changes_live_and_an_empty_one_is_refused(graph, spin_until):
         return future.result().results[0]
 
     refused = set_frame('')
-    assert not refused.successful and 'non-empty' in refused.reason
+    assert not refused.successful and 'frame_id must not be empty' in refused.reason
     read_only = client.set_parameters([Parameter('transform_file', value='/elsewhere.yaml')])
     assert spin_until([node], read_only.done)
     assert not read_only.result().results[0].successful
@@ -178,7 +213,8 @@ def test_bad_transform_file_exits_non_zero_naming_file_and_key(tmp_path, start_p
 def test_missing_transform_file_parameter_is_a_clear_error(start_process):
     process = start_process(installed_executable(NODE))
     assert process.wait() == 1
-    assert "key 'transform_file': must name a yaml file" in process.output()[1]
+    assert "parameter 'transform_file': must not be empty" in process.output()[1]
+    assert 'Traceback' not in process.output()[1]
 
 
 def test_a_late_subscriber_gets_the_ground_truth_published_before_it_joined(graph, spin_until):

@@ -109,7 +109,7 @@ def test_ground_truth_from_the_bag_is_the_flown_camera_pose_despite_the_clock_of
     out, scenario = survey_dataset
     dataset = load_dataset(out)
     assert dataset.mocap.time_offset_s == pytest.approx(0.015)
-    track = dataset.ground_truth()
+    track = dataset.ground_truth().track
     renderer = FrameRenderer(scenario, load_texture(scenario))
     for t in frame_times(scenario)[1:-1]:
         truth = track.interpolate(scenario.start_time_s + t)

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from feature_localizer.cli.common import (
     add_dataset_run_options,
     chosen_algorithms,
-    positive_every,
+    output_file,
+    output_folder,
+    print_warnings,
     progress_bar,
 )
 from feature_localizer.evaluation.report import (
@@ -17,7 +18,12 @@ from feature_localizer.evaluation.report import (
     write_json,
     write_trajectories,
 )
-from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate, EvaluationInputs
+from feature_localizer.evaluation.run import (
+    DEFAULT_ALGORITHMS,
+    evaluate,
+    evaluation_warnings,
+    EvaluationInputs,
+)
 from feature_localizer.io.dataset import load_dataset
 
 
@@ -29,33 +35,35 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                     'algorithm and compares the poses with the interpolated mocap ground truth. '
                     'Prints a table; writes JSON, CSV, plots and TUM trajectories on request.')
     add_dataset_run_options(parser, DEFAULT_ALGORITHMS)
-    parser.add_argument('--json', metavar='OUT', help='results and per-frame records')
-    parser.add_argument('--csv', metavar='OUT', help='one row per frame and algorithm')
-    parser.add_argument('--plots', metavar='DIR', help='write the figures here')
-    parser.add_argument('--tum', metavar='DIR',
+    parser.add_argument('--json', type=output_file, metavar='OUT',
+                        help='results and per-frame records')
+    parser.add_argument('--csv', type=output_file, metavar='OUT',
+                        help='one row per frame and algorithm')
+    parser.add_argument('--plots', type=output_folder, metavar='DIR',
+                        help='write the figures here')
+    parser.add_argument('--tum', type=output_folder, metavar='DIR',
                         help='write ground_truth.tum and ALGORITHM.tum here (for evo_ape tum)')
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    positive_every(args.every)
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     inputs = EvaluationInputs.of(load_dataset(args.dataset))
     reports = [evaluate(inputs, name, args.every, progress_bar(f'{name:>8}'))
                for name in algorithms]
     print(markdown_table(reports))
+    print_warnings(evaluation_warnings(inputs, reports[0]))
     if args.json:
         write_json(args.json, reports)
     if args.csv:
         write_csv(args.csv, reports)
     if args.tum:
-        write_trajectories(Path(args.tum), reports)
+        write_trajectories(args.tum, reports)
     if args.plots:
         from feature_localizer.evaluation.plots import write_plots
 
-        written = write_plots(Path(args.plots), reports, inputs.map_view,
-                              inputs.dataset.root.name)
-        print(f'plots: {Path(args.plots).resolve()} ({len(written)} figures)')
+        written = write_plots(args.plots, reports, inputs.map_view, inputs.dataset.root.name)
+        print(f'plots: {args.plots.resolve()} ({len(written)} figures)')
     return 0
 

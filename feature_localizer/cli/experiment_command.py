@@ -9,8 +9,12 @@ from pathlib import Path
 
 from feature_localizer.cli.common import (
     add_algorithm_list_option,
+    at_least_one,
     chosen_algorithms,
     CommandError,
+    number,
+    output_figure,
+    output_file,
     progress_bar,
 )
 from feature_localizer.evaluation.experiments import breakdown, MAP_HEIGHT_M, sweep, SweepPoint
@@ -28,18 +32,19 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                     '2 %% of the height and 2°).')
     parser.add_argument('kind', choices=('scale', 'rotation'))
     add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
-    parser.add_argument('--values', type=float, nargs='+', metavar='V',
+    parser.add_argument('--values', type=number(), nargs='+', metavar='V',
                         help='scales or angles to test (default 0.5–6 by 0.25, or 0–180 by 15)')
-    parser.add_argument('--trials', type=int, default=4, help='views per value (default 4)')
-    parser.add_argument('--json', metavar='OUT')
-    parser.add_argument('--plot', metavar='OUT.png')
+    parser.add_argument('--trials', type=at_least_one, default=4,
+                        help='views per value (default 4)')
+    parser.add_argument('--json', type=output_file, metavar='OUT')
+    parser.add_argument('--plot', type=output_figure, metavar='OUT.png')
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    if args.trials < 1:
-        raise CommandError(f'--trials must be at least 1, got {args.trials}')
+    if args.kind == 'scale' and args.values and min(args.values) <= 0:
+        raise CommandError(f'--values: scale changes must be > 0, got {min(args.values):g}')
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     results = sweep(args.kind, algorithms, args.values, args.trials,
                     progress=progress_bar(args.kind))

@@ -8,13 +8,17 @@ import sys
 
 import yaml
 
-from feature_localizer.cli.common import CommandError, write_image
-from feature_localizer.io.bag_reader import BagMessage, BagReader
+from feature_localizer.cli.common import (
+    CommandError,
+    non_negative,
+    number,
+    output_image,
+    write_image,
+)
+from feature_localizer.io.bag_reader import BagMessage, BagReader, IMAGE_TYPES
 from feature_localizer.io.dataset import is_dataset, load_dataset
 from feature_localizer.io.image_messages import to_opencv
 from feature_localizer.io.pose_messages import stamp_seconds
-
-IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -29,10 +33,11 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
     parser.add_argument('--topic', help="image topic (default: the dataset's, or the bag's "
                                         'only image topic)')
     which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument('--index', type=int, metavar='N', help='0-based index on the topic')
-    which.add_argument('--time', type=float, metavar='SECONDS',
+    which.add_argument('--index', type=number(0, integer=True), metavar='N',
+                       help='0-based index on the topic')
+    which.add_argument('--time', type=non_negative, metavar='SECONDS',
                        help="seconds from the bag's first message; the nearest frame is taken")
-    parser.add_argument('--out', required=True, type=Path, metavar='FRAME.png')
+    parser.add_argument('--out', required=True, type=output_image, metavar='FRAME.png')
     parser.set_defaults(run=run)
 
 
@@ -45,13 +50,13 @@ def run(args: argparse.Namespace) -> int:
         info = bag.topics.get(topic)
         if info is None or info.msgtype not in IMAGE_TYPES:
             raise CommandError(f'{bag_path}: no image topic {topic}; image topics: '
-                               f'{", ".join(_image_topics(bag)) or "none"}')
+                               f'{", ".join(bag.image_topics) or "none"}')
         index, item = _select(bag, topic, args.index, args.time)
     write_image(args.out, to_opencv(item.message))
     report = {'topic': topic, 'index': index, 'stamp': stamp_seconds(item.message.header),
               'bag_time_ns': item.timestamp_ns}
     if dataset is not None:
-        truth = dataset.ground_truth().interpolate(report['stamp'])
+        truth = dataset.ground_truth().track.interpolate(report['stamp'])
         report['ground_truth'] = None if truth is None else {
             'frame': 'world (camera optical frame pose, T_world_cam)',
             'position': [float(v) for v in truth.t],
@@ -72,6 +77,9 @@ def _select(bag: BagReader, topic: str, index: int | None,
         raise CommandError(f'{topic} ended before index {index}')
     assert seconds is not None and bag.start_time_ns is not None
     target = bag.start_time_ns + round(seconds * 1e9)
+    duration_s = ((bag.end_time_ns or bag.start_time_ns) - bag.start_time_ns) * 1e-9
+    if seconds > duration_s:
+        raise CommandError(f'--time {seconds:g} is after the end of the bag ({duration_s:.3f} s)')
     best: tuple[int, BagMessage] | None = None
     for i, item in enumerate(bag.messages([topic])):
         if best is None or abs(item.timestamp_ns - target) < abs(best[1].timestamp_ns - target):
@@ -83,12 +91,8 @@ def _select(bag: BagReader, topic: str, index: int | None,
     return best
 
 
-def _image_topics(bag: BagReader) -> list[str]:
-    return sorted(name for name, info in bag.topics.items() if info.msgtype in IMAGE_TYPES)
-
-
 def _only_image_topic(bag: BagReader) -> str:
-    topics = _image_topics(bag)
+    topics = bag.image_topics
     if len(topics) != 1:
         raise CommandError(f'{bag.path}: holds {len(topics)} image topics '
                            f'({", ".join(topics) or "none"}); choose one with --topic')

@@ -10,6 +10,9 @@ import numpy as np
 from feature_localizer.cli.common import (
     add_algorithm_options,
     algorithm_params,
+    at_least_one,
+    output_file,
+    output_image,
     read_image,
     write_image,
     write_json,
@@ -25,10 +28,12 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
         description='Prints the keypoint count and the detect+describe time of an algorithm.')
     parser.add_argument('image', help='image file')
     add_algorithm_options(parser)
-    parser.add_argument('--repeat', type=int, default=1, metavar='N',
+    parser.add_argument('--repeat', type=at_least_one, default=1, metavar='N',
                         help='run N times and report the median time (default 1)')
-    parser.add_argument('--json', metavar='OUT', help='write the keypoints as JSON')
-    parser.add_argument('--draw', metavar='OUT.png', help='draw the keypoints')
+    parser.add_argument('--json', type=output_file, metavar='OUT',
+                        help='write the keypoints as JSON')
+    parser.add_argument('--draw', type=output_image, metavar='OUT.png',
+                        help='draw the keypoints')
     parser.set_defaults(run=run)
 
 
@@ -37,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     image = read_image(args.image)
     algorithm = create_feature_algorithm(args.algorithm, **algorithm_params(args.param))
     times = []
-    for _ in range(max(1, args.repeat)):
+    for _ in range(args.repeat):
         start = time.perf_counter()
         features = algorithm.detect_and_compute(image)
         times.append((time.perf_counter() - start) * 1e3)

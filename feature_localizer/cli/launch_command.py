@@ -3,25 +3,40 @@
 Each node runs as its installed executable (``lib/feature_localizer/<node>``, as ``ros2 run``
 starts it) with the graph's parameter file and the dataset's settings. The graph ends when the
 bag has been played (plus ``--linger`` seconds for the last frames), when a node fails, or on
-Ctrl-C; every node is then interrupted (SIGINT, as ``ros2 launch`` does) and waited for.
+SIGINT (Ctrl-C), SIGTERM or SIGHUP; every node is then interrupted (SIGINT, as ``ros2 launch``
+does), waited for, and killed if it does not end within `STOP_TIMEOUT_S`. A launcher killed
+outright (SIGKILL, where it can do nothing) cannot leave its nodes running either: each node
+is started with the kernel's parent-death signal (``PR_SET_PDEATHSIG``) set to SIGTERM, so it
+stops itself cleanly when the launcher dies, however that happens.
 """
 
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+import ctypes
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
+from types import FrameType
 
-from feature_localizer.cli.common import CommandError
+from feature_localizer.cli.common import CommandError, non_negative
 from feature_localizer.graphs import graph_nodes, GRAPHS, NodeSpec, parameter_file
 from feature_localizer.package_files import package_file, PackageFileNotFoundError
 
 #: Seconds a node gets to exit after SIGINT before it is killed.
 STOP_TIMEOUT_S = 10.0
+#: Signals that end the graph cleanly.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: prctl(2) option: the signal the kernel sends a process when its parent dies.
+PR_SET_PDEATHSIG = 1
+
+
+class _StopGraphError(Exception):
+    """A stop signal arrived (raised in the main thread by the signal handler)."""
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -37,7 +52,7 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help="parameter file (default: the package's config/GRAPH.yaml)")
     parser.add_argument('--set', action='append', default=[], metavar='NODE:NAME=VALUE',
                         help='override one parameter of one node (repeatable)')
-    parser.add_argument('--linger', type=float, default=2.0, metavar='S',
+    parser.add_argument('--linger', type=non_negative, default=2.0, metavar='S',
                         help='seconds to keep the graph up after the bag is played')
     parser.add_argument('--keep-running', action='store_true',
                         help='do not end the graph when the bag is played')
@@ -52,20 +67,42 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f'{params_file}: no such parameter file')
     overrides = _overrides(args.set, {spec.executable for spec in specs})
     processes: dict[str, subprocess.Popen[bytes]] = {}
-    interrupted = False
+    interrupted = None
+    previous = {sig: signal.signal(sig, _raise_stop) for sig in STOP_SIGNALS}
     try:
         for spec in specs:
             processes[spec.executable] = subprocess.Popen(
-                _command(spec, params_file, overrides.get(spec.executable, [])))
+                _command(spec, params_file, overrides.get(spec.executable, [])),
+                preexec_fn=_die_with_parent(os.getpid()))
         print(f'{args.graph}: started {", ".join(processes)}', flush=True)
         status = _supervise(processes, args.linger, args.keep_running)
-    except KeyboardInterrupt:
-        interrupted, status = True, 0
+    except (_StopGraphError, KeyboardInterrupt) as stop:
+        interrupted, status = str(stop) or 'SIGINT', 0
     finally:
+        for sig in STOP_SIGNALS:  # the stopping itself is not interrupted
+            signal.signal(sig, signal.SIG_IGN)
         _stop(processes)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if interrupted:
-        print(f'{args.graph}: interrupted, every node stopped', flush=True)
+        print(f'{args.graph}: interrupted ({interrupted}), every node stopped', flush=True)
     return status
+
+
+def _raise_stop(signum: int, frame: FrameType | None) -> None:
+    raise _StopGraphError(signal.Signals(signum).name)
+
+
+def _die_with_parent(parent: int) -> Callable[[], None]:
+    """Return what the child runs before exec: ask for SIGTERM when the launcher dies."""
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def prepare() -> None:
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the launcher died before prctl took effect
+            os._exit(1)
+
+    return prepare
 
 
 def _supervise(processes: dict[str, subprocess.Popen[bytes]], linger: float,
@@ -119,8 +156,8 @@ def _executable(name: str) -> list[str]:
         candidate = Path(prefix) / 'lib' / 'feature_localizer' / name
         if prefix and candidate.is_file() and os.access(candidate, os.X_OK):
             return [str(candidate)]
-    return [sys.executable, '-c', f'import sys; from feature_localizer.nodes.{name} import '
-                                  'main; sys.exit(main())']
+    return [sys.executable, '-c', 'import sys; from feature_localizer.nodes.executables '
+                                  f"import run; sys.exit(run('{name}'))"]
 
 
 def _package_params(graph: str) -> Path:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+import os
 import sys
 
 from feature_localizer import __version__
@@ -38,12 +39,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Exit status when the reader of our output went away (``| head``), as for a process that
+#: SIGPIPE ended (128 + 13).
+BROKEN_PIPE_STATUS = 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``feature-localizer``; bad input is one line on stderr and exit status 2."""
     args = build_parser().parse_args(argv)
     try:
         status: int = args.run(args)
+        sys.stdout.flush()
     except (FeatureLocalizerError, ValueError) as err:
         print(f'feature-localizer {args.command}: error: {err}', file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the rest of the output has nowhere to go; keep Python from failing on it at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return BROKEN_PIPE_STATUS
     return status

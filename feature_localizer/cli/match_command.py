@@ -8,6 +8,10 @@ import time
 from feature_localizer.cli.common import (
     add_algorithm_options,
     algorithm_params,
+    number,
+    output_file,
+    output_image,
+    positive,
     read_image,
     write_image,
     write_json,
@@ -27,14 +31,16 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
     parser.add_argument('image_a', help='first image (the "frame")')
     parser.add_argument('image_b', help='second image (the "map")')
     add_algorithm_options(parser)
-    parser.add_argument('--ratio', type=float, default=0.75, help="Lowe's ratio (0.75)")
+    parser.add_argument('--ratio', type=number(0.0, 1.0, open_low=True), default=0.75,
+                        help="Lowe's ratio, in (0, 1] (0.75)")
     parser.add_argument('--mutual', action='store_true', help='keep mutual best matches only')
     parser.add_argument('--matcher', choices=METHODS, default='bruteforce')
     parser.add_argument('--estimator', choices=list(ESTIMATORS), default='MAGSAC')
-    parser.add_argument('--threshold', type=float, default=3.0,
+    parser.add_argument('--threshold', type=positive, default=3.0,
                         help='inlier reprojection threshold, px (3)')
-    parser.add_argument('--json', metavar='OUT', help='write counts, times and H as JSON')
-    parser.add_argument('--draw', metavar='OUT.png',
+    parser.add_argument('--json', type=output_file, metavar='OUT',
+                        help='write counts, times and H as JSON')
+    parser.add_argument('--draw', type=output_image, metavar='OUT.png',
                         help='draw the matches (inliers green) and the outline of A in B')
     parser.set_defaults(run=run)
 

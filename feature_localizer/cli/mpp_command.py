@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from feature_localizer.cli.common import CommandError
+from feature_localizer.cli.common import at_least_one, CommandError, output_figure, positive
 from feature_localizer.core.calibration_files import load_camera
 from feature_localizer.core.meters_per_pixel import HIRISE_MPP, NadirCamera
 
@@ -22,17 +22,17 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument('--camchain', metavar='YAML',
                         help='Kalibr camchain or camera_info yaml to take the camera from')
-    source.add_argument('--focal', type=float, metavar='PX', help='focal length in pixels')
+    source.add_argument('--focal', type=positive, metavar='PX', help='focal length in pixels')
     parser.add_argument('--camera', default='cam0', help='camchain entry (default cam0)')
-    parser.add_argument('--resolution', type=int, metavar='PX',
+    parser.add_argument('--resolution', type=at_least_one, metavar='PX',
                         help='pixels along the axis (with --focal)')
-    parser.add_argument('--sensor-size', type=float, metavar='M',
+    parser.add_argument('--sensor-size', type=positive, metavar='M',
                         help='sensor size along the axis in metres (for the angle of view)')
-    parser.add_argument('--heights', type=float, nargs='+', metavar='M',
+    parser.add_argument('--heights', type=positive, nargs='+', metavar='M',
                         default=[0.5, 1, 2, 5, 10, 20, 50, 100, 200])
-    parser.add_argument('--orbital-mpp', type=float, default=HIRISE_MPP, metavar='M',
+    parser.add_argument('--orbital-mpp', type=positive, default=HIRISE_MPP, metavar='M',
                         help='orbital image resolution to match (default 0.3, HiRISE)')
-    parser.add_argument('--plot', metavar='OUT.png',
+    parser.add_argument('--plot', type=output_figure, metavar='OUT.png',
                         help="meters per pixel against height with the orbital resolution's "
                              "height marked (the thesis's Fig. 5.4)")
     parser.set_defaults(run=run)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from feature_localizer.cli.common import CommandError, progress_bar
+from feature_localizer.cli.common import CommandError, output_folder, positive, progress_bar
 from feature_localizer.io.bag_writer import BAG_FORMATS
 from feature_localizer.io.dataset import is_dataset
 from feature_localizer.sim.flight_writer import remove_bag, write_flight
@@ -22,9 +22,9 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                     f'dataset folder: bag, camchain.yaml, map.png, map_pose.yaml, mocap.yaml. '
                     f'Scenarios: {names}.')
     parser.add_argument('scenario', help='scenario name or manifest path')
-    parser.add_argument('--out', type=Path, metavar='DIR',
+    parser.add_argument('--out', type=output_folder, metavar='DIR',
                         help='dataset folder to write (default: bags/SCENARIO)')
-    parser.add_argument('--duration', type=float, metavar='S',
+    parser.add_argument('--duration', type=positive, metavar='S',
                         help="flight length in seconds (default: the manifest's)")
     parser.add_argument('--format', choices=BAG_FORMATS, default='mcap',
                         help='bag format (default mcap)')
@@ -35,8 +35,6 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
-    if args.duration is not None and not args.duration > 0:
-        raise CommandError(f'--duration must be positive, got {args.duration}')
     scenario = load_scenario(args.scenario, args.duration)
     out: Path = args.out or Path('bags') / scenario.name
     if out.exists() and any(out.iterdir()):

@@ -292,13 +292,37 @@ def _split(name: str) -> tuple[str, str | None]:
 
 
 def to_gray_uint8(image: Image) -> NDArray[np.uint8]:
-    """Grayscale uint8 view of an image (BGR or BGRA colour; 16-bit and float are rescaled)."""
+    """Grayscale uint8 view of an image (BGR or BGRA colour; other depths as `to_uint8`)."""
     if image.ndim == 3:
         code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
         image = cv2.cvtColor(image, code)
+    return to_uint8(image)
+
+
+#: Share of the darkest and of the brightest pixels that `to_uint8` saturates.
+STRETCH_CLIP = 0.001
+
+
+def to_uint8(image: Image) -> NDArray[np.uint8]:
+    """Bring an image of any depth to 8 bits, channels unchanged.
+
+    uint8 is returned as it is. Deeper integer images (mono16, 12-bit sensors in 16-bit words,
+    16-bit orthophotos) are stretched linearly from their 0.1th to their 99.9th percentile onto
+    0-255, as a camera driver's automatic gain does: a plain cast would wrap around, and a
+    shift by 8 bits would leave a 12-bit image nearly black. Float images in [0, 1] are scaled
+    by 255, other floats clipped to 0-255.
+    """
     if image.dtype == np.uint8:
         return np.asarray(image, dtype=np.uint8)
-    if image.dtype == np.uint16:
-        return (np.asarray(image, dtype=np.uint16) >> 8).astype(np.uint8)
+    if np.issubdtype(image.dtype, np.integer):
+        values = np.asarray(image)
+        low, high = (float(v) for v in np.quantile(
+            values.reshape(-1)[::max(1, values.size // 250_000)],
+            [STRETCH_CLIP, 1.0 - STRETCH_CLIP]))
+        if high <= low:  # a flat image: keep its level on the type's full range
+            top = float(np.iinfo(values.dtype.name).max)
+            return np.full(values.shape, round(255 * max(high, 0.0) / top), np.uint8)
+        scaled = (values.astype(np.float32) - low) * (255.0 / (high - low))
+        return np.asarray(np.clip(scaled, 0, 255), dtype=np.uint8)
     scaled = np.clip(image.astype(np.float64) * (255.0 if image.max() <= 1.0 else 1.0), 0, 255)
     return scaled.astype(np.uint8)

@@ -100,17 +100,64 @@ class PoseTrack:
         return RigidTransform(quat_xyzw_to_matrix(self.quats_xyzw[i]), self.positions[i].copy())
 
 
+@dataclass(frozen=True)
+class TimeJump:
+    """What a ground-truth stream did when its time left the line it was on.
+
+    Attributes
+    ----------
+    kind : str
+        ``'discarded'``: samples far from the stream's time that the stream did not follow
+        (a corrupt stamp) were dropped; ``'restarted'``: the stream went back in time and stayed
+        there (a replay that loops, a simulated clock reset), so the buffer was emptied and
+        restarted on the new time line; ``'resumed'``: the stream went on after a gap.
+    from_s, to_s : float
+        The newest stamp before, and the first stamp of the jump.
+    samples : int
+        Samples discarded (``'discarded'``) or held and then kept (otherwise).
+
+    """
+
+    kind: str
+    from_s: float
+    to_s: float
+    samples: int
+
+    def describe(self) -> str:
+        """One line for a warning."""
+        step = self.to_s - self.from_s
+        if self.kind == 'discarded':
+            return (f'discarded {self.samples} ground-truth sample(s) stamped {step:+.3f} s '
+                    f'from the stream (at {self.from_s:.3f} s); the stream went on without them')
+        if self.kind == 'restarted':
+            return (f'ground-truth time jumped back by {-step:.3f} s (from {self.from_s:.3f} s '
+                    f'to {self.to_s:.3f} s) and stayed there: buffer emptied, restarted on the '
+                    'new time line')
+        return f'ground truth resumed after a gap of {step:.3f} s (at {self.to_s:.3f} s)'
+
+
 class PoseBuffer:
     """Poses arriving in time order (a live ground-truth stream), kept for ``horizon_s``.
 
-    `interpolate` answers like `PoseTrack.interpolate`; out-of-order samples are ignored and
-    samples older than the horizon dropped, so memory stays bounded on a long stream.
+    `interpolate` answers like `PoseTrack.interpolate`. Samples older than the horizon are
+    dropped, so memory stays bounded on a long stream. A sample up to ``jump_s`` older than the
+    newest is late and dropped (counted in `late`). A sample further away, ahead or behind, is
+    held until the next `CONFIRMATIONS` samples tell whether the stream follows it: if they go
+    on from the held one, the stream has jumped (back: the buffer restarts on the new time
+    line; ahead: it resumes after a gap); if they go on from before, the held samples were
+    outliers and are discarded. Either way `append` returns the `TimeJump`, for a warning.
     """
 
-    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.1) -> None:
-        self.horizon_s, self.max_gap_s = horizon_s, max_gap_s
+    #: Samples that must follow a jump for it to be taken as the stream's new time.
+    CONFIRMATIONS = 3
+
+    def __init__(self, horizon_s: float = 30.0, max_gap_s: float = 0.1,
+                 jump_s: float = 1.0) -> None:
+        self.horizon_s, self.max_gap_s, self.jump_s = horizon_s, max_gap_s, jump_s
         self._stamps: list[float] = []
         self._poses: list[RigidTransform] = []
+        self._held: list[tuple[float, RigidTransform]] = []
+        self.late = 0
 
     def __len__(self) -> int:
         """Return the number of samples held."""
@@ -121,16 +168,48 @@ class PoseBuffer:
         """Stamp of the newest sample, None before the first."""
         return self._stamps[-1] if self._stamps else None
 
-    def append(self, stamp: float, T: RigidTransform) -> bool:
-        """Add a sample; return False (and keep nothing) unless it is newer than the last."""
-        if self._stamps and stamp <= self._stamps[-1]:
-            return False
+    def append(self, stamp: float, T: RigidTransform) -> TimeJump | None:
+        """Add a sample (see the class docstring); return the jump it settled, if any."""
+        if not math.isfinite(stamp):
+            raise ValueError(f'stamp must be finite, got {stamp}')
+        if self._held:
+            return self._after_held(stamp, T)
+        last = self.latest_stamp
+        if last is None or last < stamp <= last + self.jump_s:
+            self._keep(stamp, T)
+        elif last - self.jump_s <= stamp <= last:
+            self.late += 1
+        else:
+            self._held.append((stamp, T))
+        return None
+
+    def _after_held(self, stamp: float, T: RigidTransform) -> TimeJump | None:
+        last = self.latest_stamp
+        assert last is not None
+        held_last = self._held[-1][0]
+        if held_last < stamp <= held_last + self.jump_s:
+            self._held.append((stamp, T))
+            if len(self._held) <= self.CONFIRMATIONS:
+                return None
+            held, self._held = self._held, []
+            kind = 'restarted' if held[0][0] < last else 'resumed'
+            if kind == 'restarted':
+                self._stamps.clear()
+                self._poses.clear()
+            for sample in held:
+                self._keep(*sample)
+            return TimeJump(kind, last, held[0][0], len(held))
+        jump = TimeJump('discarded', last, self._held[0][0], len(self._held))
+        self._held = []
+        self.append(stamp, T)
+        return jump
+
+    def _keep(self, stamp: float, T: RigidTransform) -> None:
         self._stamps.append(stamp)
         self._poses.append(T)
         old = bisect.bisect_left(self._stamps, stamp - self.horizon_s)
         if old > 0:
             del self._stamps[:old], self._poses[:old]
-        return True
 
     def interpolate(self, stamp: float) -> RigidTransform | None:
         """Pose at ``stamp``; None outside the samples held or across a gap over max_gap_s."""

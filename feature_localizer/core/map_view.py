@@ -17,6 +17,14 @@ from feature_localizer.errors import ConfigError
 UP = np.array([0.0, 0.0, 1.0])
 
 
+class MapPoseError(ValueError):
+    """The map camera's pose cannot have taken a map of the ground; ``key`` is to blame."""
+
+    def __init__(self, key: str, reason: str) -> None:
+        self.key = key
+        super().__init__(reason)
+
+
 @dataclass(frozen=True)
 class MapView:
     """The map image with the undistorted camera that took it and that camera's world pose.
@@ -36,7 +44,14 @@ class MapView:
     T_world_cam: RigidTransform
 
     def __post_init__(self) -> None:
-        """Check that the camera fits the image and sees the ground from above."""
+        """Check that the camera fits the image and sees the ground from above.
+
+        Raises
+        ------
+        ValueError
+            If the camera model does not fit the image; `MapPoseError` if the pose is wrong.
+
+        """
         height, width = self.image.shape[:2]
         if (width, height) != self.camera.size:
             raise ValueError(f'map image is {width}×{height}, its camera model '
@@ -44,9 +59,11 @@ class MapView:
         if self.camera.is_distorted:
             raise ValueError('the map camera model must be undistorted')
         if self.plane_distance <= 0:
-            raise ValueError('the map camera must be above the ground plane (z > 0)')
+            raise MapPoseError('position', 'the map camera must be above the ground plane '
+                               f'(z > 0), got z = {self.plane_distance:g}')
         if self.normal_in_camera[2] <= 0:
-            raise ValueError('the map camera does not look at the ground')
+            raise MapPoseError('orientation', 'the map camera does not look at the ground '
+                               '(its optical axis must point down, z < 0 in the world)')
 
     @property
     def plane_distance(self) -> float:

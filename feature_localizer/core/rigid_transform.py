@@ -18,6 +18,11 @@ FloatArray = NDArray[np.float64]
 #: values); such a matrix is then projected exactly onto SO(3).
 ROTATION_TOLERANCE = 1e-4
 
+#: Largest deviation of a measured quaternion's norm from 1 still taken as a rotation. A
+#: sensor or a message sends unit quaternions (up to float32 rounding); one far from unit
+#: length (zero, 1e-300, garbage) is a broken sample, as tf2 also refuses such transforms.
+MEASURED_QUATERNION_TOLERANCE = 0.01
+
 
 def quat_xyzw_to_matrix(quat_xyzw: ArrayLike) -> FloatArray:
     """Return the rotation matrix of a quaternion.
@@ -159,6 +164,33 @@ class RigidTransform:
     def from_pose(cls, position: ArrayLike, quat_xyzw: ArrayLike) -> RigidTransform:
         """Make the transform of a pose: ``position`` (shape (3,)), ``quat_xyzw`` (shape (4,))."""
         return cls.from_rotation_translation(quat_xyzw_to_matrix(quat_xyzw), position)
+
+    @classmethod
+    def from_measured_pose(cls, position: ArrayLike, quat_xyzw: ArrayLike) -> RigidTransform:
+        """Make the transform of a pose a sensor or a message gave, refusing broken ones.
+
+        Unlike `from_pose` (for hand-written files, where any non-zero scale of a quaternion is
+        accepted), the quaternion must be of unit length within
+        `MEASURED_QUATERNION_TOLERANCE`: this is the one check every reader of mocap and pose
+        messages applies before using a sample.
+
+        Raises
+        ------
+        ValueError
+            Saying what is wrong: a non-finite number, or a quaternion not of unit length.
+
+        """
+        values = np.concatenate([np.asarray(position, np.float64).reshape(3),
+                                 np.asarray(quat_xyzw, np.float64).reshape(4)])
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f'pose has non-finite values: {values.tolist()}')
+        quat = values[3:]
+        scale = float(np.abs(quat).max())  # scaled first, so a 1e-300 does not square to 0
+        norm = scale * float(np.linalg.norm(quat / scale)) if scale > 0 else 0.0
+        if abs(norm - 1.0) > MEASURED_QUATERNION_TOLERANCE:
+            raise ValueError(f'quaternion [x, y, z, w] = {quat.tolist()} has norm {norm:.3g}, '
+                             'not 1')
+        return cls.from_pose(values[:3], values[3:])
 
     @property
     def quat_xyzw(self) -> FloatArray:

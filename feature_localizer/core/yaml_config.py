@@ -28,6 +28,9 @@ def load_yaml_mapping(path: str | os.PathLike[str]) -> dict[str, Any]:
         text = file.read_text(encoding='utf-8')
     except OSError as err:
         raise ConfigError(file, None, f'cannot read: {err.strerror or err}') from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(file, None, f'not UTF-8 text (byte {err.start} is 0x'
+                          f'{err.object[err.start]:02x})') from err
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as err:

@@ -22,7 +22,12 @@ from feature_localizer.evaluation.report import (
     write_json,
     write_trajectories,
 )
-from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, evaluate, EvaluationInputs
+from feature_localizer.evaluation.run import (
+    DEFAULT_ALGORITHMS,
+    evaluate,
+    evaluation_warnings,
+    EvaluationInputs,
+)
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.sim.flight_writer import remove_bag, write_flight
 from feature_localizer.sim.scenario import load_scenario
@@ -57,6 +62,8 @@ def main(argv: list[str] | None = None) -> int:
         write_trajectories(out / 'tum', reports)
         write_plots(out / 'plots', reports, inputs.map_view, name)
         table = f'### {name}\n\n{markdown_table(reports)}\n'
+        for line in evaluation_warnings(inputs, reports[0]):
+            table += f'\nWarning: {line}\n'
         if name == 'z_sweep':
             table += ('\nCorrect % (position within 2 % of height; frames) per scale change, '
                       'frame GSD / map GSD:\n\n'

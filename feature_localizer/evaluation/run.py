@@ -2,7 +2,9 @@
 
 The same `Localizer` the nodes run, on every (or every n-th) frame of the dataset's image topic:
 undistorted with the camchain's cam0 model, localized against the map, and compared with the
-ground-truth camera pose interpolated at the frame's stamp (`Dataset.ground_truth`).
+ground-truth camera pose interpolated at the frame's stamp (`Dataset.ground_truth`). A frame
+that does not decode is a failed frame with its reason, not the end of the run; a damaged bag
+is evaluated up to the damage, which the report names (`evaluation_warnings`).
 """
 
 from __future__ import annotations
@@ -14,20 +16,22 @@ from typing import Any
 
 import numpy as np
 
-from feature_localizer.core.ground_truth import heading_deg, pose_error, PoseTrack, rmse, wrap_deg
-from feature_localizer.core.localizer import Localizer
+from feature_localizer.core.ground_truth import heading_deg, pose_error, rmse, wrap_deg
+from feature_localizer.core.localizer import LocalizationResult, Localizer
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.io.bag_reader import BagReader
-from feature_localizer.io.dataset import Dataset
-from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.io.dataset import Dataset, GroundTruth
+from feature_localizer.io.image_messages import ImageEncodingError, to_opencv
 from feature_localizer.io.pose_messages import stamp_seconds
 
 #: Algorithms evaluated when none are named: the thesis's four and the other single ones.
 DEFAULT_ALGORITHMS = ('SIFT', 'SURF', 'USURF', 'ORB', 'AKAZE', 'BRISK')
 
 Progress = Callable[[int, int], None]
+#: How the failure of a frame whose message does not decode begins.
+UNDECODABLE = 'undecodable frame'
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,8 @@ class FrameRecord:
     ms: float
     #: Milliseconds per pipeline stage (`Localizer` STAGES that ran).
     stage_ms: dict[str, float] = field(default_factory=dict)
+    #: Why the frame was not localized (None if it was).
+    failure: str | None = None
     T_world_est: RigidTransform | None = field(default=None, repr=False)
     T_world_true: RigidTransform | None = field(default=None, repr=False)
 
@@ -61,7 +67,7 @@ class FrameRecord:
         keys = ('index', 'stamp', 'height_m', 'scale', 'yaw_gt_deg', 'yaw_diff_deg',
                 'features_map', 'features_frame', 'matches_ratio', 'inliers', 'inlier_ratio',
                 'localized', 'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
-                'tilt_error_deg', 'ms', 'stage_ms')
+                'tilt_error_deg', 'ms', 'stage_ms', 'failure')
         return {key: getattr(self, key) for key in keys}
 
 
@@ -71,6 +77,8 @@ class AlgorithmReport:
 
     algorithm: str
     frames: tuple[FrameRecord, ...]
+    #: Where the bag is damaged, if it is: the frames are those before the damage.
+    damage: str | None = None
 
     @property
     def localized(self) -> int:
@@ -82,12 +90,27 @@ class AlgorithmReport:
         """Localized frames over frames."""
         return self.localized / len(self.frames) if self.frames else 0.0
 
+    @property
+    def undecodable(self) -> list[FrameRecord]:
+        """Frames whose message did not decode."""
+        return [f for f in self.frames if f.failure and f.failure.startswith(UNDECODABLE)]
+
+    @property
+    def timed_ms(self) -> list[float]:
+        """Milliseconds of each frame that went through the pipeline."""
+        return [f.ms for f in self.frames if math.isfinite(f.ms)]
+
+    @property
+    def with_truth(self) -> int:
+        """Frames the ground truth covers."""
+        return sum(f.T_world_true is not None for f in self.frames)
+
     def _errors(self, name: str) -> list[float]:
         return [v for f in self.frames if (v := getattr(f, name)) is not None]
 
     def summary(self) -> dict[str, Any]:
         """Return the JSON summary (without the per-frame list)."""
-        ms = [f.ms for f in self.frames]
+        ms = self.timed_ms
         ratios = [f.inlier_ratio for f in self.frames if f.matches_ratio]
         return {
             'algorithm': self.algorithm, 'frames': len(self.frames), 'localized': self.localized,
@@ -98,6 +121,8 @@ class AlgorithmReport:
             'tilt_rmse_deg': rmse(self._errors('tilt_error_deg')),
             'median_ms': float(np.median(ms)) if ms else math.nan,
             'mean_inlier_ratio': float(np.mean(ratios)) if ratios else 0.0,
+            'frames_with_ground_truth': self.with_truth,
+            'undecodable_frames': len(self.undecodable), 'bag_damage': self.damage,
         }
 
     def document(self) -> dict[str, Any]:
@@ -109,19 +134,29 @@ class AlgorithmReport:
 class EvaluationInputs:
     """What every algorithm's run over one dataset shares, read once.
 
-    The map, the undistortion of cam0, and the ground truth from the bag's mocap topic.
+    The map, the undistortion of cam0, the ground truth from the bag's mocap topic, and the
+    number of frames on the image topic.
     """
 
     dataset: Dataset
     map_view: MapView
     undistorter: Undistorter
-    truth: PoseTrack
+    ground_truth: GroundTruth
+    frame_count: int
 
     @classmethod
     def of(cls, dataset: Dataset) -> EvaluationInputs:
-        """Read the map and the ground truth of ``dataset``."""
+        """Read the map and the ground truth of ``dataset`` and check its frames are there.
+
+        Raises
+        ------
+        ConfigError
+            For a missing part of the dataset, naming the file and key to blame.
+
+        """
+        frames = dataset.image_stream()
         return cls(dataset, dataset.map_view(), Undistorter(dataset.camera),
-                   dataset.ground_truth())
+                   dataset.ground_truth(), frames.count)
 
 
 def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
@@ -136,24 +171,57 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
     """
     dataset, undistorter = inputs.dataset, inputs.undistorter
     localizer = Localizer(inputs.map_view, undistorter.output, algorithm)
+    total = (inputs.frame_count + every - 1) // every
+    records = []
     with BagReader(dataset.bag) as bag:
-        total = (bag.topics[dataset.image_topic].count + every - 1) // every
-        records = []
-        for index, item in enumerate(bag.messages([dataset.image_topic])):
+        for index, item in enumerate(bag.messages([dataset.image_topic], strict=False)):
             if index % every:
                 continue
-            frame = undistorter.undistort_image(to_opencv(item.message))
             stamp = stamp_seconds(item.message.header)
-            result = localizer.localize(frame)
+            try:
+                frame = undistorter.undistort_image(to_opencv(item.message))
+            except ImageEncodingError as err:
+                result = LocalizationResult(features_map=0, failure=f'{UNDECODABLE}: {err}')
+            else:
+                result = localizer.localize(frame)
             records.append(_record(index, stamp, result, inputs))
             if progress is not None:
                 progress(len(records), total)
-    return AlgorithmReport(localizer.algorithm.name, tuple(records))
+        damage = None if bag.damage is None else str(bag.damage)
+    return AlgorithmReport(localizer.algorithm.name, tuple(records), damage)
 
 
-def _record(index: int, stamp: float, result: Any, inputs: EvaluationInputs) -> FrameRecord:
+def evaluation_warnings(inputs: EvaluationInputs, report: AlgorithmReport) -> list[str]:
+    """Return what the reader of an evaluation must know beside the table, a line each.
+
+    Broken mocap samples, a damaged bag, undecodable frames, and frames the ground truth does
+    not cover (a wrong ``time_offset_s`` leaves every error blank).
+    """
+    lines = inputs.ground_truth.warnings()
+    if report.damage is not None and inputs.ground_truth.damage is None:
+        lines.append(f'the bag is damaged; evaluated the {len(report.frames)} frame(s) before '
+                     f'the damage: {report.damage}')
+    elif report.damage is not None:
+        lines.append(f'evaluated the {len(report.frames)} frame(s) before the damage')
+    if report.undecodable:
+        lines.append(f'{len(report.undecodable)} frame(s) did not decode and count as not '
+                     f'localized (the first: {report.undecodable[0].failure})')
+    frames = len(report.frames)
+    if frames and report.with_truth < frames:
+        track = inputs.ground_truth.track
+        span = (f'{track.stamps[0]:.3f}–{track.stamps[-1]:.3f} s' if len(track)
+                else 'no samples')
+        lines.append(f'ground truth covers {report.with_truth} of {frames} frame(s) (frames '
+                     f'{report.frames[0].stamp:.3f}–{report.frames[-1].stamp:.3f} s, ground '
+                     f'truth {span} after time_offset_s {inputs.dataset.mocap.time_offset_s:g}):'
+                     ' errors are blank for the others; check mocap.yaml time_offset_s')
+    return lines
+
+
+def _record(index: int, stamp: float, result: LocalizationResult,
+            inputs: EvaluationInputs) -> FrameRecord:
     map_view = inputs.map_view
-    T_true = inputs.truth.interpolate(stamp)
+    T_true = inputs.ground_truth.track.interpolate(stamp)
     height = float(T_true.t[2]) if T_true is not None else math.nan
     error = (pose_error(result.T_world_cam, T_true)
              if result.T_world_cam is not None and T_true is not None else None)
@@ -171,7 +239,7 @@ def _record(index: int, stamp: float, result: Any, inputs: EvaluationInputs) -> 
         tilt_error_deg=error.tilt_deg if error else None,
         ms=float(result.timings_ms.get('total', math.nan)),
         stage_ms={k: float(v) for k, v in result.timings_ms.items()},
-        T_world_est=result.T_world_cam, T_world_true=T_true)
+        failure=result.failure, T_world_est=result.T_world_cam, T_world_true=T_true)
 
 
 def _scale(map_view: MapView, undistorter: Undistorter, T_true: RigidTransform | None) -> float:

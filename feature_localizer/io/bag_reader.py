@@ -24,6 +24,7 @@ import struct
 from types import TracebackType
 from typing import Any
 
+import apsw
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag1 import ReaderError as Ros1ReaderError
 from rosbags.rosbag2 import ReaderError as Ros2ReaderError
@@ -36,10 +37,15 @@ from feature_localizer.io.bag_recovery import BagDamagedError, RawMessage, scan
 from feature_localizer.io.ros1_conversion import Ros1ToRos2
 from feature_localizer.io.typestores import ros1_typestore, ros2_typestore
 
-#: What a damaged bag makes `rosbags` (or the file system under it) raise.
+#: What a damaged bag makes `rosbags` (or the file system under it) raise; rosbags reads
+#: sqlite3 bags with apsw, whose errors (``apsw.CorruptError``, ...) are not sqlite3's.
 READ_ERRORS = (AnyReaderError, Ros1ReaderError, Ros2ReaderError, SerdeError, TypesysError,
                OSError, ValueError, KeyError, IndexError, struct.error, sqlite3.Error,
-               AssertionError)
+               apsw.Error, AssertionError)
+
+
+#: Message types of camera frames.
+IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 
 
 class BagNotFoundError(FeatureLocalizerError):
@@ -77,6 +83,7 @@ class BagReader:
         self._indexed: AnyReader | None = None
         self._topics: dict[str, TopicInfo] = {}
         self._start_ns: int | None = None
+        self._end_ns: int | None = None
 
     def __enter__(self) -> BagReader:
         """Open the bag through its index, or else scan it for what is readable."""
@@ -86,11 +93,14 @@ class BagReader:
             reader.open()
         except READ_ERRORS:
             self._topics = self._scan_topics()
+            if not self._topics and self.damage is not None:
+                raise self.damage from None  # nothing readable: no bag, or broken from the start
         else:
             self._indexed = reader
             self._topics = {name: TopicInfo(info.msgtype or '', info.msgcount)
                             for name, info in reader.topics.items()}
-            self._start_ns = reader.start_time if reader.message_count else None
+            if reader.message_count:
+                self._start_ns, self._end_ns = reader.start_time, reader.end_time
         return self
 
     def __exit__(self, kind: type[BaseException] | None, error: BaseException | None,
@@ -105,9 +115,20 @@ class BagReader:
         return self._start_ns
 
     @property
+    def end_time_ns(self) -> int | None:
+        """Bag time of the last message (of the readable part, if damaged)."""
+        return self._end_ns
+
+    @property
     def topics(self) -> dict[str, TopicInfo]:
         """Topic name → type and message count (of the readable part, if damaged)."""
         return dict(self._topics)
+
+    @property
+    def image_topics(self) -> list[str]:
+        """Topics of camera frames (`IMAGE_TYPES`), sorted."""
+        return sorted(name for name, info in self._topics.items()
+                      if info.msgtype in IMAGE_TYPES)
 
     def messages(self, topics: Collection[str] | None = None,
                  strict: bool = True) -> Iterator[BagMessage]:
@@ -185,6 +206,8 @@ class BagReader:
                 counts[raw.topic] = TopicInfo(raw.msgtype, 1 + (seen.count if seen else 0))
                 if self._start_ns is None or raw.timestamp_ns < self._start_ns:
                     self._start_ns = raw.timestamp_ns
+                if self._end_ns is None or raw.timestamp_ns > self._end_ns:
+                    self._end_ns = raw.timestamp_ns
         except BagDamagedError as damage:
             self.damage = damage
         return counts

@@ -10,7 +10,8 @@
                        orientation [x, y, z, w]
       mocap.yaml       topic, T_world_mocap, optional T_body_cam and time_offset_s
 
-Every missing or malformed part is a `ConfigError` naming the file (and the key).
+Every missing or malformed part is a `ConfigError` naming the file (and the key). A damaged bag
+is read up to the damage; broken mocap samples are left out and counted (`GroundTruth`).
 """
 
 from __future__ import annotations
@@ -27,8 +28,14 @@ import yaml
 
 from feature_localizer.core.calibration_files import camchain_entry, CamchainCamera, load_camchain
 from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.features import to_uint8
 from feature_localizer.core.ground_truth import PoseTrack
-from feature_localizer.core.map_view import load_map_pose, map_pose_document, MapView
+from feature_localizer.core.map_view import (
+    load_map_pose,
+    map_pose_document,
+    MapPoseError,
+    MapView,
+)
 from feature_localizer.core.mocap_transform import (
     load_mocap_transform,
     mocap_transform_document,
@@ -36,12 +43,49 @@ from feature_localizer.core.mocap_transform import (
 )
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.errors import ConfigError
-from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.bag_reader import BagReader, IMAGE_TYPES, TopicInfo
+from feature_localizer.io.bag_recovery import BagDamagedError
 from feature_localizer.io.pose_messages import pose_of_message
 
 DEFAULT_IMAGE_TOPIC = '/cam0/image_raw'
 DEFAULT_MOCAP_TOPIC = '/vicon/mav/pose'
+#: Message types of mocap poses.
+POSE_TYPES = ('geometry_msgs/msg/PoseStamped', 'geometry_msgs/msg/TransformStamped')
 NS_PER_S = 1e9
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """A dataset's mocap ground truth, and what reading it had to leave out.
+
+    Attributes
+    ----------
+    track : PoseTrack
+        Camera poses in the world frame, on the camera's clock.
+    broken : int
+        Mocap samples left out: NaN or infinite values, a quaternion not of unit length.
+    first_broken : str
+        Why the first of them was left out ('' if none was).
+    damage : BagDamagedError or None
+        Where the bag is damaged, if it is; the track holds the samples before it.
+
+    """
+
+    track: PoseTrack
+    broken: int = 0
+    first_broken: str = ''
+    damage: BagDamagedError | None = None
+
+    def warnings(self) -> list[str]:
+        """One line for each thing the reader of an evaluation should know."""
+        lines = []
+        if self.broken:
+            lines.append(f'{self.broken} broken mocap sample(s) left out of the ground truth '
+                         f'(the first: {self.first_broken})')
+        if self.damage is not None:
+            lines.append(f'the bag is damaged; ground truth read up to the damage: '
+                         f'{self.damage}')
+        return lines
 
 
 @dataclass(frozen=True)
@@ -72,25 +116,75 @@ class Dataset:
     def map_view(self) -> MapView:
         """Return the map image with cam1 and its pose."""
         return load_map_view(self.root / 'map.png', self.cameras['cam1'].model, self.map_pose,
-                             self.root / 'camchain.yaml')
+                             self.root / 'camchain.yaml', self.root / 'map_pose.yaml')
 
-    def ground_truth(self) -> PoseTrack:
+    def image_stream(self) -> TopicInfo:
+        """Return the type and count of the frames in the bag, after checking they are there.
+
+        Raises
+        ------
+        ConfigError
+            Naming camchain.yaml's cam0 if its ``rostopic`` is not an image topic of the bag.
+
+        """
+        with BagReader(self.bag) as bag:
+            return self._image_info(bag)
+
+    def mocap_stream(self) -> TopicInfo:
+        """Return the type and count of the mocap poses in the bag, checked like the frames.
+
+        Raises
+        ------
+        ConfigError
+            Naming mocap.yaml's topic if it is not a pose topic of the bag.
+
+        """
+        with BagReader(self.bag) as bag:
+            return self._mocap_info(bag)
+
+    def _image_info(self, bag: BagReader) -> TopicInfo:
+        info = bag.topics.get(self.image_topic)
+        if info is None or info.msgtype not in IMAGE_TYPES:
+            raise ConfigError(self.root / 'camchain.yaml', 'cam0',
+                              f'rostopic {self.image_topic} {_what(info)} {self.bag}; its image '
+                              f"topics: {', '.join(bag.image_topics) or 'none'}")
+        return info
+
+    def _mocap_info(self, bag: BagReader) -> TopicInfo:
+        info = bag.topics.get(self.mocap_topic)
+        if info is None or info.msgtype not in POSE_TYPES:
+            raise ConfigError(self.root / 'mocap.yaml', 'topic',
+                              f'{self.mocap_topic} {_what(info)} {self.bag}; its topics: '
+                              f"{', '.join(sorted(bag.topics)) or 'none'}")
+        return info
+
+    def ground_truth(self) -> GroundTruth:
         """Camera poses in the world frame from the bag's mocap topic, on the camera's clock.
 
-        Stamps are the messages' header stamps minus ``time_offset_s``, in seconds.
+        Stamps are the messages' header stamps minus ``time_offset_s``, in seconds. Broken
+        samples are left out and counted; a damaged bag is read up to the damage.
         """
         stamps: list[float] = []
         poses: list[RigidTransform] = []
+        broken, first_broken = 0, ''
         with BagReader(self.bag) as bag:
-            if self.mocap_topic not in bag.topics:
-                raise ConfigError(self.root / 'mocap.yaml', 'topic',
-                                  f'{self.mocap_topic} is not in {self.bag}; its topics: '
-                                  f"{', '.join(sorted(bag.topics))}")
-            for item in bag.messages([self.mocap_topic]):
-                stamp, T_mocap_body = pose_of_message(item.message)
+            self._mocap_info(bag)
+            for item in bag.messages([self.mocap_topic], strict=False):
+                try:
+                    stamp, T_mocap_body = pose_of_message(item.message)
+                except ValueError as err:
+                    broken += 1
+                    first_broken = first_broken or f'at {item.timestamp_ns * 1e-9:.3f} s: {err}'
+                    continue
                 stamps.append(stamp - self.mocap.time_offset_s)
                 poses.append(self.mocap.camera_in_world(T_mocap_body))
-        return PoseTrack.from_transforms(stamps, poses)
+            damage = bag.damage
+        return GroundTruth(PoseTrack.from_transforms(stamps, poses), broken, first_broken,
+                           damage)
+
+
+def _what(info: TopicInfo | None) -> str:
+    return 'is not in' if info is None else f'is a {info.msgtype} topic in'
 
 
 def load_dataset(root: str | os.PathLike[str]) -> Dataset:
@@ -116,13 +210,17 @@ def load_dataset(root: str | os.PathLike[str]) -> Dataset:
 
 
 def load_map_view(image_path: Path, camera: CameraModel, T_world_cam: RigidTransform,
-                  camchain_path: Path) -> MapView:
+                  camchain_path: Path, map_pose_path: Path) -> MapView:
     """Read a map image and pair it with its camera and pose (errors name the files)."""
     image = cv2.imread(str(image_path), cv2.IMREAD_UNCHANGED)
-    if image is None:
+    if image is None or image.size == 0:
         raise ConfigError(image_path, None, 'missing or not an image')
+    if image.ndim == 3 and image.shape[2] == 4:
+        image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
     try:
-        return MapView(np.asarray(image, np.uint8), camera, T_world_cam)
+        return MapView(to_uint8(image), camera, T_world_cam)
+    except MapPoseError as err:
+        raise ConfigError(map_pose_path, err.key, str(err)) from err
     except ValueError as err:
         raise ConfigError(camchain_path, 'cam1', str(err)) from err
 
@@ -133,7 +231,7 @@ def load_map_files(image_path: Path, camchain_path: Path, map_pose_path: Path) -
     if 'cam1' not in cameras:
         raise ConfigError(camchain_path, 'cam1', 'missing (the map camera)')
     return load_map_view(image_path, cameras['cam1'].model, load_map_pose(map_pose_path),
-                         camchain_path)
+                         camchain_path, map_pose_path)
 
 
 def find_bag(folder: Path) -> Path:

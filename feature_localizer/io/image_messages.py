@@ -58,11 +58,14 @@ def image_to_array(msg: Any) -> Array:
     Raises
     ------
     ImageEncodingError
-        Unknown encoding, or ``step``/``data`` too short for ``height`` × ``width``.
+        Unknown encoding, no pixels (0 × 0), or ``step``/``data`` too short for ``height`` ×
+        ``width``.
 
     """
     encoding = _encoding(msg.encoding)
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    if height <= 0 or width <= 0:
+        raise ImageEncodingError(f'{msg.encoding} image of {width}×{height} pixels: no pixels')
     itemsize = np.dtype(encoding.dtype).itemsize
     row_bytes = width * encoding.channels * itemsize
     data = _bytes(msg.data)
@@ -113,8 +116,11 @@ def compressed_to_array(msg: Any) -> Array:
 
     """
     data = _bytes(msg.data)
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
-    if image is None:
+    try:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except cv2.error:
+        image = None
+    if image is None or image.size == 0:
         raise ImageEncodingError(f"compressed image of format '{msg.format}' "
                                  f'({data.size} bytes) does not decode')
     return np.asarray(image)

@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import struct
 
+from feature_localizer.core.rigid_transform import RigidTransform
+
 ENCAPSULATION = b'\x00\x01\x00\x00'  # CDR, little endian
 _STAMP = struct.Struct('<iI')
 _LENGTH = struct.Struct('<I')
@@ -32,6 +34,10 @@ class StampedPose:
     def stamp_s(self) -> float:
         """Stamp in seconds."""
         return self.sec + self.nanosec * 1e-9
+
+    def transform(self) -> RigidTransform:
+        """Return the pose as ``T_frame_body`` (ValueError for NaN or a non-unit quaternion)."""
+        return RigidTransform.from_measured_pose(self.position, self.orientation)
 
 
 def parse_pose_stamped(data: bytes) -> StampedPose:

@@ -18,7 +18,8 @@ def pose_of_message(msg: Any) -> tuple[float, RigidTransform]:
     Raises
     ------
     ValueError
-        If the message is neither, or its quaternion is not a rotation.
+        If the message is neither, or its pose is broken (NaN, infinities, a quaternion that
+        is not of unit length: `RigidTransform.from_measured_pose`).
 
     """
     if hasattr(msg, 'pose'):
@@ -27,5 +28,5 @@ def pose_of_message(msg: Any) -> tuple[float, RigidTransform]:
         p, q = msg.transform.translation, msg.transform.rotation
     else:
         raise ValueError(f'{type(msg).__name__} is neither a PoseStamped nor a TransformStamped')
-    return stamp_seconds(msg.header), RigidTransform.from_pose([p.x, p.y, p.z],
-                                                               [q.x, q.y, q.z, q.w])
+    return stamp_seconds(msg.header), RigidTransform.from_measured_pose(
+        [p.x, p.y, p.z], [q.x, q.y, q.z, q.w])

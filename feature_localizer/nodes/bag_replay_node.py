@@ -9,10 +9,14 @@ Parameters (read-only unless marked live):
 - ``topics``: topics to play (default: all).
 - ``publish_clock``: publish the bag time on ``/clock`` before each message, for nodes running
   with ``use_sim_time`` (default true).
-- ``wait_for_topics``: do not start before each of these topics (anywhere in the graph) has a
-  subscriber, for at most ``wait_timeout`` seconds (default: none), so that a whole graph
-  started together sees the first frame.
+- ``wait_for_topics``: do not start before each of these topics has a subscriber, for at most
+  ``wait_timeout`` seconds (default: none), so that a whole graph started together sees the
+  first frame. For a topic this node plays, that is a subscription its publisher is matched
+  with (DDS has connected the two, so the first message reaches it), not merely one the graph
+  knows of.
 - ``exit_when_done``: end the process when the bag is played (default true).
+
+A damaged bag is played up to the damage, which is reported (log and ``~/done``).
 
 Topic names are the bag's; remap them as usual (``--ros-args -r /cam0/image_raw:=/cam/image``).
 Messages are published as the serialized bytes the bag stores (ROS 1 messages are converted to
@@ -29,21 +33,47 @@ import threading
 import time
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from feature_localizer.errors import ConfigError
 from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.bag_recovery import BagDamagedError
 from feature_localizer.io.dataset import find_bag, is_dataset
+from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
+from feature_localizer.nodes.parameters import (
+    finite,
+    NodeParameters,
+    non_empty,
+    ParameterError,
+    ParameterSpec,
+    positive,
+)
 
 NODE_NAME = 'bag_replay_node'
 #: Longest single sleep while waiting for a message's time, so a stop request is seen quickly.
 SLEEP_SLICE_S = 0.05
+
+PARAMETERS = (
+    ParameterSpec('bag', '', 'bag path, or a dataset folder (its bag/ or bag.bag)',
+                  read_only=True, check=non_empty),
+    ParameterSpec('rate', 1.0, 'playback speed factor (> 0), settable while playing', low=0.0,
+                  high=1000.0, check=positive),
+    ParameterSpec('start_offset', 0.0, 'seconds of the bag to skip from its first message',
+                  read_only=True, low=0.0, check=finite),
+    ParameterSpec('loop', False, 'start again at the end', read_only=True),
+    ParameterSpec('topics', [], 'topics to play (default: all)', read_only=True),
+    ParameterSpec('publish_clock', True, 'publish the bag time on /clock before each message',
+                  read_only=True),
+    ParameterSpec('wait_for_topics', [], 'topics that must have a subscriber before playing',
+                  read_only=True),
+    ParameterSpec('wait_timeout', 30.0, 'longest wait for wait_for_topics, seconds',
+                  read_only=True, low=0.0, check=finite),
+    ParameterSpec('exit_when_done', True, 'end the process when the bag is played',
+                  read_only=True),
+)
 
 
 def message_class(msgtype: str) -> Any:
@@ -60,35 +90,24 @@ class BagReplayNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        read_only = ParameterDescriptor(read_only=True)
-        bag = self.declare_parameter('bag', '', read_only).value
-        self.rate = float(self.declare_parameter('rate', 1.0, ParameterDescriptor(
-            description='playback speed factor (> 0), settable while playing')).value)
-        self.start_offset = float(self.declare_parameter('start_offset', 0.0, read_only).value)
-        self.loop = bool(self.declare_parameter('loop', False, read_only).value)
-        topics = list(self.declare_parameter('topics', Parameter.Type.STRING_ARRAY,
-                                             read_only).value or [])
-        self.publish_clock = bool(self.declare_parameter('publish_clock', True, read_only).value)
-        self.wait_for_topics = list(self.declare_parameter(
-            'wait_for_topics', Parameter.Type.STRING_ARRAY, read_only).value or [])
-        self.wait_timeout = float(self.declare_parameter('wait_timeout', 30.0, read_only).value)
-        self.exit_when_done = bool(self.declare_parameter('exit_when_done', True,
-                                                          read_only).value)
-        if not bag:
-            raise ConfigError('<parameters>', 'bag', 'must name a bag or a dataset folder')
-        if not self.rate > 0:
-            raise ConfigError('<parameters>', 'rate', f'must be positive, got {self.rate}')
-        self.bag_path = find_bag(Path(bag)) if is_dataset(bag) else Path(bag)
+        self.parameters = NodeParameters(self, PARAMETERS)
+        p = self.parameters
+        self.start_offset, self.loop = p['start_offset'], p['loop']
+        self.publish_clock, self.wait_for_topics = p['publish_clock'], p['wait_for_topics']
+        self.wait_timeout, self.exit_when_done = p['wait_timeout'], p['exit_when_done']
+        self.bag_path = find_bag(Path(p['bag'])) if is_dataset(p['bag']) else Path(p['bag'])
         with BagReader(self.bag_path) as reader:
             available = reader.topics
             self.bag_start_ns = reader.start_time_ns or 0
-        unknown = sorted(set(topics) - set(available))
+        unknown = sorted(set(p['topics']) - set(available))
         if unknown:
-            raise ConfigError('<parameters>', 'topics', f"{', '.join(unknown)} not in "
-                              f"{self.bag_path}; it has {', '.join(sorted(available))}")
-        self.topics = topics or sorted(available)
-        self.published = 0
+            raise ParameterError('topics', f"{', '.join(unknown)} not in {self.bag_path}; it has "
+                                 f"{', '.join(sorted(available))}")
+        self.topics = p['topics'] or sorted(available)
+        self.health = NodeHealth(self)
         self.skipped_types: set[str] = set()
+        #: Set when the bag has been played and the process should end (`run_node`).
+        self.exit_requested = threading.Event()
 
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._players = {}
@@ -105,8 +124,6 @@ class BagReplayNode(Node):
                            else None)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._done = self.create_publisher(String, '~/done', latched)
-        self.add_on_set_parameters_callback(self._validate)
-        self.add_post_set_parameters_callback(self._apply)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
@@ -118,24 +135,21 @@ class BagReplayNode(Node):
             self._thread.join(timeout=5.0)
         super().destroy_node()
 
-    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
-        for parameter in parameters:
-            if parameter.name == 'rate':
-                value = parameter.value
-                if not isinstance(value, (int, float)) or not value > 0:
-                    return SetParametersResult(successful=False,
-                                               reason=f'rate must be a number > 0, got {value}')
-        return SetParametersResult(successful=True)
+    @property
+    def published(self) -> int:
+        """Messages played so far."""
+        return self.health.counter('messages played')
 
-    def _apply(self, parameters: list[Parameter]) -> None:
-        for parameter in parameters:
-            if parameter.name == 'rate':
-                self.rate = float(parameter.value)
+    def _subscribed(self, topic: str) -> bool:
+        player = self._players.get(topic)
+        if player is not None:
+            return player.get_subscription_count() > 0  # matched, not only discovered
+        return self.count_subscribers(topic) > 0
 
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + self.wait_timeout
         while not self._stop.is_set():
-            waiting = [t for t in self.wait_for_topics if self.count_subscribers(t) == 0]
+            waiting = [t for t in self.wait_for_topics if not self._subscribed(t)]
             if not waiting:
                 return
             if time.monotonic() > deadline:
@@ -145,45 +159,52 @@ class BagReplayNode(Node):
             time.sleep(SLEEP_SLICE_S)
 
     def _play(self) -> None:
+        damage = None
         try:
             self._wait_for_subscribers()
             while not self._stop.is_set():
-                self._play_once()
-                if not self.loop:
+                damage = self._play_once()
+                if not self.loop or damage is not None:
                     break
             summary = (f'played {self.published} messages of {len(self._players)} topics '
                        f'from {self.bag_path}')
-            self.get_logger().info(summary)
+            if damage is not None:
+                summary += f'; the bag is damaged, played up to the damage: {damage}'
+                self.get_logger().error(summary)
+            else:
+                self.get_logger().info(summary)
             self._done.publish(String(data=summary))
         except Exception as err:  # noqa: BLE001 - reported, then the process ends
             self.get_logger().error(f'replay stopped: {err}')
         if self.exit_when_done and not self._stop.is_set():
-            self.context.try_shutdown()
+            self.exit_requested.set()
 
-    def _play_once(self) -> None:
+    def _play_once(self) -> BagDamagedError | None:
+        """Play the bag once; return its damage, if reading stopped at one."""
         first_ns = self.bag_start_ns + round(self.start_offset * 1e9)
         wall_start = time.monotonic()
         bag_clock_ns = first_ns
-        rate = self.rate
+        rate = self.parameters['rate']
         with BagReader(self.bag_path) as reader:
-            for item, data in reader.serialized_messages(list(self._players)):
+            for item, data in reader.serialized_messages(list(self._players), strict=False):
                 if item.timestamp_ns < first_ns:
                     continue
-                if self.rate != rate:  # a live change: keep the current position, new speed
+                if self.parameters['rate'] != rate:  # a live change: from here, new speed
                     wall_start = time.monotonic()
-                    first_ns, rate = bag_clock_ns, self.rate
+                    first_ns, rate = bag_clock_ns, self.parameters['rate']
                 due = wall_start + (item.timestamp_ns - first_ns) / 1e9 / rate
                 while not self._stop.is_set() and (left := due - time.monotonic()) > 0:
                     time.sleep(min(left, SLEEP_SLICE_S))
                 if self._stop.is_set():
-                    return
+                    return None
                 bag_clock_ns = item.timestamp_ns
                 if self._clock_out is not None:
                     clock = Clock()
                     clock.clock.sec, clock.clock.nanosec = divmod(item.timestamp_ns, 10**9)
                     self._clock_out.publish(clock)
                 self._players[item.topic].publish(data)
-                self.published += 1
+                self.health.count('messages played')
+            return reader.damage
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -6,7 +6,8 @@ Publishes ``~/frustums`` (``visualization_msgs/MarkerArray``, frame ``world_fram
 ground truth red — and the estimated path (the last ``path_length`` positions, green line
 strip). Inputs: ``estimated_pose``
 (``PoseStamped``, the evaluator's ``~/pose``; remap it) and ``mav/pose_ground_truth``. The map
-camera and both camera models come from ``dataset`` (camchain cam1 and cam0, undistorted).
+camera and both camera models come from ``dataset`` (camchain cam1 and cam0, undistorted). A
+broken pose (NaN, a quaternion not of unit length) is dropped and counted on ``/diagnostics``.
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ from collections import deque
 from collections.abc import Sequence
 
 from geometry_msgs.msg import Point, PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA
@@ -24,15 +24,33 @@ from visualization_msgs.msg import Marker, MarkerArray
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.footprint import frustum_segments
 from feature_localizer.core.rigid_transform import RigidTransform
-from feature_localizer.errors import ConfigError
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.pose_cdr import parse_pose_stamped
-from feature_localizer.nodes.conversions import pose_to_rigid
+from feature_localizer.io.pose_messages import pose_of_message
+from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
+from feature_localizer.nodes.parameters import (
+    NodeParameters,
+    non_empty,
+    ParameterSpec,
+    positive,
+)
 
 NODE_NAME = 'camera_visualisation_node'
 COLOURS = {'map_camera': (0.2, 0.4, 1.0), 'estimated': (0.1, 0.9, 0.2),
            'ground_truth': (1.0, 0.2, 0.2)}
+BROKEN = 'broken pose'
+
+PARAMETERS = (
+    ParameterSpec('dataset', '', 'dataset folder (map camera, its pose and the MAV camera)',
+                  read_only=True, check=non_empty),
+    ParameterSpec('world_frame', 'world', 'frame_id of the markers', read_only=True,
+                  check=non_empty),
+    ParameterSpec('rate_hz', 10.0, 'marker updates per second', read_only=True, low=0.0,
+                  high=1000.0, check=positive),
+    ParameterSpec('path_length', 2000, 'estimated positions kept for the path', read_only=True,
+                  low=1, high=1_000_000),
+)
 
 
 class CameraVisualisationNode(Node):
@@ -40,17 +58,11 @@ class CameraVisualisationNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        read_only = ParameterDescriptor(read_only=True)
-        dataset = self.declare_parameter('dataset', '', read_only).value
-        self.world_frame = self.declare_parameter('world_frame', 'world', read_only).value
-        rate = float(self.declare_parameter('rate_hz', 10.0, read_only).value)
-        self.path_length = int(self.declare_parameter('path_length', 2000, read_only).value)
-        if not dataset:
-            raise ConfigError('<parameters>', 'dataset', 'must name the dataset folder (map '
-                              'camera, its pose and the MAV camera)')
-        if not rate > 0:
-            raise ConfigError('<parameters>', 'rate_hz', f'must be positive, got {rate}')
-        folder = load_dataset(dataset)
+        parameters = NodeParameters(self, PARAMETERS)
+        self.world_frame = parameters['world_frame']
+        self.path_length = parameters['path_length']
+        folder = load_dataset(parameters['dataset'])
+        self.health = NodeHealth(self)
         self.map_camera = folder.cameras['cam1'].model
         self.mav_camera = folder.camera
         self.poses: dict[str, RigidTransform | None] = {
@@ -64,11 +76,16 @@ class CameraVisualisationNode(Node):
         self.create_subscription(PoseStamped, 'estimated_pose', self._on_estimate, reliable)
         self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth, reliable,
                                  raw=True)
-        self.create_timer(1.0 / rate, self._publish)
+        self.create_timer(1.0 / parameters['rate_hz'], self._publish)
         self.published = 0
 
     def _on_estimate(self, msg: PoseStamped) -> None:
-        self.poses['estimated'] = pose_to_rigid(msg.pose)
+        self.health.count('estimated poses in')
+        try:
+            _, self.poses['estimated'] = pose_of_message(msg)
+        except ValueError as err:
+            self.health.skip(BROKEN, f'estimated_pose: {err}')
+            return
         self.path.append(msg.pose.position)
         self._changed = True
 
@@ -81,9 +98,11 @@ class CameraVisualisationNode(Node):
             return
         self._changed = False
         if self._truth is not None:
-            truth = parse_pose_stamped(self._truth)
-            self.poses['ground_truth'] = RigidTransform.from_pose(truth.position,
-                                                                  truth.orientation)
+            try:
+                self.poses['ground_truth'] = parse_pose_stamped(self._truth).transform()
+            except ValueError as err:
+                self.health.skip(BROKEN, f'mav/pose_ground_truth: {err}')
+            self._truth = None
         markers = MarkerArray()
         for index, (name, T) in enumerate(self.poses.items()):
             if T is None:

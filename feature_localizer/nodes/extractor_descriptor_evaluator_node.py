@@ -5,59 +5,96 @@ Everything `LocalizationNode` does (``~/stats``, ``~/matches``, ``~/footprint``)
 - ``decomposed_homography`` (`DecomposedHomography`): the chosen decomposition, metric (the map
   camera's distance to the plane is known from the map pose); frame_id ``map_frame``.
 - ``~/pose`` (``PoseStamped``): the MAV camera pose in the world frame (``world_frame``),
-  refined on the ground plane.
+  refined on the ground plane, published as soon as the frame is localized.
 - ``~/error`` (`LocalizationError`): against ``mav/pose_ground_truth`` (``PoseStamped`` of the
-  camera in the world, from position_rotation_transform_node) interpolated at the frame stamp,
-  when ground truth covers it.
-- ``results_csv`` (read-only parameter; '' for none): one row per processed frame, written as it
-  happens, for plotting later.
+  camera in the world, from position_rotation_transform_node) interpolated at the frame stamp.
+- ``results_csv`` (read-only parameter; '' for none): one row per processed frame, for plotting
+  later.
+
+Ground truth travels through another node and may come after the frame it belongs to: a
+frame's error and CSV row wait until the ground truth reaches the frame's stamp, at most
+`TRUTH_WAIT_S` seconds, then go out with what there is (the CSV's truth and error columns empty
+if none). Broken ground-truth poses are dropped and counted; a single sample stamped far from
+the stream is discarded, and a stream that goes back in time (a looping replay, a simulated
+clock reset) restarts the buffer; both with a warning (`PoseBuffer`).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 import csv
+from dataclasses import dataclass
 import math
 from pathlib import Path
+import threading
+import time
 from typing import Any, TextIO
 
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
 from feature_localizer.core.ground_truth import pose_error, PoseBuffer, PoseError
-from feature_localizer.core.localizer import LocalizationResult
+from feature_localizer.core.localizer import LocalizationResult, STAGES
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.pose_cdr import parse_pose_stamped
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import DecomposedHomography, LocalizationError
 from feature_localizer.nodes.conversions import rigid_to_pose
-from feature_localizer.nodes.localization_node import LocalizationNode, STAGE_FIELDS
+from feature_localizer.nodes.localization_node import LocalizationNode
 from feature_localizer.nodes.node_runner import run_node
+from feature_localizer.nodes.parameters import non_empty, ParameterError, ParameterSpec
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'extractor_descriptor_evaluator_node'
+#: Longest wall-clock wait for the ground truth of a frame's stamp.
+TRUTH_WAIT_S = 2.0
+#: Seconds without ground truth before the node reports it silent.
+TRUTH_SILENT_AFTER_S = 3.0
+BROKEN_TRUTH = 'broken ground-truth pose'
 CSV_COLUMNS = (['stamp', 'algorithm', 'features_map', 'features_frame', 'matches', 'inliers',
                 'localized', 'failure']
-               + [f'{stage}_ms' for stage in STAGE_FIELDS]
+               + [f'{stage}_ms' for stage in STAGES]
                + ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw',
                   'true_x', 'true_y', 'true_z', 'true_qx', 'true_qy', 'true_qz', 'true_qw',
                   'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
                   'tilt_error_deg', 'rotation_error_deg'])
+
+PARAMETERS = (
+    ParameterSpec('world_frame', 'world', 'frame_id of the poses and errors', read_only=True,
+                  check=non_empty),
+    ParameterSpec('map_frame', 'cam1', 'frame_id of the decomposition (the map camera)',
+                  read_only=True, check=non_empty),
+    ParameterSpec('results_csv', '', "file to write one row per processed frame to ('' for "
+                  'none)', read_only=True),
+)
+
+
+@dataclass(frozen=True)
+class _Awaiting:
+    """A processed frame waiting for the ground truth of its stamp."""
+
+    stamp: float
+    header: Header
+    algorithm: str
+    result: LocalizationResult
+    deadline: float
 
 
 class ExtractorDescriptorEvaluatorNode(LocalizationNode):
     """Publishes the decomposition and the metric pose of every localized frame."""
 
     def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        read_only = ParameterDescriptor(read_only=True)
-        self.world_frame = self.declare_parameter('world_frame', 'world', read_only).value
-        self.map_frame = self.declare_parameter('map_frame', 'cam1', read_only).value
-        csv_path = self.declare_parameter('results_csv', '', read_only).value
+        super().__init__(NODE_NAME, PARAMETERS)
+        self.world_frame = self.parameters['world_frame']
+        self.map_frame = self.parameters['map_frame']
+        self._csv_file, self._csv = _open_csv(self.parameters['results_csv'])
         self.truth = PoseBuffer(horizon_s=30.0)
-        self.without_truth = 0
+        self._truth_lock = threading.Lock()  # guards truth, the frames awaiting it, the CSV
+        self._awaiting: deque[_Awaiting] = deque()
+        self.health.expect('truth', TRUTH_SILENT_AFTER_S,
+                           'ground truth on mav/pose_ground_truth')
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
         self._decomposed = self.create_publisher(DecomposedHomography, 'decomposed_homography',
                                                  reliable)
@@ -65,30 +102,58 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         self._error = self.create_publisher(LocalizationError, '~/error', reliable)
         self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth,
                                  GROUND_TRUTH_QOS, raw=True)
-        self._csv_file: TextIO | None = None
-        if csv_path:
-            Path(csv_path).parent.mkdir(parents=True, exist_ok=True)
-            self._csv_file = open(csv_path, 'w', newline='', encoding='utf-8')  # noqa: SIM115
-            self._csv = csv.writer(self._csv_file)
-            self._csv.writerow(CSV_COLUMNS)
+        self.create_timer(0.1, self._settle_overdue)
 
     def destroy_node(self) -> None:
-        """Stop processing, close the CSV file, destroy the node."""
+        """Stop processing, settle the frames still waiting for truth, close the CSV file."""
         super().destroy_node()
-        if self._csv_file is not None:
-            self._csv_file.close()
+        with self._truth_lock:
+            self._settle(flush=True)
+            if self._csv_file is not None:
+                self._csv_file.close()
+                self._csv_file = None
+
+    # --- ground truth -----------------------------------------------------------------------
 
     def _on_truth(self, data: bytes) -> None:
-        pose = parse_pose_stamped(data)  # raw: ground truth comes at the mocap rate
-        self.truth.append(pose.stamp_s, RigidTransform.from_pose(pose.position,
-                                                                 pose.orientation))
+        self.health.heard('truth')
+        try:
+            pose = parse_pose_stamped(data)  # raw: ground truth comes at the mocap rate
+            T = pose.transform()
+        except ValueError as err:
+            self.health.skip(BROKEN_TRUTH, str(err))
+            return
+        with self._truth_lock:
+            late = self.truth.late
+            jump = self.truth.append(pose.stamp_s, T)
+            if self.truth.late > late:
+                self.health.count('late ground truth dropped')
+            self._settle()
+        if jump is not None:
+            self.health.count(f'ground-truth time jumps ({jump.kind})')
+            self.get_logger().warning(jump.describe())
+
+    def _settle_overdue(self) -> None:
+        with self._truth_lock:
+            self._settle()
+
+    def _settle(self, flush: bool = False) -> None:
+        """Finish the waiting frames whose truth has come or whose wait is over (in order)."""
+        now = time.monotonic()
+        while self._awaiting:
+            item = self._awaiting[0]
+            latest = self.truth.latest_stamp
+            if not (flush or (latest is not None and latest >= item.stamp)
+                    or now >= item.deadline):
+                return
+            self._awaiting.popleft()
+            self._finish(item, self.truth.interpolate(item.stamp))
+
+    # --- results ----------------------------------------------------------------------------
 
     def publish_result(self, header: Header, algorithm: str,
                        result: LocalizationResult) -> None:
-        """Publish decomposition, pose and error; append the CSV row."""
-        truth = self.truth.interpolate(stamp_seconds(header))
-        error = (pose_error(result.T_world_cam, truth)
-                 if result.T_world_cam is not None and truth is not None else None)
+        """Publish decomposition and pose now; error and CSV row once the truth is there."""
         if result.localized:
             assert result.T_world_cam is not None and result.decomposition is not None
             self._decomposed.publish(self._decomposition(header, result))
@@ -96,12 +161,21 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             pose.header.stamp, pose.header.frame_id = header.stamp, self.world_frame
             pose.pose = rigid_to_pose(result.T_world_cam)
             self._pose.publish(pose)
-            if error is None:
-                self.without_truth += 1
-            else:
-                self._error.publish(self._error_message(header, error))
-        if self._csv_file is not None:
-            self._csv.writerow(self._row(header, algorithm, result, truth, error))
+        with self._truth_lock:
+            self._awaiting.append(_Awaiting(stamp_seconds(header), header, algorithm, result,
+                                            time.monotonic() + TRUTH_WAIT_S))
+            self._settle()
+
+    def _finish(self, item: _Awaiting, truth: RigidTransform | None) -> None:
+        result = item.result
+        error = (pose_error(result.T_world_cam, truth)
+                 if result.T_world_cam is not None and truth is not None else None)
+        if error is not None:
+            self._error.publish(self._error_message(item.header, error))
+        elif result.localized:
+            self.health.count('localized without ground truth')
+        if self._csv is not None and self._csv_file is not None:
+            self._csv.writerow(self._row(item, truth, error))
             self._csv_file.flush()
 
     def _decomposition(self, header: Header, result: LocalizationResult) -> DecomposedHomography:
@@ -127,18 +201,35 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         msg.rotation_deg = error.rotation_deg
         return msg
 
-    def _row(self, header: Header, algorithm: str, result: LocalizationResult,
-             truth: RigidTransform | None, e: PoseError | None) -> list[Any]:
+    def _row(self, item: _Awaiting, truth: RigidTransform | None,
+             e: PoseError | None) -> list[Any]:
+        result = item.result
         nan7 = [math.nan] * 7
         estimate = _pose_values(result.T_world_cam) if result.T_world_cam is not None else nan7
         true = _pose_values(truth) if truth is not None else nan7
         errors = ([e.position_m, e.position_rel_height, e.yaw_deg, e.tilt_deg, e.rotation_deg]
                   if e is not None else [math.nan] * 5)
-        return ([f'{stamp_seconds(header):.9f}', algorithm, result.features_map,
+        return ([f'{item.stamp:.9f}', item.algorithm, result.features_map,
                  result.features_frame, result.matches_ratio, result.inliers,
                  int(result.localized), result.failure or '']
-                + [f'{result.timings_ms.get(stage, 0.0):.3f}' for stage in STAGE_FIELDS]
+                + [f'{result.timings_ms.get(stage, 0.0):.3f}' for stage in STAGES]
                 + estimate + true + errors)
+
+
+def _open_csv(path: str) -> tuple[TextIO | None, Any]:
+    """Open the results file and write its header; a path that cannot be written is refused."""
+    if not path:
+        return None, None
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        stream = open(path, 'w', newline='', encoding='utf-8')  # noqa: SIM115
+    except OSError as err:
+        raise ParameterError('results_csv', f'cannot write {path}: {err.strerror or err}'
+                             ) from err
+    writer = csv.writer(stream)
+    writer.writerow(CSV_COLUMNS)
+    stream.flush()
+    return stream, writer
 
 
 def _pose_values(T: RigidTransform) -> list[float]:

@@ -12,19 +12,20 @@ matching is slower than the camera, the frame waiting in the mailbox is replaced
 one and counted as dropped, so nothing queues up, memory stays flat, and a dropped frame costs
 no decoding. ``algorithm`` (and ``max_features``,
 ``ratio``) can be set while running; an unknown algorithm is refused with the list of known
-ones and the old one stays in use.
+ones and the old one stays in use. A frame that cannot be used (undecodable, of another size
+than its camera model, before any camera model) is skipped and counted by reason on
+``/diagnostics``, which also says when frames or camera models stop coming.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 import threading
 from typing import Any
 
 from geometry_msgs.msg import Point32, PolygonStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image
@@ -33,40 +34,65 @@ from std_msgs.msg import Header
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.drawing import annotate_localization
 from feature_localizer.core.features import create_feature_algorithm, known_algorithms
-from feature_localizer.core.localizer import LocalizationResult, Localizer
+from feature_localizer.core.localizer import LocalizationResult, Localizer, STAGES
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import MatcherConfig
-from feature_localizer.errors import ConfigError, FeatureLocalizerError
+from feature_localizer.errors import FeatureLocalizerError
 from feature_localizer.io.dataset import load_dataset, load_map_files
 from feature_localizer.io.image_messages import to_opencv
 from feature_localizer.msg import FrameStatistics
 from feature_localizer.nodes.conversions import camera_info_to_model, image_message
+from feature_localizer.nodes.health import NodeHealth
+from feature_localizer.nodes.parameters import NodeParameters, ParameterError, ParameterSpec
 
-WARN_PERIOD_S = 5.0
-STAGE_FIELDS = ('detect', 'match', 'homography', 'decompose', 'refine', 'total')
+#: Seconds without a frame (or a camera model) before the node reports the input silent.
+SILENT_AFTER_S = 3.0
+
+
+def _known_algorithm(name: Any) -> str | None:
+    try:
+        create_feature_algorithm(name)
+    except (ValueError, TypeError) as err:
+        return str(err)
+    return None
+
+
+def _ratio(value: Any) -> str | None:
+    return None if 0 < value <= 1 else f'must be in (0, 1], got {value}'
+
+
+PARAMETERS = (
+    ParameterSpec('dataset', '', 'dataset folder holding map.png, map_pose.yaml and '
+                  'camchain.yaml (cam1: the map camera)', read_only=True),
+    ParameterSpec('map_image', '', 'map image (without dataset)', read_only=True),
+    ParameterSpec('map_camchain', '', 'camchain whose cam1 took the map (without dataset)',
+                  read_only=True),
+    ParameterSpec('map_pose', '', 'map_pose.yaml of the map camera (without dataset)',
+                  read_only=True),
+    ParameterSpec('algorithm', 'ORB', f"feature algorithm: {', '.join(known_algorithms())}",
+                  check=_known_algorithm),
+    ParameterSpec('max_features', 2000, 'keep at most this many keypoints per image (0: all)',
+                  low=0, high=100000),
+    ParameterSpec('ratio', 0.75, "Lowe's ratio test: a match is kept when its distance is "
+                  'below this share of the second best', low=0.0, high=1.0, check=_ratio),
+)
 
 
 class LocalizationNode(Node):
     """Localizes each undistorted frame against the map, in a worker thread."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, parameters: Sequence[ParameterSpec] = ()) -> None:
         super().__init__(name)
-        read_only = ParameterDescriptor(read_only=True)
-        dataset = self.declare_parameter('dataset', '', read_only).value
-        map_image = self.declare_parameter('map_image', '', read_only).value
-        map_camchain = self.declare_parameter('map_camchain', '', read_only).value
-        map_pose = self.declare_parameter('map_pose', '', read_only).value
-        self.algorithm_name = self.declare_parameter('algorithm', 'ORB', ParameterDescriptor(
-            description=f"feature algorithm: {', '.join(known_algorithms())}")).value
-        self.max_features = int(self.declare_parameter('max_features', 2000).value)
-        self.ratio = float(self.declare_parameter('ratio', 0.75).value)
-        self.map_view = _load_map(dataset, map_image, map_camchain, map_pose)
-        self._check_algorithm(self.algorithm_name, self.max_features)
+        self.parameters = NodeParameters(self, (*PARAMETERS, *parameters), self._apply)
+        p = self.parameters
+        self.map_view = _load_map(p['dataset'], p['map_image'], p['map_camchain'], p['map_pose'])
+        self.health = NodeHealth(self)
+        self.health.expect('frames', SILENT_AFTER_S, 'frame on image_rect')
+        self.health.expect('camera_info', SILENT_AFTER_S, 'camera model on camera_info_rect')
+        self.health.show('algorithm', p['algorithm'])
 
         self.frame_model: CameraModel | None = None
         self.localizer: Localizer | None = None
-        self.frames_received = self.frames_processed = self.frames_dropped = 0
-        self.frames_skipped = 0
         self._lock = threading.Lock()           # guards the localizer and its settings
         self._mailbox: bytes | None = None
         self._mail = threading.Condition()
@@ -81,12 +107,15 @@ class LocalizationNode(Node):
         # raw: a frame is deserialized only if the worker takes it, not when it is dropped
         self.create_subscription(Image, 'image_rect', self._on_image, qos_profile_sensor_data,
                                  raw=True)
-        self.add_on_set_parameters_callback(self._validate)
-        self.add_post_set_parameters_callback(self._apply)
         self._worker = threading.Thread(target=self._work, name='localizer', daemon=True)
         self._worker.start()
         self.get_logger().info(f'localizing against a {self.map_view.camera.width}×'
-                               f'{self.map_view.camera.height} map with {self.algorithm_name}')
+                               f"{self.map_view.camera.height} map with {p['algorithm']}")
+
+    @property
+    def frames_processed(self) -> int:
+        """Frames localized (successfully or not) so far."""
+        return self.health.counter('frames processed')
 
     # --- subclass interface ---------------------------------------------------------------
 
@@ -97,23 +126,26 @@ class LocalizationNode(Node):
     # --- input ------------------------------------------------------------------------------
 
     def _on_camera_info(self, msg: CameraInfo) -> None:
+        self.health.heard('camera_info')
         try:
             model = camera_info_to_model(msg)
         except ValueError as err:
-            self._skip(f'unusable camera_info_rect: {err}')
+            self.health.skip('unusable camera_info_rect', str(err))
             return
         if model.is_distorted:
-            self._skip('camera_info_rect has distortion: give this node undistorted frames')
+            self.health.skip('unusable camera_info_rect',
+                             'it has distortion: give this node undistorted frames')
             return
         with self._lock:
             if self.frame_model is None or not model.same_as(self.frame_model):
                 self.frame_model, self.localizer = model, None
 
     def _on_image(self, msg: bytes) -> None:
+        self.health.heard('frames')
+        self.health.count('frames in')
         with self._mail:
-            self.frames_received += 1
             if self._mailbox is not None:
-                self.frames_dropped += 1
+                self.health.count('frames dropped')
             self._mailbox = msg
             self._mail.notify()
 
@@ -128,7 +160,7 @@ class LocalizationNode(Node):
             try:
                 self._process(deserialize_message(data, Image))
             except Exception as err:  # noqa: BLE001 - no frame may kill the node
-                self._skip(f'{type(err).__name__}: {err}')
+                self.health.skip('processing error', f'{type(err).__name__}: {err}')
 
     def destroy_node(self) -> None:
         """Stop the worker, then destroy the node."""
@@ -144,7 +176,7 @@ class LocalizationNode(Node):
         try:
             frame = to_opencv(msg)
         except FeatureLocalizerError as err:
-            self._skip(str(err))
+            self.health.skip('undecodable frame', str(err))
             return
         with self._lock:
             localizer = self._localizer_for(frame)
@@ -152,10 +184,11 @@ class LocalizationNode(Node):
                 return
             result = localizer.localize(frame)
             algorithm = localizer.algorithm.name
-        self.frames_processed += 1
-        if not result.localized:
-            self.get_logger().warning(f'frame not localized: {result.failure}',
-                                      throttle_duration_sec=WARN_PERIOD_S)
+        self.health.count('frames processed')
+        if result.localized:
+            self.health.count('frames localized')
+        else:
+            self.health.count('frames not localized')
         self._stats.publish(self._statistics(msg.header, algorithm, result))
         if result.footprint_xy is not None:
             polygon = PolygonStamped()
@@ -170,17 +203,18 @@ class LocalizationNode(Node):
     def _localizer_for(self, frame: Any) -> Localizer | None:
         """Return the localizer for the frame model (built on first use); None to skip."""
         if self.frame_model is None:
-            self._skip('no camera_info_rect yet')
+            self.health.skip('no camera model yet', 'no usable camera_info_rect has arrived')
             return None
         height, width = frame.shape[:2]
         if (width, height) != self.frame_model.size:
-            self._skip(f'frame is {width}×{height}, camera_info_rect says '
-                       f'{self.frame_model.width}×{self.frame_model.height}')
+            self.health.skip('wrong frame size', f'frame is {width}×{height}, camera_info_rect '
+                             f'says {self.frame_model.width}×{self.frame_model.height}')
             return None
         if self.localizer is None:
-            self.localizer = Localizer(self.map_view, self.frame_model, self.algorithm_name,
-                                       {'max_features': self.max_features},
-                                       MatcherConfig(ratio=self.ratio))
+            p = self.parameters
+            self.localizer = Localizer(self.map_view, self.frame_model, p['algorithm'],
+                                       {'max_features': p['max_features']},
+                                       MatcherConfig(ratio=p['ratio']))
         return self.localizer
 
     def _statistics(self, header: Header, algorithm: str,
@@ -192,9 +226,10 @@ class LocalizationNode(Node):
         stats.matches, stats.inliers = result.matches_ratio, result.inliers
         stats.inlier_ratio = float(result.inlier_ratio)
         stats.localized, stats.failure = result.localized, result.failure or ''
-        for stage in STAGE_FIELDS:
+        for stage in STAGES:
             setattr(stats, f'{stage}_ms', float(result.timings_ms.get(stage, 0.0)))
-        stats.frames_dropped, stats.frames_processed = self.frames_dropped, self.frames_processed
+        stats.frames_dropped = self.health.counter('frames dropped')
+        stats.frames_processed = self.frames_processed
         return stats
 
     def _annotated(self, header: Header, frame: Any, algorithm: str,
@@ -208,51 +243,24 @@ class LocalizationNode(Node):
                                        result.footprint_xy, text)
         return image_message(canvas, 'bgr8', header)
 
-    def _skip(self, reason: str) -> None:
-        self.frames_skipped += 1
-        self.get_logger().warning(f'skipped a frame: {reason} ({self.frames_skipped} so far)',
-                                  throttle_duration_sec=WARN_PERIOD_S)
-
     # --- parameters -------------------------------------------------------------------------
 
-    def _check_algorithm(self, name: str, max_features: int) -> None:
-        try:
-            create_feature_algorithm(name, max_features=max_features)
-        except ValueError as err:
-            raise ConfigError('<parameters>', 'algorithm', str(err)) from None
-
-    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
-        values = {p.name: p.value for p in parameters}
-        name = values.get('algorithm', self.algorithm_name)
-        max_features = values.get('max_features', self.max_features)
-        if 'ratio' in values and not (isinstance(values['ratio'], float)
-                                      and 0 < values['ratio'] <= 1):
-            return SetParametersResult(successful=False,
-                                       reason=f"ratio must be in (0, 1], got {values['ratio']}")
-        if {'algorithm', 'max_features'} & set(values):
-            try:
-                create_feature_algorithm(name, max_features=max_features)
-            except (ValueError, TypeError) as err:
-                return SetParametersResult(successful=False, reason=str(err))
-        return SetParametersResult(successful=True)
-
-    def _apply(self, parameters: list[Parameter]) -> None:
-        values = {p.name: p.value for p in parameters}
-        if not {'algorithm', 'max_features', 'ratio'} & set(values):
+    def _apply(self, changed: dict[str, Any]) -> None:
+        if not {'algorithm', 'max_features', 'ratio'} & set(changed):
             return
         with self._lock:
-            self.algorithm_name = values.get('algorithm', self.algorithm_name)
-            self.max_features = int(values.get('max_features', self.max_features))
-            self.ratio = float(values.get('ratio', self.ratio))
             self.localizer = None  # rebuilt, map features included, before the next frame
-        self.get_logger().info(f'algorithm {self.algorithm_name} '
-                               f'(max_features {self.max_features}, ratio {self.ratio})')
+        p = self.parameters
+        self.health.show('algorithm', p['algorithm'])
+        self.get_logger().info(f"algorithm {p['algorithm']} (max_features "
+                               f"{p['max_features']}, ratio {p['ratio']})")
 
 
 def _load_map(dataset: str, map_image: str, map_camchain: str, map_pose: str) -> MapView:
     if dataset:
         return load_dataset(dataset).map_view()
     if not (map_image and map_camchain and map_pose):
-        raise ConfigError('<parameters>', 'dataset', 'give dataset, or all of map_image, '
-                          'map_camchain and map_pose')
+        raise ParameterError('dataset', 'give dataset, or all of map_image, map_camchain and '
+                             'map_pose')
     return load_map_files(Path(map_image), Path(map_camchain), Path(map_pose))
+

@@ -1,21 +1,75 @@
-"""The one way every node executable starts, spins and shuts down."""
+"""The one way every node executable starts, spins and shuts down.
+
+Shutdown is ordered here, not by rclpy's signal handler: SIGINT (Ctrl-C, also when a terminal
+sends it to the whole process group), SIGTERM and SIGHUP only ask the spin loop to stop; the
+node then stops its own threads (`Node.destroy_node`) while its context is still valid, and only
+then is the context shut down. rclpy's handler would shut the context down at once, under the
+feet of a worker thread still publishing ("publisher's context is invalid") or of the executor
+building its wait set. A signal that comes while the node is still being built ends the
+start-up at once, quietly. A node that ends by itself (the replay, once the bag is played) sets
+its ``exit_requested`` event (a `threading.Event` attribute) instead of shutting the context
+down from its own thread.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+import signal
+import sys
+import threading
+from types import FrameType
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from feature_localizer.errors import FeatureLocalizerError
 
+#: Signals that end a node cleanly.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+#: Longest wait of the spin loop, so that a stop request is seen within it.
+SPIN_SLICE_S = 0.1
+
+
+class _StartInterruptedError(Exception):
+    """A stop signal arrived while the node was still being built."""
+
+
+class StopRequest:
+    """Set by a stop signal; while the node starts, a signal also interrupts the start-up."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.starting = True
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        """Handle a stop signal."""
+        self.event.set()
+        if self.starting:
+            self.starting = False  # raise once; the clean-up that follows is not interrupted
+            raise _StartInterruptedError(signal.Signals(signum).name)
+
+
+@contextmanager
+def stop_signals_handled(request: StopRequest) -> Iterator[None]:
+    """Route the stop signals to ``request`` inside the block (main thread only)."""
+    previous = {sig: signal.signal(sig, request) for sig in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
 
 def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
-    """Initialise rclpy, spin the node until Ctrl-C or shutdown, and clean up.
+    """Initialise rclpy, spin the node until a stop signal or shutdown, and clean up.
 
-    Bad input found while the node starts (a `FeatureLocalizerError`, such as a malformed yaml
-    file) is logged as one line and turns into exit status 1; nothing is left running.
+    Bad input found while the node starts (a `FeatureLocalizerError`: a malformed yaml file, a
+    refused parameter value) is logged as one line and turns into exit status 1; nothing is left
+    running. A stop signal, at any time, ends the node with status 0 and no traceback.
 
     Returns
     -------
@@ -23,18 +77,40 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
         The process exit status.
 
     """
-    rclpy.init(args=args)
+    request = StopRequest()
     node: Node | None = None
-    try:
-        node = make_node()
-        rclpy.spin(node)
-    except FeatureLocalizerError as err:
-        rclpy.logging.get_logger(name).fatal(str(err))
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    executor: SingleThreadedExecutor | None = None
+    with stop_signals_handled(request):
+        try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        except (RCLError, RuntimeError) as err:  # e.g. a malformed --params-file
+            print(f'[FATAL] [{name}]: cannot start: {_one_line(err)}', file=sys.stderr)
+            return 1
+        except _StartInterruptedError:
+            return 0
+        try:
+            node = make_node()
+            request.starting = False
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            node_done: threading.Event = getattr(node, 'exit_requested', threading.Event())
+            while not (request.event.is_set() or node_done.is_set()) and rclpy.ok():
+                executor.spin_once(timeout_sec=SPIN_SLICE_S)
+        except FeatureLocalizerError as err:
+            request.starting = False
+            rclpy.logging.get_logger(name).fatal(str(err))
+            return 1
+        except (_StartInterruptedError, KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            request.starting = False
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0
+
+
+def _one_line(err: BaseException) -> str:
+    return ' '.join(str(err).split())

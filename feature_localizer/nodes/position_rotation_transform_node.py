@@ -4,38 +4,42 @@ Subscribes ``vicon/mav/pose`` (``geometry_msgs/PoseStamped``, or ``TransformStam
 ``input_type:=TransformStamped``) and publishes ``mav/pose_ground_truth`` (``PoseStamped``, the
 camera pose ``T_world_cam = T_world_mocap · T_mocap_body · T_body_cam`` in ``frame_id``). The two
 fixed transforms come from ``transform_file`` (see `feature_localizer.core.mocap_transform`).
-Messages with NaN or infinite values, or a zero quaternion, are dropped and counted, never
-republished.
+A broken message (undecodable, NaN or infinite values, a quaternion not of unit length) is
+dropped and counted, never republished; ``/diagnostics`` reports the counts.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-import math
 
 from geometry_msgs.msg import PoseStamped, TransformStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
-from std_msgs.msg import Header
 
 from feature_localizer.core.mocap_transform import load_mocap_transform
 from feature_localizer.core.rigid_transform import RigidTransform
-from feature_localizer.errors import ConfigError
 from feature_localizer.io.pose_cdr import parse_pose_stamped, serialize_pose_stamped, StampedPose
-from feature_localizer.nodes.conversions import (
-    rigid_to_pose,
-    transform_is_finite,
-    transform_to_rigid,
-)
+from feature_localizer.io.pose_messages import pose_of_message
+from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
+from feature_localizer.nodes.parameters import NodeParameters, non_empty, one_of, ParameterSpec
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'position_rotation_transform_node'
 INPUT_TYPES = ('PoseStamped', 'TransformStamped')
-#: Seconds between two warnings about dropped messages.
-WARN_PERIOD_S = 5.0
+#: Seconds without a mocap pose before the node reports its input silent.
+SILENT_AFTER_S = 2.0
+BROKEN = 'broken mocap pose'
+
+PARAMETERS = (
+    ParameterSpec('transform_file', '', 'yaml with T_world_mocap (4×4) and optional T_body_cam '
+                  '(4×4), or a rotation R (3×3) and translation t (3)', read_only=True,
+                  check=non_empty),
+    ParameterSpec('input_type', 'PoseStamped', 'message type of the mocap input: '
+                  f"{' or '.join(INPUT_TYPES)}", read_only=True, check=one_of(INPUT_TYPES)),
+    ParameterSpec('frame_id', 'world', 'frame_id of the published poses (the world frame)',
+                  check=non_empty),
+)
 
 
 class PositionRotationTransformNode(Node):
@@ -43,27 +47,12 @@ class PositionRotationTransformNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        transform_file = self.declare_parameter('transform_file', '', ParameterDescriptor(
-            description='yaml with T_world_mocap (4×4) and optional T_body_cam (4×4), '
-                        'or a rotation R (3×3) and translation t (3)',
-            read_only=True)).value
-        input_type = self.declare_parameter('input_type', 'PoseStamped', ParameterDescriptor(
-            description='message type of the mocap input: PoseStamped or TransformStamped',
-            read_only=True)).value
-        self._frame_id = self.declare_parameter('frame_id', 'world', ParameterDescriptor(
-            description='frame_id of the published poses (the world frame)')).value
-
-        if not transform_file:
-            raise ConfigError('<parameters>', 'transform_file', 'must name a yaml file')
-        if input_type not in INPUT_TYPES:
-            raise ConfigError('<parameters>', 'input_type',
-                              f"'{input_type}' is not one of {', '.join(INPUT_TYPES)}")
+        self.parameters = NodeParameters(self, PARAMETERS)
+        transform_file = self.parameters['transform_file']
+        input_type = self.parameters['input_type']
         self._transform = load_mocap_transform(transform_file)
-        self.dropped_invalid = 0
-        self.republished = 0
-
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.health = NodeHealth(self)
+        self.health.expect('mocap', SILENT_AFTER_S, 'mocap pose on vicon/mav/pose')
 
         self._publisher = self.create_publisher(PoseStamped, 'mav/pose_ground_truth',
                                                 GROUND_TRUTH_QOS)
@@ -76,60 +65,47 @@ class PositionRotationTransformNode(Node):
                 TransformStamped, 'vicon/mav/pose', self._on_transform, qos_profile_sensor_data)
         self.get_logger().info(
             f'republishing {input_type} poses through {transform_file} in frame '
-            f"'{self._frame_id}'")
+            f"'{self.parameters['frame_id']}'")
+
+    @property
+    def republished(self) -> int:
+        """Poses republished so far."""
+        return self.health.counter('poses out')
+
+    @property
+    def dropped_invalid(self) -> int:
+        """Broken mocap poses dropped so far."""
+        return self.health.skipped(BROKEN)
 
     def _on_raw_pose(self, data: bytes) -> None:
+        self.health.heard('mocap')
+        self.health.count('poses in')
         try:
             pose = parse_pose_stamped(data)
-        except ValueError:
-            self._drop('?')
+            T_mocap_body = pose.transform()
+        except ValueError as err:
+            self.health.skip(BROKEN, str(err))
             return
-        values = (*pose.position, *pose.orientation)
-        if not all(math.isfinite(v) for v in values) or not any(pose.orientation):
-            self._drop(pose.frame_id)
-            return
-        T = self._transform.camera_in_world(
-            RigidTransform.from_pose(pose.position, pose.orientation))
-        self._publisher.publish(serialize_pose_stamped(StampedPose(
-            pose.sec, pose.nanosec, self._frame_id, tuple(float(v) for v in T.t),
-            tuple(float(v) for v in T.quat_xyzw))))
-        self.republished += 1
+        self._publish(pose.sec, pose.nanosec, T_mocap_body)
 
     def _on_transform(self, msg: TransformStamped) -> None:
-        if not transform_is_finite(msg.transform):
-            self._drop(msg.header.frame_id)
+        self.health.heard('mocap')
+        self.health.count('poses in')
+        try:
+            _, T_mocap_body = pose_of_message(msg)
+        except ValueError as err:
+            self.health.skip(BROKEN, str(err))
             return
-        self._publish(msg.header, transform_to_rigid(msg.transform))
+        self._publish(msg.header.stamp.sec, msg.header.stamp.nanosec, T_mocap_body)
 
-    def _publish(self, header: Header, T_mocap_body: RigidTransform) -> None:
-        out = PoseStamped()
-        out.header.stamp = header.stamp
-        out.header.frame_id = self._frame_id
-        out.pose = rigid_to_pose(self._transform.camera_in_world(T_mocap_body))
-        self._publisher.publish(out)
-        self.republished += 1
-
-    def _drop(self, frame_id: str) -> None:
-        self.dropped_invalid += 1
-        self.get_logger().warning(
-            f"dropped a mocap pose with NaN/inf values or a zero quaternion (frame '{frame_id}'); "
-            f'{self.dropped_invalid} dropped so far', throttle_duration_sec=WARN_PERIOD_S)
-
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        result = SetParametersResult(successful=True)
-        for parameter in parameters:
-            if parameter.name == 'frame_id' and not (
-                    isinstance(parameter.value, str) and parameter.value):
-                result.successful = False
-                result.reason = 'frame_id must be a non-empty string'
-        return result
-
-    def _apply_parameters(self, parameters: list[Parameter]) -> None:
-        for parameter in parameters:
-            if parameter.name == 'frame_id':
-                self._frame_id = parameter.value
+    def _publish(self, sec: int, nanosec: int, T_mocap_body: RigidTransform) -> None:
+        T = self._transform.camera_in_world(T_mocap_body)
+        self._publisher.publish(serialize_pose_stamped(StampedPose(
+            sec, nanosec, self.parameters['frame_id'], tuple(float(v) for v in T.t),
+            tuple(float(v) for v in T.quat_xyzw))))
+        self.health.count('poses out')
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the node until Ctrl-C; exit status 1 on a bad transform file."""
+    """Run the node until Ctrl-C; exit status 1 on a bad transform file or parameter."""
     return run_node(PositionRotationTransformNode, NODE_NAME, args)

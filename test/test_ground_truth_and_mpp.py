@@ -7,6 +7,7 @@ import pytest
 
 from feature_localizer.core.ground_truth import (
     pose_error,
+    PoseBuffer,
     PoseTrack,
     read_tum,
     rmse,
@@ -51,6 +52,45 @@ def test_unsorted_and_duplicate_samples_are_put_in_order():
                                       [yawed(0, [0, 0, z]) for z in (2, 1, 5, 3)])
     np.testing.assert_allclose(track.stamps, [0.1, 0.2, 0.3])
     assert track.interpolate(0.15).t[2] == pytest.approx(1.5)
+
+
+def stream(buffer, stamps):
+    """Feed poses at ``stamps`` (position x = stamp) and return the jumps reported."""
+    return [jump for t in stamps if (jump := buffer.append(t, yawed(0, [t, 0, 1])))]
+
+
+def test_a_single_sample_far_ahead_is_discarded_with_a_report_and_the_buffer_goes_on():
+    """Before the fix one pose stamped 10⁶ s ahead made every later sample 'out of order'."""
+    buffer = PoseBuffer()
+    stamps = [10 + i / 100 for i in range(50)]
+    jumps = stream(buffer, stamps[:20] + [1e6 + 10.2] + stamps[20:])
+    assert [j.kind for j in jumps] == ['discarded'] and jumps[0].samples == 1
+    assert 'discarded 1 ground-truth sample(s) stamped +' in jumps[0].describe()
+    assert buffer.latest_stamp == stamps[-1] and len(buffer) == 50
+    assert buffer.interpolate(10.405).t[0] == pytest.approx(10.405)
+
+
+def test_a_jump_back_that_stays_restarts_the_buffer_on_the_new_time_line():
+    """A looping replay or a simulated-clock reset: old samples go, the new line is used."""
+    buffer = PoseBuffer()
+    first = [100 + i / 100 for i in range(100)]
+    again = [5 + i / 100 for i in range(30)]
+    jumps = stream(buffer, first + again)
+    assert [j.kind for j in jumps] == ['restarted']
+    assert jumps[0].from_s == pytest.approx(first[-1]) and jumps[0].to_s == pytest.approx(5)
+    assert 'jumped back by 95.' in jumps[0].describe()
+    assert buffer.interpolate(100.5) is None  # the old time line is gone
+    assert buffer.interpolate(5.105).t[0] == pytest.approx(5.105)
+    assert len(buffer) == 30
+
+
+def test_late_samples_are_dropped_and_a_gap_ahead_is_resumed_after():
+    buffer = PoseBuffer()
+    jumps = stream(buffer, [1.0, 1.01, 1.02, 1.015, 1.02, 5.0, 5.01, 5.02, 5.03, 5.04])
+    assert buffer.late == 2
+    assert [j.kind for j in jumps] == ['resumed'] and 'gap of 3.98' in jumps[0].describe()
+    assert buffer.interpolate(3.0) is None  # no interpolation across the gap
+    assert buffer.interpolate(5.025).t[0] == pytest.approx(5.025)
 
 
 def test_slerp_takes_the_short_way_and_keeps_unit_length():

@@ -54,6 +54,27 @@ def test_unnormalised_quaternion_is_normalised_and_zero_refused():
         quat_xyzw_to_matrix([math.nan, 0, 0, 1])
 
 
+@pytest.mark.parametrize(('position', 'quat', 'complaint'), [
+    ([math.nan, 0, 1], [0, 0, 0, 1], 'non-finite'),
+    ([0, 0, math.inf], [0, 0, 0, 1], 'non-finite'),
+    ([0, 0, 1], [0, 0, 0, 0], 'norm 0'),
+    ([0, 0, 1], [0, 0, 0, 1e-300], 'norm 1e-300'),
+    ([0, 0, 1], [0, 0, 3.0, 0], 'norm 3'),
+    ([0, 0, 1], [0.5, 0.5, 0.5, 0.6], 'norm 1.05'),
+])
+def test_a_measured_pose_that_is_broken_is_refused_saying_why(position, quat, complaint):
+    """The one check every reader of mocap and pose messages applies (before the fix, 1e-300
+    passed the nodes' own test for an exactly zero quaternion and then failed deep inside)."""
+    with pytest.raises(ValueError, match=complaint):
+        RigidTransform.from_measured_pose(position, quat)
+
+
+def test_a_measured_pose_rounded_to_float32_is_taken():
+    q = np.float32([0.1, -0.5, 0.3, 0.806226]).astype(np.float64)
+    T = RigidTransform.from_measured_pose([1, 2, 3], q)
+    np.testing.assert_allclose(T.quat_xyzw, q / np.linalg.norm(q), atol=1e-9)
+
+
 def test_composition_and_inverse_follow_the_frame_naming_rule():
     R_ab, R_bc = random_rotations(2, seed=3)
     T_a_b = RigidTransform(R_ab, np.array([1.0, -2.0, 0.5]))

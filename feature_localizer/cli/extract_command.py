@@ -76,10 +76,10 @@ def _select(bag: BagReader, topic: str, index: int | None,
                 return i, item
         raise CommandError(f'{topic} ended before index {index}')
     assert seconds is not None and bag.start_time_ns is not None
-    target = bag.start_time_ns + round(seconds * 1e9)
     duration_s = ((bag.end_time_ns or bag.start_time_ns) - bag.start_time_ns) * 1e-9
     if seconds > duration_s:
         raise CommandError(f'--time {seconds:g} is after the end of the bag ({duration_s:.3f} s)')
+    target = bag.start_time_ns + round(seconds * 1e9)
     best: tuple[int, BagMessage] | None = None
     for i, item in enumerate(bag.messages([topic])):
         if best is None or abs(item.timestamp_ns - target) < abs(best[1].timestamp_ns - target):

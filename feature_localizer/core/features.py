@@ -208,6 +208,11 @@ class Features:
         return np.array([kp.pt for kp in self.keypoints], dtype=np.float64)
 
 
+#: Images narrower or lower than this have no features (no detector finds a corner in fewer
+#: pixels, and ORB and BRISK fail on them instead of returning none).
+MIN_IMAGE_SIDE = 8
+
+
 @dataclass
 class FeatureAlgorithm:
     """A named, configured detector + descriptor; `detect_and_compute` runs it on an image."""
@@ -239,6 +244,8 @@ class FeatureAlgorithm:
 
         """
         gray = to_gray_uint8(image)
+        if min(gray.shape[:2]) < MIN_IMAGE_SIDE:  # OpenCV's pyramids fail on such slivers
+            return self._no_features()
         if self._detector is self._descriptor and not self._budget_after_detect:
             keypoints, descriptors = self._detector.detectAndCompute(gray, None)
         else:
@@ -248,10 +255,12 @@ class FeatureAlgorithm:
                 keypoints = sorted(keypoints, key=lambda kp: -kp.response)[:budget]
             keypoints, descriptors = self._descriptor.compute(gray, keypoints)
         if descriptors is None or len(keypoints) == 0:
-            empty = (np.zeros((0, 32), np.uint8) if self.binary
-                     else np.zeros((0, 128), np.float32))
-            return Features((), empty)
+            return self._no_features()
         return Features(tuple(keypoints), np.asarray(descriptors))
+
+    def _no_features(self) -> Features:
+        empty = np.zeros((0, 32), np.uint8) if self.binary else np.zeros((0, 128), np.float32)
+        return Features((), empty)
 
 
 def create_feature_algorithm(name: str, **params: Any) -> FeatureAlgorithm:

@@ -63,8 +63,11 @@ def test_unnormalised_quaternion_is_normalised_and_zero_refused():
     ([0, 0, 1], [0.5, 0.5, 0.5, 0.6], 'norm 1.05'),
 ])
 def test_a_measured_pose_that_is_broken_is_refused_saying_why(position, quat, complaint):
-    """The one check every reader of mocap and pose messages applies (before the fix, 1e-300
-    passed the nodes' own test for an exactly zero quaternion and then failed deep inside)."""
+    """The one check every reader of mocap and pose messages applies.
+
+    Before the fix, 1e-300 passed the nodes' own test for an exactly zero quaternion and then
+    failed deep inside, killing the node.
+    """
     with pytest.raises(ValueError, match=complaint):
         RigidTransform.from_measured_pose(position, quat)
 

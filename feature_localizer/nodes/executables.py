@@ -12,6 +12,7 @@ import importlib
 import signal
 from types import FrameType
 
+
 def _end_quietly(signum: int, frame: FrameType | None) -> None:
     raise SystemExit(0)
 

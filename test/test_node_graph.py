@@ -8,6 +8,7 @@ switched mid-run through the parameter service (refused for an unknown name).
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 import shutil
 
@@ -137,10 +138,15 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     # the map camera looks straight down: the ground normal in cam1 is its optical axis
     assert np.median(normal_errors) < 3.0 and max(normal_errors) < 10.0
 
-    # one row per processed frame in the CSV
-    rows = results_csv.read_text().splitlines()
-    assert rows[0].startswith('stamp,algorithm,')
-    assert len(rows) - 1 == got['stats'][-1].frames_processed
+    # one row per processed frame in the CSV, and every localized frame has its ground truth:
+    # the node's own record, whatever this test's subscriptions saw (before the fix, the first
+    # ~2 s of truth were lost when the transform node's subscription matched after replay began)
+    rows = list(csv.DictReader(results_csv.read_text().splitlines()))
+    assert len(rows) == got['stats'][-1].frames_processed
+    localized = [r for r in rows if r['localized'] == '1']
+    assert len(localized) >= 40
+    assert all(r['position_error_rel_height'] != 'nan' for r in localized)
+    assert max(float(r['position_error_rel_height']) for r in localized) < 0.01
 
     # the annotated image shows the footprint where the footprint topic puts it
     footprints = {stamp_of(m): m for m in got['footprint']}

@@ -2,7 +2,12 @@
 
 The graph must keep up or drop frames, no node may die, and every node's resident memory after
 2 000 frames (counted by the bag time the replay publishes on /clock) must be within 10 % of
-what it was after 200: frames are never queued without bound.
+what it was once warmed up: frames are never queued without bound. "Warmed up" is a condition,
+not a moment: 300 frames played and 50 localized by the evaluator (its map features, matcher
+and buffers built). A fresh-clone run on a busy machine once took its first sample after 200
+frames played but before the evaluator had processed many, and saw 103.8 → 121.3 MB; sampled
+every two seconds through a whole run, the evaluator is at 116 MB after 2 s and stays at
+120 MB from 12 s on, so that was warm-up, not a leak.
 """
 
 from __future__ import annotations
@@ -71,7 +76,8 @@ def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
         """Frames the replay has published: bag time since the start, at 20 Hz."""
         return int((clock[-1] - start_s) * 20) if clock else 0
 
-    assert spin_until([node], lambda: frames_played() >= 200, 120), graph.output()
+    assert spin_until([node], lambda: frames_played() >= 300 and stats
+                      and stats[-1].frames_processed >= 50, 120), graph.output()
     nodes = {process_name(pid): pid for pid in children(graph.process.pid)}
     assert len(nodes) == 5, nodes
     early = {name: resident_kib(pid) for name, pid in nodes.items()}
@@ -87,5 +93,5 @@ def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
     last = stats[-1]
     assert last.frames_processed >= 150
     print(f'played {frames_played()} frames; the evaluator processed {last.frames_processed}, '
-          f'dropped {last.frames_dropped} from its mailbox; resident KiB after 200 / 2000 '
+          f'dropped {last.frames_dropped} from its mailbox; resident KiB warmed up / after 2000 '
           f'frames: {early} / {late}')

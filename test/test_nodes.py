@@ -85,6 +85,7 @@ def test_replay_refuses_a_topic_the_bag_lacks(tmp_path, start_process):
 
 def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
         ros_context, spin_until, start_process):
+    from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
     from sensor_msgs.msg import CameraInfo, Image
     from std_msgs.msg import Header
@@ -92,7 +93,8 @@ def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
     from feature_localizer.nodes.conversions import image_message, model_to_camera_info
 
     node = rclpy.create_node('undistort_test', context=ros_context)
-    rectified, infos = [], []
+    rectified, infos, diagnostics = [], [], []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 50)
     node.create_subscription(Image, 'image_rect', rectified.append, 10)
     node.create_subscription(CameraInfo, 'camera_info_rect', infos.append, 10)
     images = node.create_publisher(Image, 'image_raw', 10)
@@ -118,9 +120,14 @@ def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
     assert list(infos[-1].d) == [] or not any(infos[-1].d)
     assert np.allclose(np.asarray(infos[-1].k).reshape(3, 3), CAMERA.K)
     assert all(m.width == 160 for m in rectified)  # the 80×60 frames never came through
-    assert 'frame is 80×60, the calibration 160×120' in undistort.output()[1]
+    # the skips are counted on /diagnostics (waited for there, not in the log while it runs)
+    assert spin_until([node], lambda: send(np.zeros((60, 80), np.uint8)) or any(
+        kv.key == 'skipped (wrong frame size)' and int(kv.value) > 0
+        for array in diagnostics for status in array.status for kv in status.values), 30)
     assert undistort.process.poll() is None
+    assert undistort.interrupt() == 0
     node.destroy_node()
+    assert 'frame is 80×60, the calibration 160×120' in undistort.output()[1]
 
 
 def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, ros_context,

@@ -54,8 +54,13 @@ class CameraModel:
         """Check the invariants every constructor relies on."""
         if self.width <= 0 or self.height <= 0:
             raise ValueError(f'image size must be positive, got {self.width}×{self.height}')
-        if self.K.shape != (3, 3) or self.K[0, 0] <= 0 or self.K[1, 1] <= 0:
+        if self.K.shape != (3, 3) or not np.all(np.isfinite(self.K)):
+            raise ValueError(f'the camera matrix must be 3×3 and finite, got {self.K.tolist()}')
+        if self.K[0, 0] <= 0 or self.K[1, 1] <= 0:
             raise ValueError('focal lengths must be positive')
+        if not np.all(np.isfinite(self.distortion_coeffs)):
+            raise ValueError('distortion coefficients must be finite, got '
+                             f'{self.distortion_coeffs.tolist()}')
         counts = COEFFICIENT_COUNTS.get(self.distortion_model)
         if counts is None:
             raise ValueError(f"unknown distortion model '{self.distortion_model}'; known: "

@@ -13,10 +13,10 @@ Everything `LocalizationNode` does (``~/stats``, ``~/matches``, ``~/footprint``)
 
 Ground truth travels through another node and may come after the frame it belongs to: a
 frame's error and CSV row wait until the ground truth reaches the frame's stamp, at most
-`TRUTH_WAIT_S` seconds, then go out with what there is (the CSV's truth and error columns empty
-if none). Broken ground-truth poses are dropped and counted; a single sample stamped far from
-the stream is discarded, and a stream that goes back in time (a looping replay, a simulated
-clock reset) restarts the buffer; both with a warning (`PoseBuffer`).
+``truth_wait`` seconds (wall clock), then go out with what there is (the CSV's truth and error
+columns empty if none). Broken ground-truth poses are dropped and counted; a single sample
+stamped far from the stream is discarded, and a stream that goes back in time (a looping
+replay, a simulated clock reset) restarts the buffer; both with a warning (`PoseBuffer`).
 """
 
 from __future__ import annotations
@@ -48,8 +48,6 @@ from feature_localizer.nodes.parameters import non_empty, ParameterError, Parame
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'extractor_descriptor_evaluator_node'
-#: Longest wall-clock wait for the ground truth of a frame's stamp.
-TRUTH_WAIT_S = 2.0
 #: Seconds without ground truth before the node reports it silent.
 TRUTH_SILENT_AFTER_S = 3.0
 BROKEN_TRUTH = 'broken ground-truth pose'
@@ -68,6 +66,9 @@ PARAMETERS = (
                   read_only=True, check=non_empty),
     ParameterSpec('results_csv', '', "file to write one row per processed frame to ('' for "
                   'none)', read_only=True),
+    ParameterSpec('truth_wait', 2.0, "longest wait, in seconds, for the ground truth of a "
+                  "frame's stamp before its error and CSV row go out without it", low=0.0,
+                  high=3600.0),
 )
 
 
@@ -106,12 +107,13 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
 
     def destroy_node(self) -> None:
         """Stop processing, settle the frames still waiting for truth, close the CSV file."""
-        super().destroy_node()
+        self.stop_worker()
         with self._truth_lock:
-            self._settle(flush=True)
+            self._settle(flush=True)  # while the publishers still exist
             if self._csv_file is not None:
                 self._csv_file.close()
                 self._csv_file = None
+        super().destroy_node()
 
     # --- ground truth -----------------------------------------------------------------------
 
@@ -161,9 +163,10 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             pose.header.stamp, pose.header.frame_id = header.stamp, self.world_frame
             pose.pose = rigid_to_pose(result.T_world_cam)
             self._pose.publish(pose)
+        deadline = time.monotonic() + self.parameters['truth_wait']
         with self._truth_lock:
             self._awaiting.append(_Awaiting(stamp_seconds(header), header, algorithm, result,
-                                            time.monotonic() + TRUTH_WAIT_S))
+                                            deadline))
             self._settle()
 
     def _finish(self, item: _Awaiting, truth: RigidTransform | None) -> None:

@@ -1,0 +1,510 @@
+"""Faults on running nodes, as real processes over DDS: bad messages, bad parameters, signals.
+
+Each test is a row of the fault table in docs/reliability.md. The nodes are the installed
+executables; the test talks to them through topics, the parameter services and signals, and
+reads their output only once they have ended (then it is complete).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+import shutil
+import signal
+import time
+
+from conftest import installed_executable
+import pytest
+
+from feature_localizer.core.undistortion import Undistorter
+from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.dataset import load_dataset
+from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.sim.flight_writer import write_flight
+from feature_localizer.sim.scenario import load_scenario
+
+EVALUATOR = 'extractor_descriptor_evaluator_node'
+
+
+@pytest.fixture(scope='module')
+def hover(tmp_path_factory) -> Path:
+    """2 s of hover_rotate (41 frames)."""
+    out = tmp_path_factory.mktemp('node_faults') / 'hover'
+    write_flight(load_scenario('hover_rotate', duration_s=2.0), out)
+    return out
+
+
+def skips_reported(diagnostics, node: str, kind: str) -> int:
+    """The newest count of skips of ``kind`` that ``node`` reported on /diagnostics."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            if status.hardware_id != node:
+                continue
+            for pair in status.values:
+                if pair.key == f'skipped ({kind})':
+                    return int(pair.value)
+            return 0
+    return 0
+
+
+def stamp_of(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+class FlightFeed:
+    """Publishes a dataset's undistorted frames and ground truth as the graph would."""
+
+    def __init__(self, node, dataset: Path) -> None:
+        from geometry_msgs.msg import PoseStamped
+        from sensor_msgs.msg import CameraInfo, Image
+
+        from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
+
+        folder = load_dataset(dataset)
+        undistorter = Undistorter(folder.camera)
+        self.model = undistorter.output
+        with BagReader(folder.bag) as bag:
+            self.frames = [(item.message.header, undistorter.undistort_image(
+                to_opencv(item.message))) for item in bag.messages([folder.image_topic])]
+        track = folder.ground_truth().track
+        self.truth = list(zip(track.stamps, [track.interpolate(t) for t in track.stamps],
+                              strict=True))
+        self.images = node.create_publisher(Image, '/cam0/image_rect', 10)
+        self.infos = node.create_publisher(CameraInfo, '/cam0/camera_info_rect', 10)
+        self.poses = node.create_publisher(PoseStamped, '/mav/pose_ground_truth',
+                                           GROUND_TRUTH_QOS)
+
+    def matched(self) -> bool:
+        """Whether the node under test subscribes every topic this feed publishes."""
+        return all(p.get_subscription_count() > 0 for p in (self.images, self.infos, self.poses))
+
+    def frame(self, index: int, shift_s: float = 0.0) -> float:
+        """Publish frame ``index`` (its stamp moved by ``shift_s``); return its stamp."""
+        from std_msgs.msg import Header
+
+        from feature_localizer.nodes.conversions import image_message, model_to_camera_info
+
+        header, pixels = self.frames[index]
+        stamp = header.stamp.sec + header.stamp.nanosec * 1e-9 + shift_s
+        out = Header(frame_id='cam0')
+        out.stamp.sec, out.stamp.nanosec = int(stamp // 1), round(stamp % 1 * 1e9)
+        self.infos.publish(model_to_camera_info(self.model, out))
+        self.images.publish(image_message(pixels, 'mono8', out))
+        return out.stamp.sec + out.stamp.nanosec * 1e-9
+
+    def pose(self, stamp: float, T, broken: str | None = None) -> None:
+        """Publish one ground-truth pose, broken on purpose if ``broken`` says how."""
+        from geometry_msgs.msg import PoseStamped
+
+        from feature_localizer.nodes.conversions import rigid_to_pose
+
+        msg = PoseStamped()
+        msg.header.frame_id = 'world'
+        msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp // 1), round(stamp % 1 * 1e9)
+        msg.pose = rigid_to_pose(T)
+        if broken == 'nan':
+            msg.pose.position.x = math.nan
+        elif broken == 'zero':
+            q = msg.pose.orientation
+            q.x = q.y = q.z = q.w = 0.0
+        self.poses.publish(msg)
+
+    def ground_truth(self, shift_s: float = 0.0, extra=()) -> None:
+        """Publish the whole ground truth; ``extra`` = {sample index: 'nan'|'zero'|'ahead'}."""
+        extra = dict(extra)
+        for index, (stamp, T) in enumerate(self.truth):
+            kind = extra.get(index)
+            if kind == 'ahead':
+                self.pose(stamp + shift_s + 1e6, T)
+            elif kind is not None:
+                self.pose(stamp + shift_s, T, kind)
+            self.pose(stamp + shift_s, T)
+
+
+def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jumps(
+        hover, ros_context, spin_until, start_process, tmp_path):
+    """Ground truth after its frames, NaN and zero quaternions, a sample 10⁶ s ahead, a jump back.
+
+    Before: the evaluator (and the visualisation node) died on the broken poses; frames whose
+    truth came later got no error; after the sample ahead every later truth was ignored, and a
+    time line that restarted lower never got truth again.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+
+    from feature_localizer.msg import FrameStatistics, LocalizationError
+
+    node = rclpy.create_node('evaluator_faults', context=ros_context)
+    stats, errors, diagnostics = [], [], []
+    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 100)
+    node.create_subscription(LocalizationError, f'/{EVALUATOR}/error', errors.append, 100)
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 100)
+    feed = FlightFeed(node, hover)
+    csv_path = tmp_path / 'rows.csv'
+    evaluator = start_process(
+        installed_executable(EVALUATOR), '--ros-args', '-p', f'dataset:={hover}',
+        '-p', f'results_csv:={csv_path}', '-p', 'truth_wait:=120', '-r',
+        'image_rect:=/cam0/image_rect', '-r', 'camera_info_rect:=/cam0/camera_info_rect')
+    visualisation = start_process(
+        installed_executable('camera_visualisation_node'), '--ros-args', '-p',
+        f'dataset:={hover}', '-r', f'estimated_pose:=/{EVALUATOR}/pose')
+    assert spin_until([node], feed.matched, 60), evaluator.output()
+
+    def send(indices, shift_s=0.0):
+        """Publish frames one at a time, each once the one before has been processed.
+
+        The first frame is sent again until it is processed: the camera model it comes with
+        may reach the evaluator after it.
+        """
+        stamps = []
+        for index in indices:
+            seen = {stamp_of(s) for s in stats}
+            stamp = feed.frame(index, shift_s)
+            stamps.append(stamp)
+            resend = not stats
+
+            def processed(stamp=stamp, seen=seen, resend=resend, index=index):
+                if resend and stamp not in {stamp_of(s) for s in stats}:
+                    feed.frame(index, shift_s)
+                return stamp in {stamp_of(s) for s in stats} - seen
+
+            assert spin_until([node], processed, 60), evaluator.output()
+        return stamps
+
+    first = send(range(5))  # no ground truth yet: their errors must wait for it
+    assert errors == []
+    feed.ground_truth(extra={40: 'nan', 80: 'zero', 120: 'ahead', 160: 'nan'})
+    assert spin_until([node], lambda: len(errors) >= 5, 60), evaluator.output()
+    later = send(range(5, 10))
+    assert spin_until([node], lambda: len(errors) >= 10, 60), evaluator.output()
+    # the stream goes back 50 s and stays there (as a looping replay's clock would)
+    feed.ground_truth(shift_s=-50.0)
+    restarted = send(range(10, 15), shift_s=-50.0)
+    assert spin_until([node], lambda: len(errors) >= 15, 60), evaluator.output()
+    assert spin_until([node], lambda: skips_reported(
+        diagnostics, EVALUATOR, 'broken ground-truth pose') >= 3, 30)
+    # the visualisation decodes the newest ground truth at its next tick: make it a broken one
+    stamp, T = feed.truth[-1]
+    feed.pose(stamp - 50.0 + 0.001, T, 'zero')
+    assert spin_until([node], lambda: skips_reported(
+        diagnostics, 'camera_visualisation_node', 'broken pose') >= 1, 30)
+    assert evaluator.process.poll() is None and visualisation.process.poll() is None
+    assert evaluator.interrupt() == 0 and visualisation.interrupt() == 0
+    node.destroy_node()
+
+    assert sorted({stamp_of(e) for e in errors}) == pytest.approx(first + later + restarted)
+    assert max(e.position_rel_height for e in errors) < 0.01
+    rows = csv_path.read_text().splitlines()
+    assert {round(float(row.split(',')[0]), 6) for row in rows[1:]} == {
+        round(s, 6) for s in first + later + restarted}
+    assert not any(',nan,' in row for row in rows[1:])  # every frame had its truth
+    log = evaluator.output()[1]
+    assert 'discarded 1 ground-truth sample(s) stamped +1000000.0' in log
+    assert 'ground-truth time jumped back by 5' in log and 'restarted on the new' in log
+    assert 'skipped (broken ground-truth pose)' in log
+    for process in (evaluator, visualisation):
+        assert 'Traceback' not in process.output()[1], process.output()[1]
+
+
+# --- parameters: one path at start-up and live ---------------------------------------------
+
+START_UP_REFUSALS = [
+    ('picture_align_node', ['ratio:=2.0'], "parameter 'ratio': must be in [0.0, 1.0], got 2.0"),
+    ('picture_align_node', ['ratio:=0.0'], "parameter 'ratio': must be in (0, 1], got 0.0"),
+    ('picture_align_node', ['ratio:=-1.0'], "parameter 'ratio': must be in [0.0, 1.0]"),
+    ('picture_align_node', ["algorithm:=''"], "parameter 'algorithm': unknown feature "
+                                              "algorithm ''"),
+    ('picture_align_node', ['max_features:=-5'], "parameter 'max_features': must be in"),
+    ('picture_align_node', ['ration:=0.8'], "parameter 'ration': picture_align_node has no "
+                                            'such parameter'),
+    (EVALUATOR, ['results_csv:=/proc/no/rows.csv'], "parameter 'results_csv': cannot write"),
+    ('bag_replay_node', ['wait_for_topics:=true'], "parameter 'wait_for_topics': must be a "
+                                                   'list of strings'),
+    ('bag_replay_node', ['start_offset:=-1.0'], "parameter 'start_offset': must be in"),
+    ('bag_replay_node', ['rate:=.inf'], "parameter 'rate': must be in [0.0, 1000.0]"),
+    ('image_undistort_node', ['alpha:=2'], "parameter 'alpha': must be in [0.0, 1.0], got 2"),
+    ('image_undistort_node', ['policy:=stretch'], "parameter 'policy': 'stretch' is not one"),
+    ('camera_visualisation_node', ['path_length:=-1'], "parameter 'path_length': must be in"),
+    ('position_rotation_transform_node', ['input_type:=Odometry'],
+     "parameter 'input_type': 'Odometry' is not one of PoseStamped, TransformStamped"),
+]
+
+
+@pytest.mark.parametrize(('executable', 'values', 'complaint'), START_UP_REFUSALS)
+def test_a_bad_start_up_value_ends_the_node_with_one_line_naming_it(
+        hover, start_process, executable, values, complaint):
+    """Before: accepted (then every frame skipped, exit 0) or an rclpy exception traceback."""
+    given = {'picture_align_node': f'dataset:={hover}', EVALUATOR: f'dataset:={hover}',
+             'bag_replay_node': f'bag:={hover}', 'camera_visualisation_node':
+             f'dataset:={hover}', 'position_rotation_transform_node':
+             f"transform_file:={hover / 'mocap.yaml'}", 'image_undistort_node': 'camera:=cam0'}
+    arguments = ['-p', given[executable]]
+    for value in values:
+        arguments += ['-p', value]
+    process = start_process(installed_executable(executable), '--ros-args', *arguments)
+    assert process.wait(60) == 1, process.output()
+    stderr = process.output()[1]
+    assert complaint in stderr, stderr
+    assert 'Traceback' not in stderr, stderr
+    assert [line for line in stderr.splitlines() if line.startswith('[FATAL]')] == [
+        next(line for line in stderr.splitlines() if complaint in line)]
+
+
+def test_a_malformed_parameter_file_is_one_line(tmp_path, start_process):
+    params = tmp_path / 'params.yaml'
+    params.write_text('picture_align_node:\n  ros__parameters:\n    ratio: [0.5\n')
+    process = start_process(installed_executable('picture_align_node'), '--ros-args',
+                            '--params-file', params)
+    assert process.wait(60) == 1
+    stderr = process.output()[1]
+    assert '[picture_align_node]: cannot start:' in stderr and str(params) in stderr, stderr
+    assert 'Traceback' not in stderr
+
+
+def test_integers_for_floats_are_taken_and_live_values_pass_the_same_checks(
+        hover, ros_context, spin_until, start_process):
+    """``ratio:=1`` (how ROS users write it) is the float 1.0; live values meet the same rules."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    align = start_process(installed_executable('picture_align_node'), '--ros-args', '-p',
+                          f'dataset:={hover}', '-p', 'ratio:=1')
+    replay = start_process(installed_executable('bag_replay_node'), '--ros-args', '-p',
+                           f'bag:={hover}', '-p', 'loop:=true', '-p', 'publish_clock:=false')
+    node = rclpy.create_node('parameter_faults', context=ros_context)
+
+    def call(client, future_of):
+        future = future_of(client)
+        assert spin_until([node], future.done, 30)
+        return future.result()
+
+    align_client = AsyncParameterClient(node, 'picture_align_node')
+    replay_client = AsyncParameterClient(node, 'bag_replay_node')
+    assert spin_until([node], lambda: align_client.services_are_ready()
+                      and replay_client.services_are_ready(), 60), align.output()
+    ratio = call(align_client, lambda c: c.get_parameters(['ratio'])).values[0]
+    assert ratio.type == Parameter.Type.DOUBLE.value and ratio.double_value == 1.0
+
+    def set_value(client, name, value):
+        return call(client, lambda c: c.set_parameters([Parameter(name, value=value)]))\
+            .results[0]
+
+    assert set_value(align_client, 'ratio', 1).successful  # an integer, live
+    refused = set_value(align_client, 'ratio', 0.0)
+    assert not refused.successful and 'ratio must be in (0, 1], got 0.0' in refused.reason
+    refused = set_value(align_client, 'algorithm', 'HARRIS')
+    assert not refused.successful and "unknown feature algorithm 'HARRIS'" in refused.reason
+    for value in (math.inf, 0.0, -2.0):
+        assert not set_value(replay_client, 'rate', value).successful, value
+    assert set_value(replay_client, 'rate', 3).successful
+    assert not set_value(replay_client, 'bag', '/elsewhere').successful  # read-only
+    assert align.process.poll() is None and replay.process.poll() is None
+    assert align.interrupt() == 0 and replay.interrupt() == 0
+    node.destroy_node()
+
+
+# --- inputs that are wrong, and inputs that stop -------------------------------------------
+
+def test_a_camera_info_with_nan_is_skipped_and_counted(ros_context, spin_until, start_process):
+    """Before: a CameraInfo with NaN in K was taken as the camera model."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+    from sensor_msgs.msg import CameraInfo, Image
+
+    undistort = start_process(installed_executable('image_undistort_node'))
+    node = rclpy.create_node('camera_info_faults', context=ros_context)
+    diagnostics, rectified = [], []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 100)
+    node.create_subscription(Image, 'image_rect', rectified.append, 10)
+    infos = node.create_publisher(CameraInfo, 'camera_info', 10)
+    images = node.create_publisher(Image, 'image_raw', 10)
+    assert spin_until([node], lambda: infos.get_subscription_count() > 0
+                      and images.get_subscription_count() > 0, 60)
+    info = CameraInfo(width=16, height=12, distortion_model='plumb_bob',
+                      k=[math.nan, 0, 8, 0, 10, 6, 0, 0, 1], d=[0.1, 0, 0, 0, 0])
+    frame = Image(width=16, height=12, encoding='mono8', step=16, data=bytes(192))
+
+    def publish_and_count():
+        infos.publish(info)
+        images.publish(frame)
+        return (skips_reported(diagnostics, 'image_undistort_node', 'unusable camera_info') > 0
+                and skips_reported(diagnostics, 'image_undistort_node',
+                                   'no camera model yet') > 0)
+
+    assert spin_until([node], publish_and_count, 60)
+    assert rectified == [] and undistort.process.poll() is None
+    assert undistort.interrupt() == 0
+    node.destroy_node()
+    assert 'the camera matrix must be 3×3 and finite' in undistort.output()[1]
+
+
+def test_a_node_without_input_says_so_on_diagnostics(hover, ros_context, spin_until,
+                                                      start_process):
+    """Before: a graph that got no frame ran silently and exited 0."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    import rclpy
+
+    align = start_process(installed_executable('picture_align_node'), '--ros-args', '-p',
+                          f'dataset:={hover}')
+    node = rclpy.create_node('silence_faults', context=ros_context)
+    diagnostics = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 100)
+
+    def warned():
+        return any(s.hardware_id == 'picture_align_node' and s.level == DiagnosticStatus.WARN
+                   and 'no frame on image_rect for' in s.message
+                   and 'no camera model on camera_info_rect for' in s.message
+                   for a in diagnostics for s in a.status)
+
+    assert spin_until([node], warned, 60), align.output()
+    assert align.interrupt() == 0
+    node.destroy_node()
+    assert 'no frame on image_rect for' in align.output()[1]
+
+
+def test_a_graph_of_compressed_frames_is_localized(hover, ros_context, spin_until,
+                                                   start_process, tmp_path):
+    """Before: the undistorter subscribed Image only, so such a graph published nothing."""
+    from geometry_msgs.msg import PoseStamped
+    import rclpy
+
+    from feature_localizer.io.bag_writer import BagWriter
+    from feature_localizer.io.image_messages import image_to_array
+
+    dataset = tmp_path / 'compressed'
+    shutil.copytree(hover, dataset, ignore=shutil.ignore_patterns('bag'))
+    with BagReader(hover / 'bag') as source, BagWriter(dataset / 'bag') as bag:
+        for item in source.messages():
+            message = item.message
+            if item.topic == '/cam0/image_raw':
+                h = message.header
+                message = bag.build.compressed_image(h.stamp.sec * 10**9 + h.stamp.nanosec,
+                                                     'cam0', image_to_array(message), 'png')
+            bag.write(item.topic, item.timestamp_ns, message)
+    node = rclpy.create_node('compressed_graph', context=ros_context)
+    poses = []
+    node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', poses.append, 100)
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
+                          '--dataset', dataset, '--set', 'bag_replay_node:loop=true',
+                          '--keep-running')
+    assert spin_until([node], lambda: len(poses) >= 10, 120), graph.output()
+    assert graph.interrupt(60) == 0
+    node.destroy_node()
+    assert 'Traceback' not in graph.output()[1]
+
+
+# --- signals ---------------------------------------------------------------------------------
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie waiting for its reaper does not)."""
+    try:
+        state = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != 'Z'
+
+
+def node_pids(launcher: int) -> list[int]:
+    return [int(p) for p in Path(f'/proc/{launcher}/task/{launcher}/children').read_text()
+            .split()]
+
+
+@pytest.mark.parametrize('how', ['SIGINT', 'SIGTERM', 'SIGHUP', 'Ctrl-C to the group',
+                                 'SIGKILL'])
+def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until,
+                                                   start_process, how):
+    """Before: SIGTERM or SIGKILL orphaned four nodes; Ctrl-C printed tracebacks."""
+    import rclpy
+
+    from feature_localizer.msg import FrameStatistics
+
+    node = rclpy.create_node('launcher_faults', context=ros_context)
+    stats = []
+    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 10)
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
+                          '--dataset', hover, '--keep-running', '--set',
+                          'bag_replay_node:loop=true')
+    assert spin_until([node], lambda: len(stats) >= 3, 120), graph.output()
+    children = node_pids(graph.process.pid)
+    assert len(children) == 5
+    if how == 'Ctrl-C to the group':
+        os.killpg(graph.process.pid, signal.SIGINT)  # what a terminal does
+    else:
+        graph.process.send_signal(getattr(signal, how))
+    status = graph.wait(60)
+    assert spin_until([node], lambda: not any(alive(pid) for pid in children), 60), \
+        [pid for pid in children if alive(pid)]
+    node.destroy_node()
+    stdout, stderr = graph.output()
+    assert 'Traceback' not in stderr and 'context is invalid' not in stderr, stderr
+    if how == 'SIGKILL':
+        assert status == -signal.SIGKILL
+    else:
+        assert status == 0
+        name = 'SIGINT' if how == 'Ctrl-C to the group' else how
+        assert f'interrupted ({name}), every node stopped' in stdout
+
+
+def wait_for(condition, timeout_s: float) -> bool:
+    """Poll ``condition`` (no ROS involved) until it holds or the deadline passes."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+@pytest.mark.parametrize('executable', [EVALUATOR, 'bag_replay_node'])
+def test_a_node_interrupted_while_it_starts_ends_quietly(hover, start_process, executable):
+    """Before: exit status 130 and a KeyboardInterrupt traceback."""
+    setting = 'bag' if executable == 'bag_replay_node' else 'dataset'
+    process = start_process(installed_executable(executable), '--ros-args', '-p',
+                            f'{setting}:={hover}')
+    maps = Path(f'/proc/{process.process.pid}/maps')
+
+    def loading_rclpy() -> bool:
+        """Rclpy's library is mapped: the executable's own code, and its handlers, run."""
+        try:
+            return '_rclpy_pybind11' in maps.read_text()
+        except (FileNotFoundError, ProcessLookupError):
+            return process.process.poll() is not None
+
+    assert wait_for(loading_rclpy, 60)
+    process.process.send_signal(signal.SIGINT)
+    assert process.wait(60) == 0, process.output()
+    assert 'Traceback' not in process.output()[1], process.output()[1]
+
+
+def test_nodes_report_their_health_on_diagnostics_while_a_graph_runs(
+        hover, ros_context, spin_until, start_process):
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+
+    node = rclpy.create_node('health_graph', context=ros_context)
+    reporters: dict[str, dict[str, str]] = {}
+
+    def take(array):
+        for status in array.status:
+            reporters[status.hardware_id] = {kv.key: kv.value for kv in status.values}
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', take, 100)
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
+                          '--dataset', hover, '--keep-running', '--set',
+                          'bag_replay_node:loop=true')
+    names = {EVALUATOR, 'position_rotation_transform_node', 'camera_visualisation_node',
+             'image_undistort_node', 'bag_replay_node'}
+
+    def all_busy():
+        return (names <= set(reporters)
+                and int(reporters[EVALUATOR].get('frames processed', 0)) >= 3
+                and int(reporters['image_undistort_node'].get('frames out', 0)) >= 3
+                and int(reporters['position_rotation_transform_node'].get('poses out', 0)) > 0
+                and int(reporters['bag_replay_node'].get('messages played', 0)) > 0)
+
+    assert spin_until([node], all_busy, 120), (graph.output(), reporters)
+    assert reporters[EVALUATOR]['algorithm'] == 'ORB'
+    assert graph.interrupt(60) == 0
+    node.destroy_node()

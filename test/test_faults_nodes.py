@@ -447,6 +447,32 @@ def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until
         assert f'interrupted ({name}), every node stopped' in stdout
 
 
+def test_a_node_that_dies_takes_the_graph_down_cleanly(hover, ros_context, spin_until,
+                                                      start_process):
+    """A node killed outright: the launcher stops the others and exits 1, naming it."""
+    import rclpy
+
+    from feature_localizer.msg import FrameStatistics
+
+    node = rclpy.create_node('dying_node', context=ros_context)
+    stats = []
+    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 10)
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
+                          '--dataset', hover, '--keep-running', '--set',
+                          'bag_replay_node:loop=true')
+    assert spin_until([node], lambda: len(stats) >= 3, 120), graph.output()
+    children = node_pids(graph.process.pid)
+    victim = next(pid for pid in children if Path(f'/proc/{pid}/cmdline').read_bytes()
+                  .find(b'position_rotation_transform_node') >= 0)
+    os.kill(victim, signal.SIGKILL)
+    assert graph.wait(60) == 1
+    assert spin_until([node], lambda: not any(alive(pid) for pid in children), 60)
+    node.destroy_node()
+    stderr = graph.output()[1]
+    assert 'graph: position_rotation_transform_node exited with status -9, stopping' in stderr
+    assert 'Traceback' not in stderr
+
+
 def wait_for(condition, timeout_s: float) -> bool:
     """Poll ``condition`` (no ROS involved) until it holds or the deadline passes."""
     deadline = time.monotonic() + timeout_s

@@ -118,11 +118,14 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     assert len(errors) >= 40
     assert max(e.position_rel_height for e in errors) < 0.01
     assert max(e.rotation_deg for e in errors) < 1.0
-    # an error for every pose (ground truth covers the flight); the first few messages of
-    # each topic may go before this test's subscriptions are matched
+    # an error for every pose (ground truth covers the flight). This test's subscriptions are
+    # matched each in its own time, so the first messages of a topic may have gone before:
+    # compare from where both topics are heard
     pose_stamps = {stamp_of(m) for m in got['pose']}
-    assert {stamp_of(m) for m in got['error']} <= pose_stamps
-    assert len(got['error']) >= len(got['pose']) - 5
+    error_stamps = {stamp_of(m) for m in got['error']}
+    both = max(min(pose_stamps), min(error_stamps))
+    assert {s for s in error_stamps if s >= both} == {s for s in pose_stamps if s >= both}
+    assert len(error_stamps) >= 40
     assert max(m.position_rel_height for m in got['error']) < 0.01
 
     # the decomposition alone (before refinement on the plane) is metric too

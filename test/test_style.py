@@ -23,3 +23,26 @@ def test_mypy_strict_passes_on_the_ros_free_layers():
     result = run('mypy', '--no-incremental', 'feature_localizer/core', 'feature_localizer/io',
                  'feature_localizer/sim', 'feature_localizer/errors.py')
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_every_test_the_fault_table_names_exists():
+    """docs/reliability.md stays true: each test it cites is a test of the file it names.
+
+    A citation is `file.py::test_name` (a parametrized one may end in ``[…]``); a
+    `::test_name` right after one is of the same file.
+    """
+    import re
+
+    cited = set()
+    for line in (REPO / 'docs' / 'reliability.md').read_text().splitlines():
+        file = None
+        for token in re.findall(r'`([^`]+)`', line):
+            match = re.fullmatch(r'(?:test/)?(test_\w+\.py)?::(test_\w+)(?:\[…\])?.*', token)
+            if match:
+                file = match.group(1) or file
+                assert file is not None, line
+                cited.add((file, match.group(2)))
+    assert len(cited) >= 25
+    for file, name in sorted(cited):
+        source = (REPO / 'test' / file).read_text()
+        assert re.search(rf'^def {name}\(', source, re.MULTILINE), f'{file}::{name}'

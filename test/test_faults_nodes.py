@@ -223,6 +223,8 @@ START_UP_REFUSALS = [
                                                    'list of strings'),
     ('bag_replay_node', ['start_offset:=-1.0'], "parameter 'start_offset': must be in"),
     ('bag_replay_node', ['rate:=.inf'], "parameter 'rate': must be in [0.0, 1000.0]"),
+    ('bag_replay_node', ['start_offset:=100.0'], "parameter 'start_offset': 100 s is beyond "
+                                                 'the end of'),
     ('image_undistort_node', ['alpha:=2'], "parameter 'alpha': must be in [0.0, 1.0], got 2"),
     ('image_undistort_node', ['policy:=stretch'], "parameter 'policy': 'stretch' is not one"),
     ('camera_visualisation_node', ['path_length:=-1'], "parameter 'path_length': must be in"),
@@ -338,6 +340,42 @@ def test_a_camera_info_with_nan_is_skipped_and_counted(ros_context, spin_until, 
     assert undistort.interrupt() == 0
     node.destroy_node()
     assert 'the camera matrix must be 3×3 and finite' in undistort.output()[1]
+
+
+def test_undecodable_frames_are_skipped_and_counted_and_good_ones_go_on(
+        hover, ros_context, spin_until, start_process):
+    """A frame whose data is cut short or whose encoding is unknown is a counted skip."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    import rclpy
+    from sensor_msgs.msg import Image
+
+    undistort = start_process(installed_executable('image_undistort_node'), '--ros-args', '-p',
+                              f"camchain_file:={hover / 'camchain.yaml'}")
+    node = rclpy.create_node('frame_faults', context=ros_context)
+    diagnostics, rectified = [], []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 100)
+    node.create_subscription(Image, 'image_rect', rectified.append, 10)
+    images = node.create_publisher(Image, 'image_raw', 10)
+    assert spin_until([node], lambda: images.get_subscription_count() > 0, 60)
+    width, height = load_dataset(hover).camera.size
+    short = Image(width=width, height=height, encoding='mono8', step=width, data=bytes(100))
+    strange = Image(width=width, height=height, encoding='yuv-unknown', step=width,
+                    data=bytes(width * height))
+    good = Image(width=width, height=height, encoding='mono8', step=width,
+                 data=bytes(width * height))
+
+    def publish_and_count():
+        for frame in (short, strange, good):
+            images.publish(frame)
+        return (skips_reported(diagnostics, 'image_undistort_node', 'undecodable frame') >= 2
+                and len(rectified) > 0)
+
+    assert spin_until([node], publish_and_count, 60)
+    assert all(m.width == width for m in rectified) and undistort.process.poll() is None
+    assert undistort.interrupt() == 0
+    node.destroy_node()
+    log = undistort.output()[1]
+    assert 'skipped (undecodable frame)' in log and 'Traceback' not in log
 
 
 def test_a_node_without_input_says_so_on_diagnostics(hover, ros_context, spin_until,

@@ -190,6 +190,16 @@ def test_a_camchain_topic_missing_from_the_bag_blames_camchain_cam0(hover, tmp_p
             "key 'cam0': rostopic /cam9/image is not in")
 
 
+def test_a_mocap_topic_missing_from_the_bag_blames_mocap_yaml(hover, tmp_path):
+    dataset = tmp_path / 'mocap'
+    shutil.copytree(hover, dataset)
+    edit_yaml(dataset / 'mocap.yaml', lambda d: d.update(topic='/optitrack/pose'))
+    refused(feature_localizer('evaluate', dataset, '--algorithm', 'ORB'),
+            f"{dataset}/mocap.yaml: key 'topic': /optitrack/pose is not in")
+    refused(feature_localizer('launch', 'evaluator', '--dataset', dataset),
+            "mocap.yaml: key 'topic': /optitrack/pose is not in")
+
+
 def test_a_bag_without_frames_is_refused_naming_its_topics(hover, tmp_path):
     dataset = rewritten(hover, tmp_path / 'noframes',
                         lambda t, i, m: None if t == '/cam0/image_raw' else m)

@@ -99,6 +99,10 @@ class BagReplayNode(Node):
         with BagReader(self.bag_path) as reader:
             available = reader.topics
             self.bag_start_ns = reader.start_time_ns or 0
+            length_s = ((reader.end_time_ns or self.bag_start_ns) - self.bag_start_ns) * 1e-9
+        if self.start_offset > length_s:
+            raise ParameterError('start_offset', f'{self.start_offset:g} s is beyond the end of '
+                                 f'{self.bag_path} ({length_s:.3f} s long): nothing to play')
         unknown = sorted(set(p['topics']) - set(available))
         if unknown:
             raise ParameterError('topics', f"{', '.join(unknown)} not in {self.bag_path}; it has "

@@ -19,16 +19,35 @@ os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
 
 
 @pytest.fixture
-def ros_context() -> Iterator[object]:
-    """Give the test a fresh, initialised rclpy context, shut down after it."""
+def ros_context(monkeypatch: pytest.MonkeyPatch) -> Iterator[object]:
+    """Give the test a fresh, initialised rclpy context, shut down after it.
+
+    Every node the test creates is destroyed after it too, also when the test failed before it
+    could do so: a node left alive keeps its DDS participant (and a transient-local
+    publisher's history) in this process, where the next tests would receive from it.
+    """
     import rclpy
     from rclpy.context import Context
 
     context = Context()
     rclpy.init(context=context)
+    created = []
+    create_node = rclpy.create_node
+
+    def create_and_track(*args: object, **kwargs: object) -> object:
+        node = create_node(*args, **kwargs)
+        created.append(node)
+        return node
+
+    monkeypatch.setattr(rclpy, 'create_node', create_and_track)
     try:
         yield context
     finally:
+        for node in created:
+            try:
+                node.destroy_node()
+            except Exception:  # noqa: BLE001, S110 - destroyed by the test already
+                pass
         rclpy.try_shutdown(context=context)
 
 

@@ -188,7 +188,8 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
     stamp, T = feed.truth[-1]
     feed.pose(stamp - 50.0 + 0.001, T, 'zero')
     assert spin_until([node], lambda: skips_reported(
-        diagnostics, 'camera_visualisation_node', 'broken pose') >= 1, 30)
+        diagnostics, 'camera_visualisation_node', 'broken pose') >= 1, 30), \
+        (visualisation.output(), [s for a in diagnostics[-5:] for s in a.status])
     assert evaluator.process.poll() is None and visualisation.process.poll() is None
     assert evaluator.interrupt() == 0 and visualisation.interrupt() == 0
     node.destroy_node()

@@ -407,7 +407,6 @@ def test_a_graph_of_compressed_frames_is_localized(hover, ros_context, spin_unti
                                                    start_process, tmp_path):
     """Before: the undistorter subscribed Image only, so such a graph published nothing."""
     from geometry_msgs.msg import PoseStamped
-    import rclpy
 
     from feature_localizer.io.bag_writer import BagWriter
     from feature_localizer.io.image_messages import image_to_array
@@ -422,12 +421,9 @@ def test_a_graph_of_compressed_frames_is_localized(hover, ros_context, spin_unti
                 message = bag.build.compressed_image(h.stamp.sec * 10**9 + h.stamp.nanosec,
                                                      'cam0', image_to_array(message), 'png')
             bag.write(item.topic, item.timestamp_ns, message)
-    node = rclpy.create_node('compressed_graph', context=ros_context)
+    node, graph, _ = running_graph(dataset, ros_context, spin_until, start_process)
     poses = []
     node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', poses.append, 100)
-    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
-                          '--dataset', dataset, '--set', 'bag_replay_node:loop=true',
-                          '--keep-running')
     assert spin_until([node], lambda: len(poses) >= 10, 120), graph.output()
     assert graph.interrupt(60) == 0
     node.destroy_node()
@@ -450,11 +446,11 @@ def node_pids(launcher: int) -> list[int]:
             .split()]
 
 
-@pytest.mark.parametrize('how', ['SIGINT', 'SIGTERM', 'SIGHUP', 'Ctrl-C to the group',
-                                 'SIGKILL'])
-def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until,
-                                                   start_process, how):
-    """Before: SIGTERM or SIGKILL orphaned four nodes; Ctrl-C printed tracebacks."""
+def running_graph(dataset, ros_context, spin_until, start_process):
+    """Start the evaluator graph on a looping bag; return (test node, launcher, node pids).
+
+    Returns once the evaluator has localized frames, i.e. the whole graph works.
+    """
     import rclpy
 
     from feature_localizer.msg import FrameStatistics
@@ -463,11 +459,20 @@ def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until
     stats = []
     node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 10)
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
-                          '--dataset', hover, '--keep-running', '--set',
+                          '--dataset', dataset, '--keep-running', '--set',
                           'bag_replay_node:loop=true')
     assert spin_until([node], lambda: len(stats) >= 3, 120), graph.output()
     children = node_pids(graph.process.pid)
     assert len(children) == 5
+    return node, graph, children
+
+
+@pytest.mark.parametrize('how', ['SIGINT', 'SIGTERM', 'SIGHUP', 'Ctrl-C to the group',
+                                 'SIGKILL'])
+def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until,
+                                                   start_process, how):
+    """Before: SIGTERM or SIGKILL orphaned four nodes; Ctrl-C printed tracebacks."""
+    node, graph, children = running_graph(hover, ros_context, spin_until, start_process)
     if how == 'Ctrl-C to the group':
         os.killpg(graph.process.pid, signal.SIGINT)  # what a terminal does
     else:
@@ -489,18 +494,7 @@ def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until
 def test_a_node_that_dies_takes_the_graph_down_cleanly(hover, ros_context, spin_until,
                                                       start_process):
     """A node killed outright: the launcher stops the others and exits 1, naming it."""
-    import rclpy
-
-    from feature_localizer.msg import FrameStatistics
-
-    node = rclpy.create_node('dying_node', context=ros_context)
-    stats = []
-    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 10)
-    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
-                          '--dataset', hover, '--keep-running', '--set',
-                          'bag_replay_node:loop=true')
-    assert spin_until([node], lambda: len(stats) >= 3, 120), graph.output()
-    children = node_pids(graph.process.pid)
+    node, graph, children = running_graph(hover, ros_context, spin_until, start_process)
     victim = next(pid for pid in children if Path(f'/proc/{pid}/cmdline').read_bytes()
                   .find(b'position_rotation_transform_node') >= 0)
     os.kill(victim, signal.SIGKILL)
@@ -546,9 +540,8 @@ def test_a_node_interrupted_while_it_starts_ends_quietly(hover, start_process, e
 def test_nodes_report_their_health_on_diagnostics_while_a_graph_runs(
         hover, ros_context, spin_until, start_process):
     from diagnostic_msgs.msg import DiagnosticArray
-    import rclpy
 
-    node = rclpy.create_node('health_graph', context=ros_context)
+    node, graph, _ = running_graph(hover, ros_context, spin_until, start_process)
     reporters: dict[str, dict[str, str]] = {}
 
     def take(array):
@@ -556,9 +549,6 @@ def test_nodes_report_their_health_on_diagnostics_while_a_graph_runs(
             reporters[status.hardware_id] = {kv.key: kv.value for kv in status.values}
 
     node.create_subscription(DiagnosticArray, '/diagnostics', take, 100)
-    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
-                          '--dataset', hover, '--keep-running', '--set',
-                          'bag_replay_node:loop=true')
     names = {EVALUATOR, 'position_rotation_transform_node', 'camera_visualisation_node',
              'image_undistort_node', 'bag_replay_node'}
 

@@ -195,7 +195,8 @@ def test_a_mocap_topic_missing_from_the_bag_blames_mocap_yaml(hover, tmp_path):
     shutil.copytree(hover, dataset)
     edit_yaml(dataset / 'mocap.yaml', lambda d: d.update(topic='/optitrack/pose'))
     refused(feature_localizer('evaluate', dataset, '--algorithm', 'ORB'),
-            f"{dataset}/mocap.yaml: key 'topic': /optitrack/pose is not in")
+            f"{dataset}/mocap.yaml: key 'topic': /optitrack/pose is not in",
+            'its pose topics: /vicon/mav/pose')
     refused(feature_localizer('launch', 'evaluator', '--dataset', dataset),
             "mocap.yaml: key 'topic': /optitrack/pose is not in")
 

@@ -143,20 +143,12 @@ class Dataset:
             return self._mocap_info(bag)
 
     def _image_info(self, bag: BagReader) -> TopicInfo:
-        info = bag.topics.get(self.image_topic)
-        if info is None or info.msgtype not in IMAGE_TYPES:
-            raise ConfigError(self.root / 'camchain.yaml', 'cam0',
-                              f'rostopic {self.image_topic} {_what(info)} {self.bag}; its image '
-                              f"topics: {', '.join(bag.image_topics) or 'none'}")
-        return info
+        return _checked_topic(bag, self.image_topic, IMAGE_TYPES, self.root / 'camchain.yaml',
+                              'cam0', f'rostopic {self.image_topic}', 'image')
 
     def _mocap_info(self, bag: BagReader) -> TopicInfo:
-        info = bag.topics.get(self.mocap_topic)
-        if info is None or info.msgtype not in POSE_TYPES:
-            raise ConfigError(self.root / 'mocap.yaml', 'topic',
-                              f'{self.mocap_topic} {_what(info)} {self.bag}; its topics: '
-                              f"{', '.join(sorted(bag.topics)) or 'none'}")
-        return info
+        return _checked_topic(bag, self.mocap_topic, POSE_TYPES, self.root / 'mocap.yaml',
+                              'topic', self.mocap_topic, 'pose')
 
     def ground_truth(self) -> GroundTruth:
         """Camera poses in the world frame from the bag's mocap topic, on the camera's clock.
@@ -183,8 +175,16 @@ class Dataset:
                            damage)
 
 
-def _what(info: TopicInfo | None) -> str:
-    return 'is not in' if info is None else f'is a {info.msgtype} topic in'
+def _checked_topic(bag: BagReader, topic: str, types: tuple[str, ...], blamed: Path, key: str,
+                   named: str, kind: str) -> TopicInfo:
+    """Return ``topic``'s info if the bag holds it with one of ``types``, else blame the file."""
+    info = bag.topics.get(topic)
+    if info is not None and info.msgtype in types:
+        return info
+    what = 'is not in' if info is None else f'is a {info.msgtype} topic in'
+    candidates = sorted(name for name, other in bag.topics.items() if other.msgtype in types)
+    raise ConfigError(blamed, key, f"{named} {what} {bag.path}; its {kind} topics: "
+                      f"{', '.join(candidates) or 'none'}")
 
 
 def load_dataset(root: str | os.PathLike[str]) -> Dataset:

@@ -215,15 +215,3 @@ def positive(value: Any) -> str | None:
 def finite(value: Any) -> str | None:
     """Refuse NaN and infinities."""
     return None if math.isfinite(value) else f'must be finite, got {value}'
-
-
-def all_of(*checks: Check) -> Check:
-    """Accept what every check accepts (the first refusal's reason otherwise)."""
-    def check(value: Any) -> str | None:
-        for rule in checks:
-            reason = rule(value)
-            if reason is not None:
-                return reason
-        return None
-
-    return check

@@ -313,6 +313,33 @@ def test_output_into_a_closed_pipe_ends_quietly():
     assert 'Traceback' not in stderr and 'BrokenPipeError' not in stderr
 
 
+def test_ctrl_c_ends_a_command_with_one_line(hover):
+    """Before: a KeyboardInterrupt traceback."""
+    import os
+    import signal
+    import time
+
+    process = subprocess.Popen([shutil.which('feature-localizer'), 'evaluate', str(hover)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    bag = str(next((hover / 'bag').glob('*.mcap')))
+
+    def reading_the_bag() -> bool:
+        fds = Path(f'/proc/{process.pid}/fd')
+        try:
+            return any(os.readlink(fd) == bag for fd in fds.iterdir())
+        except (FileNotFoundError, ProcessLookupError):
+            return False
+
+    deadline = time.monotonic() + 120
+    while not reading_the_bag():
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.01)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 130
+    assert stderr.strip() == 'feature-localizer evaluate: interrupted'
+
+
 def test_the_dataset_reports_what_it_left_out(hover):
     truth = load_dataset(hover).ground_truth()
     assert truth.broken == 0 and truth.damage is None and truth.warnings() == []

@@ -1,28 +1,24 @@
-"""Entry point of ``feature-localizer``: dispatches to the subcommands."""
+"""Entry point of ``feature-localizer``: dispatches to the subcommands.
+
+The subcommands' modules (OpenCV, rosbags, ...) are imported inside `main`, so that a Ctrl-C
+while they load ends the command as quietly as one during its work.
+"""
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Sequence
+import importlib
 import os
 import sys
 
 from feature_localizer import __version__
-from feature_localizer.cli import (
-    bench_command,
-    evaluate_command,
-    experiment_command,
-    extract_command,
-    features_command,
-    launch_command,
-    match_command,
-    mpp_command,
-    synth_command,
-)
 from feature_localizer.errors import FeatureLocalizerError
 
-SUBCOMMANDS = (features_command, match_command, mpp_command, synth_command, extract_command,
-               evaluate_command, experiment_command, bench_command, launch_command)
+#: The subcommands' modules in `feature_localizer.cli`, in the order ``--help`` lists them.
+SUBCOMMANDS = ('features_command', 'match_command', 'mpp_command', 'synth_command',
+               'extract_command', 'evaluate_command', 'experiment_command', 'bench_command',
+               'launch_command')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -34,25 +30,32 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
     subcommands = parser.add_subparsers(title='subcommands', metavar='SUBCOMMAND',
                                         dest='command', required=True)
-    for module in SUBCOMMANDS:
-        module.add_parser(subcommands)
+    for name in SUBCOMMANDS:
+        importlib.import_module(f'feature_localizer.cli.{name}').add_parser(subcommands)
     return parser
 
 
 #: Exit status when the reader of our output went away (``| head``), as for a process that
 #: SIGPIPE ended (128 + 13).
 BROKEN_PIPE_STATUS = 141
+#: Exit status after Ctrl-C, as for a process that SIGINT ended (128 + 2).
+INTERRUPTED_STATUS = 130
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``feature-localizer``; bad input is one line on stderr and exit status 2."""
-    args = build_parser().parse_args(argv)
+    command = 'feature-localizer'
     try:
+        args = build_parser().parse_args(argv)
+        command = f'feature-localizer {args.command}'
         status: int = args.run(args)
         sys.stdout.flush()
     except (FeatureLocalizerError, ValueError) as err:
-        print(f'feature-localizer {args.command}: error: {err}', file=sys.stderr)
+        print(f'{command}: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f'{command}: interrupted', file=sys.stderr)
+        return INTERRUPTED_STATUS
     except BrokenPipeError:
         # the rest of the output has nowhere to go; keep Python from failing on it at exit
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -40,6 +40,8 @@ NODE_NAME = 'camera_visualisation_node'
 COLOURS = {'map_camera': (0.2, 0.4, 1.0), 'estimated': (0.1, 0.9, 0.2),
            'ground_truth': (1.0, 0.2, 0.2)}
 BROKEN = 'broken pose'
+#: Seconds without an input before the node reports it silent.
+SILENT_AFTER_S = 5.0
 
 PARAMETERS = (
     ParameterSpec('dataset', '', 'dataset folder (map camera, its pose and the MAV camera)',
@@ -63,6 +65,8 @@ class CameraVisualisationNode(Node):
         self.path_length = parameters['path_length']
         folder = load_dataset(parameters['dataset'])
         self.health = NodeHealth(self)
+        self.health.expect('truth', SILENT_AFTER_S, 'ground truth on mav/pose_ground_truth')
+        self.health.expect('estimate', SILENT_AFTER_S, 'estimated pose on estimated_pose')
         self.map_camera = folder.cameras['cam1'].model
         self.mav_camera = folder.camera
         self.poses: dict[str, RigidTransform | None] = {
@@ -80,6 +84,7 @@ class CameraVisualisationNode(Node):
         self.published = 0
 
     def _on_estimate(self, msg: PoseStamped) -> None:
+        self.health.heard('estimate')
         self.health.count('estimated poses in')
         try:
             _, self.poses['estimated'] = pose_of_message(msg)
@@ -90,6 +95,7 @@ class CameraVisualisationNode(Node):
         self._changed = True
 
     def _on_truth(self, data: bytes) -> None:
+        self.health.heard('truth')
         self._truth = data  # decoded at the next tick only: truth comes at the mocap rate
         self._changed = True
 

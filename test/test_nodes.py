@@ -59,7 +59,9 @@ def test_replay_of_a_ros1_bag_plays_the_chosen_topics_from_the_offset_with_clock
         installed_executable('bag_replay_node'), '--ros-args', '-p', f'bag:={bag}',
         '-p', 'rate:=4.0', '-p', 'start_offset:=0.5', '-p', "topics:=['/cam0/image_raw']",
         '-p', "wait_for_topics:=['/cam0/image_raw', '/clock']", '-p', 'exit_when_done:=false')
-    assert spin_until([node], lambda: len(done) == 1, 60), replay.output()
+    # ~/done is another topic: it may be taken before the last frames; wait for all of them
+    assert spin_until([node], lambda: len(done) == 1 and len(images) >= 10
+                      and len(clocks) >= 10, 60), replay.output()
     # 0.5 s of 1 s skipped: frames 10..19, bit-exact, in order, each after its /clock
     assert [stamp_ns(m) for m in images] == [5 * 10**9 + i * 50_000_000 for i in range(10, 20)]
     for msg, frame in zip(images, frames[10:], strict=True):

@@ -47,6 +47,20 @@ def stamp_of(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
+def poses_and_errors_agree(got) -> bool:
+    """Whether every pose has its error and every error its pose, from where both are heard.
+
+    This test's subscriptions are matched each in its own time, so the first messages of a
+    topic may have gone before it listened.
+    """
+    pose_stamps = {stamp_of(m) for m in got['pose']}
+    error_stamps = {stamp_of(m) for m in got['error']}
+    if not pose_stamps or not error_stamps:
+        return False
+    both = max(min(pose_stamps), min(error_stamps))
+    return {s for s in error_stamps if s >= both} == {s for s in pose_stamps if s >= both}
+
+
 def set_parameter(node, spin_until, name: str, value: str):
     """Set a string parameter of the evaluator through its service; return the result."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -101,6 +115,10 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     # keep taking messages until the bag is played and the graph has ended by itself
     assert spin_until([node], lambda: graph.process.poll() is not None, 120), graph.output()
     assert graph.wait() == 0, graph.output()
+    rows = list(csv.DictReader(results_csv.read_text().splitlines()))  # complete: it has ended
+    # what the nodes sent last may still be on its way into this test's subscriptions
+    assert spin_until([node], lambda: got['stats'] and got['stats'][-1].frames_processed
+                      == len(rows) and poses_and_errors_agree(got), 30)
     node.destroy_node()
 
     # the algorithm in use before the switch was the parameter file's, and the switch held
@@ -118,14 +136,8 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     assert len(errors) >= 40
     assert max(e.position_rel_height for e in errors) < 0.01
     assert max(e.rotation_deg for e in errors) < 1.0
-    # an error for every pose (ground truth covers the flight). This test's subscriptions are
-    # matched each in its own time, so the first messages of a topic may have gone before:
-    # compare from where both topics are heard
-    pose_stamps = {stamp_of(m) for m in got['pose']}
-    error_stamps = {stamp_of(m) for m in got['error']}
-    both = max(min(pose_stamps), min(error_stamps))
-    assert {s for s in error_stamps if s >= both} == {s for s in pose_stamps if s >= both}
-    assert len(error_stamps) >= 40
+    # an error for every pose: ground truth covers the flight
+    assert poses_and_errors_agree(got) and len(got['error']) >= 40
     assert max(m.position_rel_height for m in got['error']) < 0.01
 
     # the decomposition alone (before refinement on the plane) is metric too
@@ -144,7 +156,6 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     # one row per processed frame in the CSV, and every localized frame has its ground truth:
     # the node's own record, whatever this test's subscriptions saw (before the fix, the first
     # ~2 s of truth were lost when the transform node's subscription matched after replay began)
-    rows = list(csv.DictReader(results_csv.read_text().splitlines()))
     assert len(rows) == got['stats'][-1].frames_processed
     localized = [r for r in rows if r['localized'] == '1']
     assert len(localized) >= 40

@@ -319,8 +319,11 @@ def test_ctrl_c_ends_a_command_with_one_line(hover):
     import signal
     import time
 
+    # as in a terminal: the test run may have been started with SIGINT ignored (a background
+    # job of a script), and a child inherits that, so Python would never raise KeyboardInterrupt
     process = subprocess.Popen([shutil.which('feature-localizer'), 'evaluate', str(hover)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     bag = str(next((hover / 'bag').glob('*.mcap')))
 
     def reading_the_bag() -> bool:

@@ -222,7 +222,8 @@ START_UP_REFUSALS = [
     (EVALUATOR, ['results_csv:=/proc/no/rows.csv'], "parameter 'results_csv': cannot write"),
     ('bag_replay_node', ['wait_for_topics:=true'], "parameter 'wait_for_topics': must be a "
                                                    'list of strings'),
-    ('bag_replay_node', ['start_offset:=-1.0'], "parameter 'start_offset': must be in"),
+    ('bag_replay_node', ['start_offset:=-1.0'],
+     "parameter 'start_offset': must be ≥ 0.0, got -1.0"),
     ('bag_replay_node', ['rate:=.inf'], "parameter 'rate': must be in [0.0, 1000.0]"),
     ('bag_replay_node', ['start_offset:=100.0'], "parameter 'start_offset': 100 s is beyond "
                                                  'the end of'),

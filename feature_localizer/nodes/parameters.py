@@ -84,6 +84,12 @@ class ParameterSpec:
             return Parameter.Type.STRING_ARRAY
         return Parameter.Type.from_parameter_value(self.default)
 
+    def range_text(self) -> str:
+        """Say the declared range: ``in [0.0, 1.0]``, ``≥ 0.0`` or ``≤ 5``."""
+        if self.low is not None and self.high is not None:
+            return f'in [{self.low}, {self.high}]'
+        return f'≥ {self.low}' if self.low is not None else f'≤ {self.high}'
+
     def descriptor(self) -> ParameterDescriptor:
         """Return the descriptor rclpy declares and enforces."""
         descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only,
@@ -139,7 +145,7 @@ class NodeParameters:
                                  ) from err
         except InvalidParameterValueException as err:
             # refused by `check` (its reason), or else by the declared range
-            reason = self._refusal or f'must be in [{spec.low}, {spec.high}], got {shown}'
+            reason = self._refusal or f'must be {spec.range_text()}, got {shown}'
             raise ParameterError(spec.name, reason) from err
         return list(value or []) if spec.type == Parameter.Type.STRING_ARRAY else value
 

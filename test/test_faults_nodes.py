@@ -184,12 +184,15 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
     assert spin_until([node], lambda: len(errors) >= 15, 60), evaluator.output()
     assert spin_until([node], lambda: skips_reported(
         diagnostics, EVALUATOR, 'broken ground-truth pose') >= 3, 30)
-    # the visualisation decodes the newest ground truth at its next tick: make it a broken one
+    # the visualisation decodes only the newest ground truth, at its next tick: make the newest
+    # a broken one (again, until one of its ticks has seen it)
     stamp, T = feed.truth[-1]
-    feed.pose(stamp - 50.0 + 0.001, T, 'zero')
-    assert spin_until([node], lambda: skips_reported(
-        diagnostics, 'camera_visualisation_node', 'broken pose') >= 1, 30), \
-        (visualisation.output(), [s for a in diagnostics[-5:] for s in a.status])
+
+    def broken_seen_by_visualisation():
+        feed.pose(stamp - 50.0 + 0.001, T, 'zero')
+        return skips_reported(diagnostics, 'camera_visualisation_node', 'broken pose') >= 1
+
+    assert spin_until([node], broken_seen_by_visualisation, 30), visualisation.output()
     assert evaluator.process.poll() is None and visualisation.process.poll() is None
     assert evaluator.interrupt() == 0 and visualisation.interrupt() == 0
     node.destroy_node()

@@ -132,11 +132,15 @@ class BagReplayNode(Node):
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
 
-    def destroy_node(self) -> None:
-        """Stop playing, then destroy the node."""
+    def finish(self) -> None:
+        """Stop playing."""
         self._stop.set()
         if self._thread.is_alive():
             self._thread.join(timeout=5.0)
+
+    def destroy_node(self) -> None:
+        """Stop playing, then destroy the node."""
+        self.finish()
         super().destroy_node()
 
     @property

@@ -105,15 +105,14 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                                  GROUND_TRUTH_QOS, raw=True)
         self.create_timer(0.1, self._settle_overdue)
 
-    def destroy_node(self) -> None:
+    def finish(self) -> None:
         """Stop processing, settle the frames still waiting for truth, close the CSV file."""
-        self.stop_worker()
+        super().finish()
         with self._truth_lock:
             self._settle(flush=True)  # while the publishers still exist
             if self._csv_file is not None:
                 self._csv_file.close()
                 self._csv_file = None
-        super().destroy_node()
 
     # --- ground truth -----------------------------------------------------------------------
 

@@ -162,16 +162,16 @@ class LocalizationNode(Node):
             except Exception as err:  # noqa: BLE001 - no frame may kill the node
                 self.health.skip('processing error', f'{type(err).__name__}: {err}')
 
-    def stop_worker(self) -> None:
-        """Let the frame being processed finish and stop the worker thread."""
+    def finish(self) -> None:
+        """Let the frame being processed finish, and stop the worker (again: no effect)."""
         with self._mail:
             self._stopping = True
             self._mail.notify()
         self._worker.join(timeout=10.0)
 
     def destroy_node(self) -> None:
-        """Stop the worker, then destroy the node."""
-        self.stop_worker()
+        """Finish, then destroy the node."""
+        self.finish()
         super().destroy_node()
 
     # --- processing -------------------------------------------------------------------------

@@ -9,6 +9,11 @@ building its wait set. A signal that comes while the node is still being built e
 start-up at once, quietly. A node that ends by itself (the replay, once the bag is played) sets
 its ``exit_requested`` event (a `threading.Event` attribute) instead of shutting the context
 down from its own thread.
+
+Nothing a node published last is lost on the way out: the node's ``finish()`` (if it has one)
+stops its threads and publishes what is still pending, then every reliable publisher waits
+(at most `DELIVERY_TIMEOUT_S` in all) until its subscribers have acknowledged everything, and
+only then is the node destroyed. A DDS writer destroyed at once drops what is unacknowledged.
 """
 
 from __future__ import annotations
@@ -18,10 +23,12 @@ from contextlib import contextmanager
 import signal
 import sys
 import threading
+import time
 from types import FrameType
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -32,6 +39,8 @@ from feature_localizer.errors import FeatureLocalizerError
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Longest wait of the spin loop, so that a stop request is seen within it.
 SPIN_SLICE_S = 0.1
+#: Longest wait at shutdown for subscribers to acknowledge the last messages, all publishers.
+DELIVERY_TIMEOUT_S = 2.0
 
 
 class _StartInterruptedError(Exception):
@@ -107,9 +116,23 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
             if node is not None:
-                node.destroy_node()
+                finish_and_destroy(node)
             rclpy.try_shutdown()
     return 0
+
+
+def finish_and_destroy(node: Node) -> None:
+    """Let the node finish, deliver what it published, then destroy it (module docstring)."""
+    finish = getattr(node, 'finish', None)
+    if finish is not None:
+        finish()
+    deadline = time.monotonic() + DELIVERY_TIMEOUT_S
+    for publisher in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0:
+            break
+        publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+    node.destroy_node()
 
 
 def _one_line(err: BaseException) -> str:

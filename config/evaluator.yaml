@@ -24,6 +24,7 @@ extractor_descriptor_evaluator_node:
 position_rotation_transform_node:
   ros__parameters:
     input_type: PoseStamped
+    input_reliability: reliable     # the replay publishes reliably: lose no mocap sample
     frame_id: world
 camera_visualisation_node:
   ros__parameters:

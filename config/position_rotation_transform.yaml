@@ -5,4 +5,5 @@ position_rotation_transform_node:
   ros__parameters:
     transform_file: config/mocap.yaml
     input_type: PoseStamped
+    input_reliability: best_effort   # or reliable: loses no sample (needs a reliable publisher)
     frame_id: world

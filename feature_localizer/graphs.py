@@ -65,8 +65,10 @@ def graph_nodes(graph: str, dataset: str | Path) -> list[NodeSpec]:
         return [NodeSpec('picture_align_node', {'dataset': root}, rect), undistort, replay]
     folder.mocap_stream()  # the evaluator graph needs ground truth: checked likewise
     evaluator = NodeSpec('extractor_descriptor_evaluator_node', {'dataset': root}, rect)
+    # the replay publishes reliably: take every mocap sample, none dropped when busy
     transform = NodeSpec('position_rotation_transform_node',
-                         {'transform_file': str(folder.root.resolve() / 'mocap.yaml')},
+                         {'transform_file': str(folder.root.resolve() / 'mocap.yaml'),
+                          'input_reliability': 'reliable'},
                          [('vicon/mav/pose', folder.mocap_topic)])
     visualisation = NodeSpec('camera_visualisation_node', {'dataset': root},
                              [('estimated_pose', '/extractor_descriptor_evaluator_node/pose')])

@@ -61,6 +61,15 @@ def poses_and_errors_agree(got) -> bool:
     return {s for s in error_stamps if s >= both} == {s for s in pose_stamps if s >= both}
 
 
+def disagreement(got) -> tuple[list[float], list[float]]:
+    """Poses without errors and errors without poses, from where both topics are heard."""
+    pose_stamps = {stamp_of(m) for m in got['pose']}
+    error_stamps = {stamp_of(m) for m in got['error']}
+    both = max(min(pose_stamps, default=0), min(error_stamps, default=0))
+    return (sorted(s for s in pose_stamps - error_stamps if s >= both),
+            sorted(s for s in error_stamps - pose_stamps if s >= both))
+
+
 def set_parameter(node, spin_until, name: str, value: str):
     """Set a string parameter of the evaluator through its service; return the result."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -118,7 +127,8 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     rows = list(csv.DictReader(results_csv.read_text().splitlines()))  # complete: it has ended
     # what the nodes sent last may still be on its way into this test's subscriptions
     assert spin_until([node], lambda: got['stats'] and got['stats'][-1].frames_processed
-                      == len(rows) and poses_and_errors_agree(got), 30)
+                      == len(rows) and poses_and_errors_agree(got), 30), (
+        len(rows), got['stats'][-1].frames_processed, disagreement(got), graph.output())
     node.destroy_node()
 
     # the algorithm in use before the switch was the parameter file's, and the switch held

@@ -38,7 +38,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from feature_localizer.io.bag_reader import BagReader
+from feature_localizer.io.bag_reader import BagReader, IMAGE_TYPES
 from feature_localizer.io.bag_recovery import BagDamagedError
 from feature_localizer.io.dataset import find_bag, is_dataset
 from feature_localizer.nodes.health import NodeHealth
@@ -51,10 +51,13 @@ from feature_localizer.nodes.parameters import (
     ParameterSpec,
     positive,
 )
+from feature_localizer.nodes.qos import MOCAP_DEPTH
 
 NODE_NAME = 'bag_replay_node'
 #: Longest single sleep while waiting for a message's time, so a stop request is seen quickly.
 SLEEP_SLICE_S = 0.05
+#: History of each frame topic's publisher (messages of 100s of KB).
+IMAGE_DEPTH = 10
 
 PARAMETERS = (
     ParameterSpec('bag', '', 'bag path, or a dataset folder (its bag/ or bag.bag)',
@@ -113,7 +116,6 @@ class BagReplayNode(Node):
         #: Set when the bag has been played and the process should end (`run_node`).
         self.exit_requested = threading.Event()
 
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self._players = {}
         for topic in self.topics:
             msgtype = available[topic].msgtype
@@ -123,7 +125,11 @@ class BagReplayNode(Node):
                 self.get_logger().warning(f'{topic}: no Python message class for {msgtype} '
                                           'here; not played')
                 continue
-            self._players[topic] = self.create_publisher(kind, topic, reliable)
+            # frames may be dropped by a slow subscriber (it takes the newest), small messages
+            # such as mocap poses should all arrive: a deep history lets a busy reader catch up
+            depth = IMAGE_DEPTH if msgtype in IMAGE_TYPES else MOCAP_DEPTH
+            self._players[topic] = self.create_publisher(
+                kind, topic, QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE))
         self._clock_out = (self.create_publisher(Clock, '/clock', 10) if self.publish_clock
                            else None)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -14,7 +14,6 @@ from collections.abc import Sequence
 
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 
 from feature_localizer.core.mocap_transform import load_mocap_transform
 from feature_localizer.core.rigid_transform import RigidTransform
@@ -23,10 +22,11 @@ from feature_localizer.io.pose_messages import pose_of_message
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
 from feature_localizer.nodes.parameters import NodeParameters, non_empty, one_of, ParameterSpec
-from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
+from feature_localizer.nodes.qos import GROUND_TRUTH_QOS, mocap_input_qos
 
 NODE_NAME = 'position_rotation_transform_node'
 INPUT_TYPES = ('PoseStamped', 'TransformStamped')
+RELIABILITIES = ('best_effort', 'reliable')
 #: Seconds without a mocap pose before the node reports its input silent.
 SILENT_AFTER_S = 2.0
 BROKEN = 'broken mocap pose'
@@ -39,6 +39,10 @@ PARAMETERS = (
                   f"{' or '.join(INPUT_TYPES)}", read_only=True, check=one_of(INPUT_TYPES)),
     ParameterSpec('frame_id', 'world', 'frame_id of the published poses (the world frame)',
                   check=non_empty),
+    ParameterSpec('input_reliability', 'best_effort', 'QoS reliability of the mocap '
+                  'subscription: best_effort (matches every publisher, may drop samples when '
+                  'busy) or reliable (loses none; needs a reliable publisher)', read_only=True,
+                  check=one_of(RELIABILITIES)),
 )
 
 
@@ -50,6 +54,7 @@ class PositionRotationTransformNode(Node):
         self.parameters = NodeParameters(self, PARAMETERS)
         transform_file = self.parameters['transform_file']
         input_type = self.parameters['input_type']
+        qos = mocap_input_qos(self.parameters['input_reliability'])
         self._transform = load_mocap_transform(transform_file)
         self.health = NodeHealth(self)
         self.health.expect('mocap', SILENT_AFTER_S, 'mocap pose on vicon/mav/pose')
@@ -58,11 +63,10 @@ class PositionRotationTransformNode(Node):
                                                 GROUND_TRUTH_QOS)
         if input_type == 'PoseStamped':
             # raw: at mocap rates, decoding into message objects would cost the most
-            self.create_subscription(PoseStamped, 'vicon/mav/pose', self._on_raw_pose,
-                                     qos_profile_sensor_data, raw=True)
+            self.create_subscription(PoseStamped, 'vicon/mav/pose', self._on_raw_pose, qos,
+                                     raw=True)
         else:
-            self.create_subscription(
-                TransformStamped, 'vicon/mav/pose', self._on_transform, qos_profile_sensor_data)
+            self.create_subscription(TransformStamped, 'vicon/mav/pose', self._on_transform, qos)
         self.get_logger().info(
             f'republishing {input_type} poses through {transform_file} in frame '
             f"'{self.parameters['frame_id']}'")

@@ -169,7 +169,9 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     assert len(rows) == got['stats'][-1].frames_processed
     localized = [r for r in rows if r['localized'] == '1']
     assert len(localized) >= 40
-    assert all(r['position_error_rel_height'] != 'nan' for r in localized)
+    without_truth = [r['stamp'] for r in localized if r['position_error_rel_height'] == 'nan']
+    assert without_truth == [], (without_truth, rows[0]['stamp'], rows[-1]['stamp'],
+                                 graph.output()[1][-3000:])
     assert max(float(r['position_error_rel_height']) for r in localized) < 0.01
 
     # the annotated image shows the footprint where the footprint topic puts it

@@ -13,8 +13,12 @@ Everything `LocalizationNode` does (``~/stats``, ``~/matches``, ``~/footprint``)
 
 Ground truth travels through another node and may come after the frame it belongs to: a
 frame's error and CSV row wait until the ground truth reaches the frame's stamp, at most
-``truth_wait`` seconds (wall clock), then go out with what there is (the CSV's truth and error
-columns empty if none). Broken ground-truth poses are dropped and counted; a single sample
+``truth_wait`` seconds (wall clock, counted from when ground truth began to flow if that was
+later), then go out with what there is (the CSV's truth and error columns empty if none).
+Before the first ground truth has arrived, frames wait without a deadline (at most
+`MAX_AWAITING` of them; the oldest goes out beyond that): the ground-truth subscription may be
+matched seconds after the first frames on a busy machine, and the history kept for late joiners
+then brings their truth. Broken ground-truth poses are dropped and counted; a single sample
 stamped far from the stream is discarded, and a stream that goes back in time (a looping
 replay, a simulated clock reset) restarts the buffer; both with a warning (`PoseBuffer`).
 """
@@ -48,6 +52,8 @@ from feature_localizer.nodes.parameters import non_empty, ParameterError, Parame
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'extractor_descriptor_evaluator_node'
+#: Frames that may wait for ground truth before any has arrived (20 s at 30 Hz).
+MAX_AWAITING = 600
 #: Seconds without ground truth before the node reports it silent.
 TRUTH_SILENT_AFTER_S = 3.0
 BROKEN_TRUTH = 'broken ground-truth pose'
@@ -94,6 +100,7 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         self.truth = PoseBuffer(horizon_s=30.0)
         self._truth_lock = threading.Lock()  # guards truth, the frames awaiting it, the CSV
         self._awaiting: deque[_Awaiting] = deque()
+        self._truth_since: float | None = None  # wall time of the first ground truth
         self.health.expect('truth', TRUTH_SILENT_AFTER_S,
                            'ground truth on mav/pose_ground_truth')
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -125,6 +132,8 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             self.health.skip(BROKEN_TRUTH, str(err))
             return
         with self._truth_lock:
+            if self._truth_since is None:
+                self._truth_since = time.monotonic()
             late = self.truth.late
             jump = self.truth.append(pose.stamp_s, T)
             if self.truth.late > late:
@@ -144,8 +153,12 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         while self._awaiting:
             item = self._awaiting[0]
             latest = self.truth.latest_stamp
-            if not (flush or (latest is not None and latest >= item.stamp)
-                    or now >= item.deadline):
+            if latest is None or self._truth_since is None:  # none yet: no deadline
+                waited_out = len(self._awaiting) > MAX_AWAITING
+            else:
+                deadline = max(item.deadline, self._truth_since + self.parameters['truth_wait'])
+                waited_out = latest >= item.stamp or now >= deadline
+            if not (flush or waited_out):
                 return
             self._awaiting.popleft()
             self._finish(item, self.truth.interpolate(item.stamp))

@@ -18,31 +18,29 @@ rosidl_generate_interfaces(${PROJECT_NAME}
 )
 keep_source_tree_includes_out_of_export(${PROJECT_NAME}__rosidl_generator_py)
 
-# rosidl already installs the generated `feature_localizer.msg` Python package with
-# ament_python_install_package(); a second call for the same name would clash, so the
-# hand-written sources are installed beside it into the same package directory.
-install(DIRECTORY ${PROJECT_NAME}/
-  DESTINATION ${PYTHON_INSTALL_DIR}/${PROJECT_NAME}
-  PATTERN "__pycache__" EXCLUDE
-  PATTERN "*.pyc" EXCLUDE
-)
+# The Python package (modules, console scripts, data files) is declared once, in setup.py, which
+# pip follows too. Here setuptools installs that declaration into this prefix, as colcon installs
+# an ament_python package: the modules beside the `feature_localizer.msg` that rosidl generated
+# (so after rosidl's install rules; our `__init__.py` replaces its empty one), the console
+# scripts where `ros2 run` looks, the data files under share/. (A second
+# ament_python_install_package() of this name would collide with rosidl's: ros2/rosidl_python#141.)
+include(cmake/setup_py_install.cmake)
+install_setup_py(SCRIPTS_DESTINATION lib/${PROJECT_NAME})
+# The commands on PATH once the install space is sourced (`feature-localizer`, as after pip).
+ament_environment_hooks(env-hooks/${PROJECT_NAME}_commands.dsv)
 
-include(cmake/python_executable.cmake)
-# Node executables, found by `ros2 run feature_localizer <name>`.
-foreach(node bag_replay_node image_undistort_node picture_align_node
-    extractor_descriptor_evaluator_node position_rotation_transform_node
-    camera_visualisation_node)
-  feature_localizer_python_executable(${node}
-    "from feature_localizer.nodes.executables import run" "run('${node}')")
-endforeach()
-# The command line, on PATH once the install space is sourced.
-feature_localizer_python_executable(feature-localizer
-  "from feature_localizer.cli.main import main" "main()" DESTINATION bin)
-
-install(DIRECTORY config launch DESTINATION share/${PROJECT_NAME})
-# the scenario manifests, not the datasets generated beside them
-file(GLOB SCENARIO_MANIFESTS ${CMAKE_CURRENT_SOURCE_DIR}/bags/*.yaml)
-install(FILES ${SCENARIO_MANIFESTS} bags/README.md DESTINATION share/${PROJECT_NAME}/bags)
+if(BUILD_TESTING)
+  # `colcon test`: the whole suite, against this install space.
+  find_package(ament_cmake_pytest REQUIRED)
+  ament_add_pytest_test(${PROJECT_NAME}_suite test
+    WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR}
+    TIMEOUT 3600
+    APPEND_ENV
+      AMENT_PREFIX_PATH=${CMAKE_INSTALL_PREFIX}
+      PYTHONPATH=${CMAKE_INSTALL_PREFIX}/${PYTHON_INSTALL_DIR}
+      LD_LIBRARY_PATH=${CMAKE_INSTALL_PREFIX}/lib
+      PATH=${CMAKE_INSTALL_PREFIX}/lib/${PROJECT_NAME})
+endif()
 
 ament_export_dependencies(rosidl_default_runtime)
 ament_package()

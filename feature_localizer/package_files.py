@@ -1,13 +1,16 @@
 """Find the package's data files (``msg/``, ``config/``, ``bags/``): source tree or install.
 
-From a source checkout they sit beside the ``feature_localizer`` Python package; from a colcon
-install space they are in ``share/feature_localizer/`` of a prefix on ``AMENT_PREFIX_PATH``.
+From a source checkout they sit beside the ``feature_localizer`` Python package; installed (a
+colcon install space, a pip install), they are in ``share/feature_localizer/`` of the prefix the
+package is installed in (setup.py's data files), of a prefix on ``AMENT_PREFIX_PATH`` or of this
+Python's data prefix.
 """
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
+import sysconfig
 
 from feature_localizer.errors import FeatureLocalizerError
 
@@ -25,10 +28,13 @@ def package_file(relative: str) -> Path:
         Listing the places looked in.
 
     """
-    candidates = [Path(__file__).resolve().parents[1] / relative]
-    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix:
-            candidates.append(Path(prefix) / 'share' / 'feature_localizer' / relative)
+    package = Path(__file__).resolve().parent
+    candidates = [package.parent / relative]
+    prefixes = [package.parents[3]] if package.parent.parent.name.startswith('python') else []
+    prefixes += [Path(p) for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    prefixes.append(Path(sysconfig.get_path('data')))
+    for prefix in dict.fromkeys(prefixes):
+        candidates.append(prefix / 'share' / 'feature_localizer' / relative)
     for path in candidates:
         if path.exists():
             return path

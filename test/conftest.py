@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import time
@@ -77,6 +78,18 @@ def spin_until() -> Callable[..., bool]:
             executor.shutdown()
 
     return spin
+
+
+def copy_checkout(destination: Path) -> Path:
+    """Copy what a clone of the repository holds (tracked and new, not ignored, files)."""
+    listed = subprocess.run(['git', 'ls-files', '--cached', '--others', '--exclude-standard',
+                             '-z'], cwd=REPO, capture_output=True, check=True).stdout
+    for name in filter(None, listed.decode().split('\0')):
+        source = REPO / name
+        if source.is_file():
+            (destination / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, destination / name)
+    return destination
 
 
 def installed_executable(name: str) -> Path:

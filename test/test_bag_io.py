@@ -247,7 +247,7 @@ def test_rows_are_read_step_bytes_apart_and_big_endian_pixels_are_swapped():
 
 
 @pytest.mark.parametrize(('fields', 'complaint'), [
-    ({'encoding': 'bayer_rggb8'}, 'unsupported image encoding'),
+    ({'encoding': '32FC1'}, 'unsupported image encoding'),
     ({'step': 10}, 'shorter than a row'),
     ({'data': np.zeros(60, np.uint8)}, 'bytes of data for'),
 ])

@@ -100,3 +100,18 @@ def test_mpp_takes_the_camera_from_a_camchain():
     run = feature_localizer('mpp', '--camchain', camchain, '--heights', '10')
     assert run.returncode == 0, run.stderr
     assert f'{10 / 458.654:.5f}' in run.stdout
+
+
+@pytest.mark.parametrize('command', ['evaluate', 'bench', 'experiment'])
+def test_algorithm_takes_several_names_at_once_or_repeated(command):
+    from feature_localizer.cli.common import chosen_algorithms
+    from feature_localizer.cli.main import build_parser
+
+    head = [command, 'scale'] if command == 'experiment' else [command, 'DATASET']
+    parser = build_parser()
+    listed = parser.parse_args([*head, '--algorithm', 'SIFT', 'ORB', 'AKAZE'])
+    repeated = parser.parse_args([*head, '--algorithm', 'SIFT', '--algorithm', 'ORB',
+                                  '--algorithm', 'AKAZE', '--algorithm', 'SIFT'])
+    assert listed.algorithm == ['SIFT', 'ORB', 'AKAZE']
+    assert chosen_algorithms(repeated.algorithm, ['BRISK']) == ['SIFT', 'ORB', 'AKAZE']
+    assert chosen_algorithms(parser.parse_args(head).algorithm, ['BRISK']) == ['BRISK']

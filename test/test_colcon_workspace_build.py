@@ -1,59 +1,78 @@
-"""The package builds like any ROS 2 package: colcon in a workspace, sources under src/."""
+"""The package builds and tests like any ROS 2 package: colcon in a workspace, sources in src/."""
 
 import os
 from pathlib import Path
-import shutil
 import subprocess
 import sys
+import xml.etree.ElementTree as ElementTree
+
+from conftest import copy_checkout
+import pytest
+
+pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[1]
-PACKAGE_CONTENT = ['package.xml', 'CMakeLists.txt', 'cmake', 'msg', 'feature_localizer', 'config',
-                   'launch']
-#: What git holds of bags/: the manifests and the README (datasets generated there are ignored).
-BAGS_CONTENT = ['README.md', 'hover_rotate.yaml', 'z_sweep.yaml', 'survey.yaml']
+NODES = ('bag_replay_node', 'image_undistort_node', 'picture_align_node',
+         'extractor_descriptor_evaluator_node', 'position_rotation_transform_node',
+         'camera_visualisation_node')
 
 
-def test_colcon_build_in_a_workspace_installs_message_executables_and_share(tmp_path):
-    source = tmp_path / 'ws' / 'src' / 'feature_localizer'
-    source.mkdir(parents=True)
-    for name in PACKAGE_CONTENT:
-        src = REPO / name
-        if src.is_dir():
-            shutil.copytree(src, source / name, ignore=shutil.ignore_patterns('__pycache__'))
-        else:
-            shutil.copy2(src, source / name)
-    (source / 'bags').mkdir()
-    for name in BAGS_CONTENT:
-        shutil.copy2(REPO / 'bags' / name, source / 'bags' / name)
+@pytest.fixture(scope='module')
+def workspace(tmp_path_factory):
+    """A workspace with the package in src/, built by colcon with its tests."""
+    ws = tmp_path_factory.mktemp('ws')
+    copy_checkout(ws / 'src' / 'feature_localizer')
     venv = Path(sys.prefix)
     env = dict(os.environ, AMENT_PREFIX_PATH=str(venv), CMAKE_PREFIX_PATH=str(venv))
     for variable in ('PYTHONPATH', 'COLCON_PREFIX_PATH'):
         env.pop(variable, None)
     build = subprocess.run(
         [str(venv / 'bin' / 'colcon'), 'build', '--event-handlers', 'console_direct-',
-         '--cmake-args', f'-DPython3_EXECUTABLE={sys.executable}', '-DBUILD_TESTING=OFF'],
-        cwd=tmp_path / 'ws', env=env, capture_output=True, text=True, timeout=600)
+         '--cmake-args', f'-DPython3_EXECUTABLE={sys.executable}'],
+        cwd=ws, env=env, capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    assert 'stderr output' not in build.stdout, build.stdout[-3000:]
+    return ws, env
 
-    prefix = tmp_path / 'ws' / 'install' / 'feature_localizer'
-    executable = prefix / 'lib' / 'feature_localizer' / 'position_rotation_transform_node'
-    assert executable.is_file() and os.access(executable, os.X_OK)
+
+def test_colcon_build_installs_setup_py_declaration_beside_the_messages(workspace):
+    ws, env = workspace
+    prefix = ws / 'install' / 'feature_localizer'
+    for node in (*NODES, 'feature-localizer'):
+        executable = prefix / 'lib' / 'feature_localizer' / node
+        assert executable.is_file() and os.access(executable, os.X_OK), node
     share = prefix / 'share' / 'feature_localizer'
     for installed in ('package.xml', 'config/mocap.yaml', 'msg/DecomposedHomography.msg',
                       'launch/position_rotation_transform.launch.py', 'bags/survey.yaml'):
         assert (share / installed).is_file(), installed
-
+    # no generated launcher, no hand-written install rule: the modules come from setup.py
+    assert not list((ws / 'src' / 'feature_localizer' / 'cmake').glob('python_executable*'))
+    version = ElementTree.parse(REPO / 'package.xml').findtext('version')
     probe = ('from feature_localizer.msg import DecomposedHomography\n'
              'from rclpy.serialization import serialize_message\n'
-             'import feature_localizer.core.mocap_transform as m\n'
+             'import feature_localizer, feature_localizer.core.mocap_transform as m\n'
              'serialize_message(DecomposedHomography())\n'
              'import feature_localizer.msg as msg\n'
-             'print(msg.__file__)\n'
-             'print(m.__file__)\n')
+             'print(msg.__file__, m.__file__, feature_localizer.__version__)\n')
     run = subprocess.run(
-        ['bash', '-c', f'source {tmp_path}/ws/install/setup.bash && cd / && '
-                       f"{sys.executable} -c '{probe}'"],
+        ['bash', '-c', f'source {ws}/install/setup.bash && cd / && '
+                       f"{sys.executable} -c '{probe}' && feature-localizer --version"],
         env=env, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
-    package_file, core_file = run.stdout.split()
+    package_file, core_file, installed_version, *command_version = run.stdout.split()
     assert package_file.startswith(str(prefix)) and core_file.startswith(str(prefix))
+    assert installed_version == version and command_version == ['feature-localizer', version]
+
+
+def test_colcon_test_runs_the_suite_against_the_install_space(workspace):
+    ws, env = workspace
+    # the suite, narrowed to two of its files: the generated messages over DDS, and the core
+    selection = dict(env, PYTEST_ADDOPTS='-q -k "decomposed_homography_msg or rigid_transform"')
+    run = subprocess.run(
+        ['bash', '-c', f'source {ws}/install/setup.bash && colcon test '
+                       '--event-handlers console_direct- && colcon test-result --all'],
+        cwd=ws, env=selection, capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
+    summary = run.stdout.strip().splitlines()[-1]  # "Summary: N tests, 0 errors, 0 failures, …"
+    tests = int(summary.split()[1])
+    assert tests > 20 and '0 errors, 0 failures' in summary, summary

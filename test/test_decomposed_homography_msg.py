@@ -3,11 +3,17 @@
 import subprocess
 import sys
 
+import pytest
+
+pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
+
 PUBLISHER = '''
 import sys
 import rclpy
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+import pytest
+
 from feature_localizer.msg import DecomposedHomography
 
 rclpy.init()

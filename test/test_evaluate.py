@@ -16,6 +16,8 @@ from feature_localizer.io.dataset import load_dataset
 from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.slow
+
 SUMMARY_KEYS = {'algorithm': str, 'frames': int, 'localized': int, 'success_rate': float,
                 'position_rmse_m': float, 'position_rmse_rel_height': float,
                 'yaw_rmse_deg': float, 'tilt_rmse_deg': float, 'median_ms': float,
@@ -39,8 +41,8 @@ def evaluated(sweep, tmp_path_factory):
     out = tmp_path_factory.mktemp('evaluated')
     command = shutil.which('feature-localizer')
     assert command is not None
-    run = subprocess.run([command, 'evaluate', str(sweep), '--algorithm', 'ORB', '--algorithm',
-                          'SIFT', '--every', '2', '--json', str(out / 'e.json'), '--csv',
+    run = subprocess.run([command, 'evaluate', str(sweep), '--algorithm', 'ORB', 'SIFT',
+                          '--every', '2', '--json', str(out / 'e.json'), '--csv',
                           str(out / 'e.csv'), '--plots', str(out / 'plots'), '--tum',
                           str(out / 'tum')], capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr

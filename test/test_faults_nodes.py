@@ -24,6 +24,8 @@ from feature_localizer.io.image_messages import to_opencv
 from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
+
 EVALUATOR = 'extractor_descriptor_evaluator_node'
 
 
@@ -436,6 +438,23 @@ def test_a_graph_of_compressed_frames_is_localized(hover, ros_context, spin_unti
 
 # --- signals ---------------------------------------------------------------------------------
 
+def survivors(pids: list[int]) -> dict[int, str]:
+    """What each process still alive of ``pids`` is, its state and where the kernel has it."""
+    described = {}
+    for pid in filter(alive, pids):
+        proc = Path(f'/proc/{pid}')
+        try:
+            described[pid] = ' | '.join((
+                proc.joinpath('cmdline').read_bytes().replace(b'\0', b' ').decode()[:160],
+                proc.joinpath('stat').read_text().rsplit(')', 1)[1].split()[0],
+                proc.joinpath('wchan').read_text(),
+                ', '.join(f'{t.name}:{(t / "stat").read_text().rsplit(")", 1)[1].split()[0]}'
+                          for t in (proc / 'task').iterdir())))
+        except OSError as err:
+            described[pid] = f'gone while looked at ({err})'
+    return described
+
+
 def alive(pid: int) -> bool:
     """Whether ``pid`` runs (a zombie waiting for its reaper does not)."""
     try:
@@ -483,7 +502,7 @@ def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until
         graph.process.send_signal(getattr(signal, how))
     status = graph.wait(60)
     assert spin_until([node], lambda: not any(alive(pid) for pid in children), 60), \
-        [pid for pid in children if alive(pid)]
+        survivors(children)
     node.destroy_node()
     stdout, stderr = graph.output()
     assert 'Traceback' not in stderr and 'context is invalid' not in stderr, stderr

@@ -142,6 +142,7 @@ def overwrite(path: Path, at: float) -> None:
     ('sqlite3', lambda p: cut(p, 0.999), 38),   # cut inside the last page
     ('sqlite3', lambda p: overwrite(p, 0.5), 15),
 ])
+@pytest.mark.slow
 def test_a_damaged_bag_is_evaluated_up_to_the_damage_which_is_named(hover, tmp_path,
                                                                    bag_format, damage,
                                                                    frames_at_least):
@@ -186,8 +187,6 @@ def test_a_camchain_topic_missing_from_the_bag_blames_camchain_cam0(hover, tmp_p
         refused(feature_localizer(command, dataset, '--algorithm', 'ORB'),
                 f"{dataset}/camchain.yaml: key 'cam0': rostopic /cam9/image is not in",
                 'its image topics: /cam0/image_raw')
-    refused(feature_localizer('launch', 'evaluator', '--dataset', dataset),
-            "key 'cam0': rostopic /cam9/image is not in")
 
 
 def test_a_mocap_topic_missing_from_the_bag_blames_mocap_yaml(hover, tmp_path):
@@ -197,10 +196,24 @@ def test_a_mocap_topic_missing_from_the_bag_blames_mocap_yaml(hover, tmp_path):
     refused(feature_localizer('evaluate', dataset, '--algorithm', 'ORB'),
             f"{dataset}/mocap.yaml: key 'topic': /optitrack/pose is not in",
             'its pose topics: /vicon/mav/pose')
-    refused(feature_localizer('launch', 'evaluator', '--dataset', dataset),
-            "mocap.yaml: key 'topic': /optitrack/pose is not in")
 
 
+@pytest.mark.ros
+@pytest.mark.parametrize('file, change, phrase', [
+    ('camchain.yaml', lambda d: d['cam0'].update(rostopic='/cam9/image'),
+     "key 'cam0': rostopic /cam9/image is not in"),
+    ('mocap.yaml', lambda d: d.update(topic='/optitrack/pose'),
+     "mocap.yaml: key 'topic': /optitrack/pose is not in")])
+def test_launch_refuses_a_dataset_whose_topics_are_not_in_the_bag(hover, tmp_path, file, change,
+                                                                   phrase):
+    """Before: the graph ran, published nothing and exited 0."""
+    dataset = tmp_path / 'topics'
+    shutil.copytree(hover, dataset)
+    edit_yaml(dataset / file, change)
+    refused(feature_localizer('launch', 'evaluator', '--dataset', dataset), phrase)
+
+
+@pytest.mark.slow
 def test_a_bag_without_frames_is_refused_naming_its_topics(hover, tmp_path):
     dataset = rewritten(hover, tmp_path / 'noframes',
                         lambda t, i, m: None if t == '/cam0/image_raw' else m)

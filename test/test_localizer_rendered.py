@@ -17,6 +17,8 @@ from feature_localizer.core.map_view import MapView
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.sim.camera_renderer import render_view
 
+pytestmark = pytest.mark.slow
+
 MAP_HEIGHT = 60.0
 NADIR = np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])  # optical z down, image x east
 MAP_CAMERA = CameraModel.pinhole(1280, 960, 600.0, 600.0, 639.5, 479.5)

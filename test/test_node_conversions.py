@@ -6,6 +6,8 @@ import pytest
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.rigid_transform import RigidTransform
 
+pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
+
 RADTAN = CameraModel.pinhole(752, 480, 458.654, 457.296, 367.215, 248.375, 'radtan',
                              [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05], 'cam0')
 EQUIDISTANT = CameraModel.pinhole(640, 480, 280.0, 281.0, 321.0, 239.0, 'equidistant',

@@ -24,6 +24,8 @@ from feature_localizer.io.image_messages import image_to_array
 from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
+
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = REPO / 'test-artifacts'
 EVALUATOR = 'extractor_descriptor_evaluator_node'

@@ -20,6 +20,8 @@ import pytest
 from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
+
 EVALUATOR = 'extractor_descriptor_evaluator_node'
 
 

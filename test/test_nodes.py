@@ -15,6 +15,8 @@ from feature_localizer.io.image_messages import image_to_array
 from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
+pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
+
 CAMERA = CameraModel.pinhole(160, 120, 120.0, 121.0, 79.5, 59.5, 'radtan',
                              [-0.28, 0.07, 0.0002, 1.8e-5], 'cam0')
 
@@ -130,6 +132,51 @@ def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
     assert undistort.interrupt() == 0
     node.destroy_node()
     assert 'frame is 80×60, the calibration 160×120' in undistort.output()[1]
+
+
+def test_undistort_node_converts_bayer_and_nv12_frames_before_it_resamples_them(
+        ros_context, spin_until, start_process):
+    import cv2
+    import rclpy
+    from sensor_msgs.msg import CameraInfo, Image
+    from std_msgs.msg import Header
+
+    from feature_localizer.nodes.conversions import image_message, model_to_camera_info
+
+    node = rclpy.create_node('undistort_encodings_test', context=ros_context)
+    rectified = []
+    node.create_subscription(Image, 'image_rect', rectified.append, 10)
+    images = node.create_publisher(Image, 'image_raw', 10)
+    camera_info = node.create_publisher(CameraInfo, 'camera_info', 10)
+    undistort = start_process(installed_executable('image_undistort_node'))
+    assert spin_until([node], lambda: images.get_subscription_count() > 0
+                      and camera_info.get_subscription_count() > 0
+                      and node.count_publishers('image_rect') > 0), undistort.output()
+    y, x = np.mgrid[0:120, 0:160]
+    colours = np.dstack([40 + x, 60 + y, 220 - x // 2 - y]).astype(np.uint8)
+    raw = colours[:, :, 1].copy()  # an RGGB mosaic: R, G / G, B
+    raw[0::2, 0::2], raw[1::2, 1::2] = colours[0::2, 0::2, 2], colours[1::2, 1::2, 0]
+    i420 = cv2.cvtColor(colours, cv2.COLOR_BGR2YUV_I420)
+    chroma = np.empty((60, 160), np.uint8)
+    chroma[:, 0::2], chroma[:, 1::2] = i420[120:150].reshape(60, 80), i420[150:].reshape(60, 80)
+    nv12 = np.vstack([i420[:120], chroma])
+    frames = {'bayer_rggb8': (raw, cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR)),
+              'nv12': (nv12, cv2.cvtColor(nv12, cv2.COLOR_YUV2BGR_NV12))}
+    undistorter = Undistorter(CAMERA)
+    for second, (encoding, (stored, bgr)) in enumerate(frames.items(), start=1):
+        header = Header(frame_id='cam0')
+        header.stamp.sec = second
+
+        def send(header=header, stored=stored, encoding=encoding):
+            camera_info.publish(model_to_camera_info(CAMERA, header))
+            images.publish(image_message(stored, encoding, header))
+
+        assert spin_until([node], lambda second=second: send() or any(
+            m.header.stamp.sec == second for m in rectified), 30), undistort.output()
+        out = next(m for m in rectified if m.header.stamp.sec == second)
+        assert out.encoding == 'bgr8' and (out.height, out.width) == (120, 160), encoding
+        assert np.array_equal(image_to_array(out), undistorter.undistort_image(bgr)), encoding
+    assert undistort.interrupt() == 0
 
 
 def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, ros_context,

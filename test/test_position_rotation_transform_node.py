@@ -7,6 +7,8 @@ import signal
 from conftest import installed_executable
 import pytest
 
+pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
+
 REPO = Path(__file__).resolve().parents[1]
 NODE = 'position_rotation_transform_node'
 MOCAP_YAML = REPO / 'config' / 'mocap.yaml'

@@ -1,8 +1,10 @@
-"""Linters as tests: ruff with the ament flake8/pep257 settings, mypy --strict on core, io, sim."""
+"""Linters as tests: ruff with the ament flake8/pep257 settings, mypy --strict on every layer."""
 
 from pathlib import Path
 import shutil
 import subprocess
+
+import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -19,9 +21,10 @@ def test_ruff_finds_nothing_in_the_package_tests_launch_files_and_benchmarks():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_mypy_strict_passes_on_the_ros_free_layers():
-    result = run('mypy', '--no-incremental', 'feature_localizer/core', 'feature_localizer/io',
-                 'feature_localizer/sim', 'feature_localizer/errors.py')
+@pytest.mark.slow
+@pytest.mark.ros  # the nodes are checked against rclpy's own annotations
+def test_mypy_strict_passes_on_every_layer_nodes_and_command_line_included():
+    result = run('mypy', '--no-incremental', 'feature_localizer')
     assert result.returncode == 0, result.stdout + result.stderr
 
 

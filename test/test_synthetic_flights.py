@@ -118,6 +118,7 @@ def test_ground_truth_from_the_bag_is_the_flown_camera_pose_despite_the_clock_of
         assert error.position_m < 5e-4 and error.rotation_deg < 0.05
 
 
+@pytest.mark.slow
 def test_same_seed_renders_the_same_bag_and_another_seed_other_noise(tmp_path):
     def first_frame(seed: int, name: str) -> np.ndarray:
         scenario = load_scenario('hover_rotate', duration_s=0.1)
@@ -131,6 +132,7 @@ def test_same_seed_renders_the_same_bag_and_another_seed_other_noise(tmp_path):
     assert not np.array_equal(a, c) and np.abs(a.astype(int) - c).mean() < 5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('bag_format', ['mcap', 'ros1'])
 def test_extract_returns_the_exact_rendered_frame_and_its_pose(tmp_path, bag_format):
     manifest = tmp_path / 'clean.yaml'

@@ -162,9 +162,10 @@ def algorithm_params(pairs: list[str]) -> dict[str, Any]:
 
 
 def add_algorithm_list_option(parser: argparse.ArgumentParser, default: Sequence[str]) -> None:
-    """Add a repeatable ``--algorithm NAME`` (default: ``default``) to a subcommand."""
-    parser.add_argument('--algorithm', action='append', metavar='NAME',
-                        help=f"repeatable (default: {', '.join(default)})")
+    """Add ``--algorithm NAME [NAME ...]`` (repeatable too; default: ``default``)."""
+    parser.add_argument('--algorithm', action='extend', nargs='+', metavar='NAME',
+                        help=f"one or more, e.g. --algorithm SIFT ORB (default: "
+                             f"{', '.join(default)})")
 
 
 def add_dataset_run_options(parser: argparse.ArgumentParser, default: Sequence[str]) -> None:
@@ -184,7 +185,7 @@ def chosen_algorithms(names: list[str] | None, default: Sequence[str]) -> list[s
         For an unknown algorithm, listing the known ones.
 
     """
-    algorithms = names or list(default)
+    algorithms = list(dict.fromkeys(names or default))  # each once, in the order given
     for name in algorithms:
         create_feature_algorithm(name)
     return algorithms

@@ -12,19 +12,12 @@ from feature_localizer.cli.common import (
     print_warnings,
     progress_bar,
 )
-from feature_localizer.evaluation.report import (
-    markdown_table,
-    write_csv,
-    write_json,
-    write_trajectories,
+from feature_localizer.evaluation.dataset_evaluation import (
+    evaluate_dataset,
+    OutputPaths,
+    write_outputs,
 )
-from feature_localizer.evaluation.run import (
-    DEFAULT_ALGORITHMS,
-    evaluate,
-    evaluation_warnings,
-    EvaluationInputs,
-)
-from feature_localizer.io.dataset import load_dataset
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -49,21 +42,11 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
-    inputs = EvaluationInputs.of(load_dataset(args.dataset))
-    reports = [evaluate(inputs, name, args.every, progress_bar(f'{name:>8}'))
-               for name in algorithms]
-    print(markdown_table(reports))
-    print_warnings(evaluation_warnings(inputs, reports[0]))
-    if args.json:
-        write_json(args.json, reports)
-    if args.csv:
-        write_csv(args.csv, reports)
-    if args.tum:
-        write_trajectories(args.tum, reports)
+    evaluation = evaluate_dataset(args.dataset, algorithms, args.every,
+                                  lambda name: progress_bar(f'{name:>8}'))
+    print(evaluation.table())
+    print_warnings(evaluation.warnings())
+    figures = write_outputs(evaluation, OutputPaths(args.json, args.csv, args.tum, args.plots))
     if args.plots:
-        from feature_localizer.evaluation.plots import write_plots
-
-        written = write_plots(args.plots, reports, inputs.map_view, inputs.dataset.root.name)
-        print(f'plots: {args.plots.resolve()} ({len(written)} figures)')
+        print(f'plots: {args.plots.resolve()} ({len(figures)} figures)')
     return 0
-

@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     report = {'topic': topic, 'index': index, 'stamp': stamp_seconds(item.message.header),
               'bag_time_ns': item.timestamp_ns}
     if dataset is not None:
-        truth = dataset.ground_truth().track.interpolate(report['stamp'])
+        truth = dataset.ground_truth().track.interpolate(stamp_seconds(item.message.header))
         report['ground_truth'] = None if truth is None else {
             'frame': 'world (camera optical frame pose, T_world_cam)',
             'position': [float(v) for v in truth.t],

@@ -26,6 +26,7 @@ from types import FrameType
 from feature_localizer.cli.common import CommandError, non_negative
 from feature_localizer.graphs import graph_nodes, GRAPHS, NodeSpec, parameter_file
 from feature_localizer.package_files import package_file, PackageFileNotFoundError
+from feature_localizer.ros_environment import require_ros
 
 #: Seconds a node gets to exit after SIGINT before it is killed.
 STOP_TIMEOUT_S = 10.0
@@ -61,6 +62,7 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status (1 if a node failed)."""
+    require_ros('feature-localizer launch')
     specs = graph_nodes(args.graph, args.dataset)
     params_file = Path(args.params_file) if args.params_file else _package_params(args.graph)
     if not params_file.is_file():

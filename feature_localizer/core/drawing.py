@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from feature_localizer.core.features import Features, Image
+from feature_localizer.core.features import Features
+from feature_localizer.core.image_array import ImageArray
 
 GREEN, RED, YELLOW, WHITE = (60, 200, 60), (40, 40, 230), (0, 215, 255), (255, 255, 255)
 #: Colour of the projected footprint points (BGR magenta: no texture or match line has it).
@@ -18,14 +19,14 @@ MAX_LINES = 400
 _cv: Any = cv2
 
 
-def to_bgr(image: Image) -> NDArray[np.uint8]:
+def to_bgr(image: ImageArray) -> NDArray[np.uint8]:
     """Return a BGR uint8 copy of a grayscale or BGR image."""
     if image.ndim == 2:
         return np.asarray(cv2.cvtColor(np.asarray(image, np.uint8), cv2.COLOR_GRAY2BGR))
     return np.array(image[:, :, :3], dtype=np.uint8)
 
 
-def draw_keypoints(image: Image, features: Features) -> NDArray[np.uint8]:
+def draw_keypoints(image: ImageArray, features: Features) -> NDArray[np.uint8]:
     """Return the image with each keypoint drawn at its size and orientation."""
     out = to_bgr(image)
     _cv.drawKeypoints(out, list(features.keypoints), out, YELLOW,
@@ -33,7 +34,7 @@ def draw_keypoints(image: Image, features: Features) -> NDArray[np.uint8]:
     return out
 
 
-def side_by_side(left: Image, right: Image) -> tuple[NDArray[np.uint8], int]:
+def side_by_side(left: ImageArray, right: ImageArray) -> tuple[NDArray[np.uint8], int]:
     """Put both images on one canvas; return it and the x offset of the right one."""
     a, b = to_bgr(left), to_bgr(right)
     height = max(a.shape[0], b.shape[0])
@@ -43,7 +44,7 @@ def side_by_side(left: Image, right: Image) -> tuple[NDArray[np.uint8], int]:
     return canvas, a.shape[1]
 
 
-def draw_matches(left: Image, right: Image, left_xy: ArrayLike, right_xy: ArrayLike,
+def draw_matches(left: ImageArray, right: ImageArray, left_xy: ArrayLike, right_xy: ArrayLike,
                  inlier_mask: ArrayLike | None = None,
                  right_polygon_xy: ArrayLike | None = None) -> NDArray[np.uint8]:
     """Draw matches as lines between the images, inliers green, the others red.
@@ -99,7 +100,7 @@ def _pixel(p: NDArray[np.float64]) -> tuple[int, int]:
     return int(round(float(p[0]))), int(round(float(p[1])))
 
 
-def annotate_localization(frame: Image, map_image: Image, frame_xy: ArrayLike | None,
+def annotate_localization(frame: ImageArray, map_image: ImageArray, frame_xy: ArrayLike | None,
                           map_xy: ArrayLike | None, inlier_mask: ArrayLike | None,
                           footprint_xy: ArrayLike | None, lines: list[str]) -> NDArray[np.uint8]:
     """Frame (left) and map (right) with match lines, the five footprint points and text.

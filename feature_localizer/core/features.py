@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.rigid_transform import FloatArray
 
-Image = NDArray[np.integer[Any] | np.floating[Any]]
 #: The OpenCV objects an algorithm runs: a detector, and a descriptor extractor (maybe the same).
 Backend = Any
 # OpenCV's type stubs do not list the feature factories (nor the contrib module's).
@@ -229,7 +229,7 @@ class FeatureAlgorithm:
         """Whether descriptors are bit strings compared by Hamming distance."""
         return self.norm in (cv2.NORM_HAMMING, cv2.NORM_HAMMING2)
 
-    def detect_and_compute(self, image: Image) -> Features:
+    def detect_and_compute(self, image: ImageArray) -> Features:
         """Detect keypoints and describe them.
 
         Parameters
@@ -300,7 +300,7 @@ def _split(name: str) -> tuple[str, str | None]:
     raise ValueError(f"unknown feature algorithm '{name}'; known: {', '.join(known_algorithms())}")
 
 
-def to_gray_uint8(image: Image) -> NDArray[np.uint8]:
+def to_gray_uint8(image: ImageArray) -> NDArray[np.uint8]:
     """Grayscale uint8 view of an image (BGR or BGRA colour; other depths as `to_uint8`)."""
     if image.ndim == 3:
         code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
@@ -312,7 +312,7 @@ def to_gray_uint8(image: Image) -> NDArray[np.uint8]:
 STRETCH_CLIP = 0.001
 
 
-def to_uint8(image: Image) -> NDArray[np.uint8]:
+def to_uint8(image: ImageArray) -> NDArray[np.uint8]:
     """Bring an image of any depth to 8 bits, channels unchanged.
 
     uint8 is returned as it is. Deeper integer images (mono16, 12-bit sensors in 16-bit words,

@@ -26,10 +26,10 @@ from feature_localizer.core.features import (
     create_feature_algorithm,
     FeatureAlgorithm,
     Features,
-    Image,
 )
 from feature_localizer.core.footprint import apply_homography, five_points
 from feature_localizer.core.homography import estimate_homography, HomographyConfig
+from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
 from feature_localizer.core.pose_refinement import ground_points, refine_on_plane
@@ -154,7 +154,7 @@ class Localizer:
         self._algorithm, self._map_features, self._matcher = algorithm, map_features, matcher
         self._previous_R = None
 
-    def localize(self, frame: Image) -> LocalizationResult:
+    def localize(self, frame: ImageArray) -> LocalizationResult:
         """Localize one undistorted frame (grayscale or BGR, of the frame camera's size).
 
         Raises

@@ -7,12 +7,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.rigid_transform import FloatArray
 
 #: Output intrinsics policies: keep the input camera matrix, or OpenCV's optimal new one.
 OUTPUT_POLICIES = ('keep', 'optimal')
 #: An image: shape (H, W) or (H, W, C), integer or floating dtype.
-Image = NDArray[np.integer | np.floating]
 
 
 class Undistorter:
@@ -70,7 +70,7 @@ class Undistorter:
             self._maps = (np.asarray(map1, np.float32), np.asarray(map2, np.float32))
         return self._maps
 
-    def undistort_image(self, image: Image) -> Image:
+    def undistort_image(self, image: ImageArray) -> ImageArray:
         """Undistort an image of the input camera's size (any channel count and dtype).
 
         Raises
@@ -86,7 +86,7 @@ class Undistorter:
         if not self.input.is_distorted and np.array_equal(self.output.K, self.input.K):
             return image
         map1, map2 = self._remap_tables()
-        undistorted: Image = cv2.remap(image, map1, map2, cv2.INTER_LINEAR,
+        undistorted: ImageArray = cv2.remap(image, map1, map2, cv2.INTER_LINEAR,
                                        borderMode=cv2.BORDER_CONSTANT)
         return undistorted
 

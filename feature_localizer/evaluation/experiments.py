@@ -20,6 +20,7 @@ from feature_localizer.core.calibration_files import load_camchain
 from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_view import MapView
+from feature_localizer.evaluation.criteria import is_correct
 from feature_localizer.package_files import package_file
 from feature_localizer.sample_data import sample_path
 from feature_localizer.sim.camera_renderer import CameraRenderer
@@ -30,8 +31,6 @@ MAP_HEIGHT_M = 0.4
 TEXTURE_GSD_M = 0.00175
 SCALES = tuple(float(s) for s in np.arange(0.5, 6.01, 0.25))
 ANGLES = tuple(float(a) for a in range(0, 181, 15))
-CORRECT_POSITION_REL = 0.02
-CORRECT_ROTATION_DEG = 2.0
 REQUIRED_RATE = 0.9
 
 
@@ -96,8 +95,7 @@ def sweep(kind: str, algorithms: Sequence[str], values: Sequence[float] | None =
             correct = False
             if result.T_world_cam is not None:
                 error = pose_error(result.T_world_cam, truth)
-                correct = (error.position_rel_height <= CORRECT_POSITION_REL
-                           and error.rotation_deg <= CORRECT_ROTATION_DEG)
+                correct = is_correct(error.position_rel_height, error.rotation_deg)
             outcomes[value].append((correct, result.matches_ratio, result.inliers))
             done += 1
             if progress is not None:

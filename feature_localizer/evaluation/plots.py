@@ -17,6 +17,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use('Agg')
+from matplotlib.figure import Figure  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -38,7 +39,7 @@ def write_plots(folder: Path, reports: Sequence[AlgorithmReport], map_view: MapV
     return written
 
 
-def save_figure(figure: plt.Figure, path: str | Path) -> Path:
+def save_figure(figure: Figure, path: str | Path) -> Path:
     """Lay out, write as PNG and close a figure; return its path."""
     figure.tight_layout()
     figure.savefig(path, dpi=110)
@@ -84,11 +85,11 @@ def _against(folder: Path, reports: Sequence[AlgorithmReport], kind: str, title:
 def _position_error(folder: Path, reports: Sequence[AlgorithmReport], title: str) -> Path:
     figure, axes = plt.subplots(figsize=(9, 4))
     for report in reports:
-        frames = [f for f in report.frames if f.position_error_m is not None]
-        if frames:
+        errors = [(f.stamp, f.position_error_rel_height) for f in report.frames
+                  if f.position_error_rel_height is not None]
+        if errors:
             t0 = report.frames[0].stamp
-            axes.plot([f.stamp - t0 for f in frames],
-                      [100 * f.position_error_rel_height for f in frames], '.-',
+            axes.plot([t - t0 for t, _ in errors], [100 * e for _, e in errors], '.-',
                       markersize=3, linewidth=0.7, label=report.algorithm)
     axes.set_xlabel('time (s)')
     axes.set_ylabel('position error (% of height)')

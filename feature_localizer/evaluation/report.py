@@ -9,7 +9,11 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from feature_localizer.core.ground_truth import write_tum
+from feature_localizer.core.localizer import STAGES
+from feature_localizer.evaluation.criteria import is_correct
 from feature_localizer.evaluation.run import AlgorithmReport
 
 COLUMNS = ('algorithm', 'frames', 'localized %', 'pos RMSE m', 'pos RMSE % h', 'yaw RMSE °',
@@ -37,6 +41,21 @@ def markdown_table(reports: Sequence[AlgorithmReport],
     align = ['---'] * (len(lead) + 1) + ['---:'] * (len(COLUMNS) - 1)
     lines = ['| ' + ' | '.join(header) + ' |', '| ' + ' | '.join(align) + ' |']
     lines += ['| ' + ' | '.join(lead + row) + ' |' for row in table_rows(reports)]
+    return '\n'.join(lines)
+
+
+def stage_table(reports: Sequence[AlgorithmReport]) -> str:
+    """Median milliseconds of every pipeline stage and frames/s per algorithm, as Markdown."""
+    lines = ['| algorithm | frames | ' + ' | '.join(f'{s} ms' for s in STAGES) + ' | frames/s |',
+             '| --- | ---: |' + ' ---: |' * (len(STAGES) + 1)]
+    for report in reports:
+        cells = []
+        for stage in STAGES:
+            values = [f.stage_ms[stage] for f in report.frames if stage in f.stage_ms]
+            cells.append(f'{np.median(values):.1f}' if values else '—')
+        total = float(np.median(report.timed_ms)) if report.timed_ms else math.nan
+        lines.append(f'| {report.algorithm} | {len(report.frames)} | ' + ' | '.join(cells)
+                     + f' | {1000 / total:.1f} |')
     return '\n'.join(lines)
 
 
@@ -69,14 +88,16 @@ def write_trajectories(folder: Path, reports: Sequence[AlgorithmReport]) -> list
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     if reports:
-        truth = [f for f in reports[0].frames if f.T_world_true is not None]
+        truth = [(f.stamp, f.T_world_true) for f in reports[0].frames
+                 if f.T_world_true is not None]
         path = folder / 'ground_truth.tum'
-        write_tum(path, [f.stamp for f in truth], [f.T_world_true for f in truth])
+        write_tum(path, [t for t, _ in truth], [T for _, T in truth])
         written.append(path)
     for report in reports:
-        estimated = [f for f in report.frames if f.T_world_est is not None]
+        estimated = [(f.stamp, f.T_world_est) for f in report.frames
+                     if f.T_world_est is not None]
         path = folder / f"{report.algorithm.replace('+', '_')}.tum"
-        write_tum(path, [f.stamp for f in estimated], [f.T_world_est for f in estimated])
+        write_tum(path, [t for t, _ in estimated], [T for _, T in estimated])
         written.append(path)
     return written
 
@@ -89,15 +110,11 @@ def _number(value: float, digits: int) -> str:
 SCALE_BINS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.5)
 
 
-#: A localized frame counts as correct within this share of its height.
-CORRECT_POSITION_REL = 0.02
-
-
 def scale_bin_table(reports: Sequence[AlgorithmReport]) -> str:
     """Correct % per scale-change bin (frame GSD / map GSD) and algorithm, as Markdown.
 
-    Correct: localized with the position within `CORRECT_POSITION_REL` of the height (a pose
-    can be "localized" from a wrong homography that passed the quality gates).
+    Correct: localized with the position within `criteria.CORRECT_POSITION_REL` of the height
+    (a pose can be "localized" from a wrong homography that passed the quality gates).
     """
     bins = list(zip(SCALE_BINS[:-1], SCALE_BINS[1:], strict=True))
     header = ['algorithm'] + [f'{a:g}–{b:g}×' for a, b in bins]
@@ -107,9 +124,7 @@ def scale_bin_table(reports: Sequence[AlgorithmReport]) -> str:
         cells = [report.algorithm]
         for low, high in bins:
             inside = [f for f in report.frames if f.scale > 0 and low <= 1 / f.scale < high]
-            correct = sum(f.position_error_rel_height is not None
-                          and f.position_error_rel_height <= CORRECT_POSITION_REL
-                          for f in inside)
+            correct = sum(is_correct(f.position_error_rel_height) for f in inside)
             cells.append(f'{100 * correct / len(inside):.0f} ({len(inside)})' if inside
                          else '—')
         lines.append('| ' + ' | '.join(cells) + ' |')

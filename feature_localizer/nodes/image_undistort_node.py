@@ -2,8 +2,10 @@
 
 Subscribes ``image_raw`` (``sensor_msgs/Image``, or ``sensor_msgs/CompressedImage`` with
 ``input_type:=CompressedImage``; sensor-data QoS) and, without a ``camchain_file``,
-``camera_info``; publishes ``image_rect`` (an ``Image``: the input's encoding, or ``mono8`` /
-``bgr8`` for a compressed input) and ``camera_info_rect`` (the undistorted pinhole model).
+``camera_info``; publishes ``image_rect`` (an ``Image``: the input's encoding for grey and
+RGB/BGR frames; ``mono8``/``bgr8``/``mono16``/``bgr16`` for compressed, Bayer and YUV frames,
+which are converted before they are resampled: `image_messages.resamplable_pixels`) and
+``camera_info_rect`` (the undistorted pinhole model).
 
 Parameters: ``camchain_file`` (read-only; Kalibr camchain, or '' to use ``camera_info``),
 ``camera`` (read-only; camchain entry, default cam0), ``input_type`` (read-only),
@@ -27,11 +29,7 @@ from feature_localizer.core.calibration_files import load_camchain
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.undistortion import OUTPUT_POLICIES, Undistorter
 from feature_localizer.errors import ConfigError, FeatureLocalizerError
-from feature_localizer.io.image_messages import (
-    compressed_to_array,
-    image_to_array,
-    ImageEncodingError,
-)
+from feature_localizer.io.image_messages import resamplable_pixels
 from feature_localizer.nodes.conversions import (
     camera_info_to_model,
     image_message,
@@ -112,7 +110,7 @@ class ImageUndistortNode(Node):
             self.health.skip('no camera model yet', 'waiting for camera_info')
             return
         try:
-            pixels, encoding = _pixels(msg)
+            pixels, encoding = resamplable_pixels(msg)
         except FeatureLocalizerError as err:
             self.health.skip('undecodable frame', str(err))
             return
@@ -129,21 +127,6 @@ class ImageUndistortNode(Node):
     def _apply(self, changed: dict[str, Any]) -> None:
         if self.model is not None and {'policy', 'alpha'} & set(changed):
             self._set_model(self.model)
-
-
-def _pixels(msg: Any) -> tuple[Any, str]:
-    """Return the frame's pixels and the encoding to republish them in."""
-    if isinstance(msg, CompressedImage):
-        pixels = compressed_to_array(msg)
-        if pixels.ndim == 3 and pixels.shape[2] == 4:
-            pixels = pixels[:, :, :3]  # BGRA: the alpha channel carries no scene
-        encodings = {('uint8', 2): 'mono8', ('uint8', 3): 'bgr8', ('uint16', 2): 'mono16'}
-        encoding = encodings.get((pixels.dtype.name, pixels.ndim))
-        if encoding is None:
-            raise ImageEncodingError(f'compressed frame of {pixels.dtype} pixels of shape '
-                                     f'{pixels.shape}: no raw encoding for it')
-        return pixels, encoding
-    return image_to_array(msg), msg.encoding
 
 
 def main(args: Sequence[str] | None = None) -> int:

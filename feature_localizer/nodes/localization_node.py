@@ -154,9 +154,10 @@ class LocalizationNode(Node):
             with self._mail:
                 while self._mailbox is None and not self._stopping:
                     self._mail.wait()
-                if self._stopping:
+                data = self._mailbox
+                if self._stopping or data is None:
                     return
-                data, self._mailbox = self._mailbox, None
+                self._mailbox = None
             try:
                 self._process(deserialize_message(data, Image))
             except Exception as err:  # noqa: BLE001 - no frame may kill the node

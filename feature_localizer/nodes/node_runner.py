@@ -32,6 +32,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import ok, try_shutdown
 
 from feature_localizer.errors import FeatureLocalizerError
 
@@ -91,7 +92,8 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
     executor: SingleThreadedExecutor | None = None
     with stop_signals_handled(request):
         try:
-            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            rclpy.init(args=None if args is None else list(args),
+                       signal_handler_options=SignalHandlerOptions.NO)
         except (RCLError, RuntimeError) as err:  # e.g. a malformed --params-file
             print(f'[FATAL] [{name}]: cannot start: {_one_line(err)}', file=sys.stderr)
             return 1
@@ -103,7 +105,7 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
             executor = SingleThreadedExecutor()
             executor.add_node(node)
             node_done: threading.Event = getattr(node, 'exit_requested', threading.Event())
-            while not (request.event.is_set() or node_done.is_set()) and rclpy.ok():
+            while not (request.event.is_set() or node_done.is_set()) and ok():
                 executor.spin_once(timeout_sec=SPIN_SLICE_S)
         except FeatureLocalizerError as err:
             request.starting = False
@@ -117,7 +119,7 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
                 executor.shutdown(timeout_sec=1.0)
             if node is not None:
                 finish_and_destroy(node)
-            rclpy.try_shutdown()
+            try_shutdown()
     return 0
 
 

@@ -82,7 +82,8 @@ class ParameterSpec:
         """The parameter's ROS type."""
         if isinstance(self.default, list):
             return Parameter.Type.STRING_ARRAY
-        return Parameter.Type.from_parameter_value(self.default)
+        kind: Parameter.Type = Parameter.Type.from_parameter_value(self.default)
+        return kind
 
     def range_text(self) -> str:
         """Say the declared range: ``in [0.0, 1.0]``, ``≥ 0.0`` or ``≤ 5``."""

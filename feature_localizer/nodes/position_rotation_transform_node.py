@@ -104,9 +104,10 @@ class PositionRotationTransformNode(Node):
 
     def _publish(self, sec: int, nanosec: int, T_mocap_body: RigidTransform) -> None:
         T = self._transform.camera_in_world(T_mocap_body)
+        x, y, z = (float(v) for v in T.t)
+        qx, qy, qz, qw = (float(v) for v in T.quat_xyzw)
         self._publisher.publish(serialize_pose_stamped(StampedPose(
-            sec, nanosec, self.parameters['frame_id'], tuple(float(v) for v in T.t),
-            tuple(float(v) for v in T.quat_xyzw))))
+            sec, nanosec, self.parameters['frame_id'], (x, y, z), (qx, qy, qz, qw))))
         self.health.count('poses out')
 
 

@@ -1,0 +1,96 @@
+"""One dataset evaluated with several algorithms, and what that writes: `evaluate` and `main`.
+
+`evaluate_dataset` reads the dataset once and runs each algorithm over its frames;
+`write_outputs` writes the files asked for (JSON, CSV, TUM trajectories, plots). The command
+``feature-localizer evaluate`` and the main job (`main_job`) both go through these two.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+import os
+from pathlib import Path
+
+from feature_localizer.evaluation.report import (
+    markdown_table,
+    write_csv,
+    write_json,
+    write_trajectories,
+)
+from feature_localizer.evaluation.run import (
+    AlgorithmReport,
+    evaluate,
+    evaluation_warnings,
+    EvaluationInputs,
+    Progress,
+)
+from feature_localizer.io.dataset import load_dataset
+
+
+@dataclass(frozen=True)
+class DatasetEvaluation:
+    """The reports of every algorithm on one dataset, and the inputs they share."""
+
+    inputs: EvaluationInputs
+    reports: tuple[AlgorithmReport, ...]
+
+    @property
+    def name(self) -> str:
+        """The dataset folder's name."""
+        return self.inputs.dataset.root.name
+
+    def table(self) -> str:
+        """Return the results table (Markdown)."""
+        return markdown_table(self.reports)
+
+    def warnings(self) -> list[str]:
+        """Return what the reader must know beside the table (`evaluation_warnings`)."""
+        return evaluation_warnings(self.inputs, self.reports[0]) if self.reports else []
+
+
+@dataclass(frozen=True)
+class OutputPaths:
+    """Where an evaluation writes its files; None: not written."""
+
+    json: Path | None = None
+    csv: Path | None = None
+    tum: Path | None = None
+    plots: Path | None = None
+
+
+def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], every: int = 1,
+                     progress: Callable[[str], Progress | None] | None = None
+                     ) -> DatasetEvaluation:
+    """Evaluate each of ``algorithms`` on every ``every``-th frame of the dataset ``folder``.
+
+    ``progress(algorithm)`` gives the progress callback of one algorithm's run.
+
+    Raises
+    ------
+    ConfigError
+        For a missing or broken part of the dataset, naming the file and key.
+    ValueError
+        For an unknown algorithm.
+
+    """
+    inputs = EvaluationInputs.of(load_dataset(folder))
+    reports = tuple(evaluate(inputs, name, every, progress(name) if progress else None)
+                    for name in algorithms)
+    return DatasetEvaluation(inputs, reports)
+
+
+def write_outputs(evaluation: DatasetEvaluation, paths: OutputPaths) -> list[Path]:
+    """Write the files of ``paths``; return the figures written (none without ``plots``)."""
+    if paths.json:
+        write_json(paths.json, evaluation.reports)
+    if paths.csv:
+        write_csv(paths.csv, evaluation.reports)
+    if paths.tum:
+        write_trajectories(paths.tum, evaluation.reports)
+    if not paths.plots:
+        return []
+    from feature_localizer.evaluation.plots import write_plots
+
+    return write_plots(paths.plots, evaluation.reports, evaluation.inputs.map_view,
+                       evaluation.name)

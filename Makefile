@@ -8,6 +8,7 @@
 #   make test-quick    the edit-test loop: the tests that need neither ROS nor minutes (< 1 min)
 #   make test-toolkit  the ROS-free tests in a venv of their own where only `pip install -e .`
 #                      put the toolkit: no ROS wheels, no colcon build
+#   make test-graph    the node and node-graph tests (CI runs them against Kilted too)
 #
 # ROS_DISTRO=kilted (with VENV, BUILD_BASE and INSTALL_BASE of its own) sets up the same package
 # against the Kilted wheels. Versions are pinned by requirements/$(ROS_DISTRO)-constraints.txt;
@@ -43,7 +44,7 @@ TOOLKIT_VENV ?= .venv-toolkit
 TOOLKIT_STAMP := $(TOOLKIT_VENV)/.feature_localizer-toolkit
 PIP_QUIET := --quiet --disable-pip-version-check $(if $(wildcard $(CONSTRAINTS)),--constraint $(CONSTRAINTS))
 
-.PHONY: setup build test test-quick test-toolkit main clean
+.PHONY: setup build test test-quick test-toolkit test-graph main clean
 
 setup: $(BUILD_STAMP)
 
@@ -54,6 +55,10 @@ test: $(BUILD_STAMP)
 
 test-quick: $(BUILD_STAMP)
 	VENV=$(VENV_ABS) scripts/with_env $(INSTALL_BASE) pytest -q -m 'not ros and not slow'
+
+test-graph: $(BUILD_STAMP)
+	VENV=$(VENV_ABS) scripts/with_env $(INSTALL_BASE) pytest -q test/test_nodes.py \
+		test/test_node_graph.py
 
 test-toolkit: $(TOOLKIT_STAMP)
 	PATH="$(abspath $(TOOLKIT_VENV))/bin:$$PATH" $(TOOLKIT_VENV)/bin/pytest -q -m 'not ros'

@@ -19,6 +19,28 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ['ROS_DOMAIN_ID'] = str(os.getpid() % 100 + 1)
 
 
+@pytest.fixture(scope='session')
+def rendered_flight(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, float], Path]:
+    """Render a scenario shortened to ``duration_s`` once per test session: its dataset folder.
+
+    Shared by every module that asks for the same flight: a test that changes a dataset works
+    on a copy.
+    """
+    from feature_localizer.sim.flight_writer import write_flight
+    from feature_localizer.sim.scenario import load_scenario
+
+    rendered: dict[tuple[str, float], Path] = {}
+
+    def render(scenario: str, duration_s: float) -> Path:
+        if (scenario, duration_s) not in rendered:
+            out = tmp_path_factory.mktemp(f'{scenario}_{duration_s:g}s') / scenario
+            write_flight(load_scenario(scenario, duration_s=duration_s), out)
+            rendered[scenario, duration_s] = out
+        return rendered[scenario, duration_s]
+
+    return render
+
+
 @pytest.fixture
 def ros_context(monkeypatch: pytest.MonkeyPatch) -> Iterator[object]:
     """Give the test a fresh, initialised rclpy context, shut down after it.

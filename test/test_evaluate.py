@@ -13,7 +13,6 @@ import pytest
 
 from feature_localizer.core.ground_truth import read_tum
 from feature_localizer.io.dataset import load_dataset
-from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
@@ -29,11 +28,9 @@ FRAME_KEYS = {'index': int, 'stamp': float, 'height_m': float, 'scale': float,
 
 
 @pytest.fixture(scope='module')
-def sweep(tmp_path_factory) -> Path:
+def sweep(rendered_flight) -> Path:
     """z_sweep shortened to 3 s: the camera goes 0.3 m → 2.4 m → 0.3 m (scale change 0.5–4×)."""
-    out = tmp_path_factory.mktemp('evaluate') / 'sweep'
-    write_flight(load_scenario('z_sweep', duration_s=3.0), out)
-    return out
+    return rendered_flight('z_sweep', 3.0)
 
 
 @pytest.fixture(scope='module')

@@ -21,8 +21,6 @@ from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.io.bag_reader import BagReader
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.image_messages import to_opencv
-from feature_localizer.sim.flight_writer import write_flight
-from feature_localizer.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
 
@@ -30,11 +28,9 @@ EVALUATOR = 'extractor_descriptor_evaluator_node'
 
 
 @pytest.fixture(scope='module')
-def hover(tmp_path_factory) -> Path:
+def hover(rendered_flight) -> Path:
     """2 s of hover_rotate (41 frames)."""
-    out = tmp_path_factory.mktemp('node_faults') / 'hover'
-    write_flight(load_scenario('hover_rotate', duration_s=2.0), out)
-    return out
+    return rendered_flight('hover_rotate', 2.0)
 
 
 def skips_reported(diagnostics, node: str, kind: str) -> int:

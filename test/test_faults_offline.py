@@ -47,11 +47,9 @@ def refused(run, *phrases):
 
 
 @pytest.fixture(scope='module')
-def hover(tmp_path_factory) -> Path:
+def hover(rendered_flight) -> Path:
     """2 s of hover_rotate (41 frames, MCAP)."""
-    out = tmp_path_factory.mktemp('faults') / 'hover'
-    write_flight(load_scenario('hover_rotate', duration_s=2.0), out)
-    return out
+    return rendered_flight('hover_rotate', 2.0)
 
 
 def copy_dataset(source: Path, target: Path) -> Path:

@@ -13,18 +13,14 @@ import pytest
 
 from feature_localizer.io.bag_reader import BagReader
 from feature_localizer.io.image_messages import image_to_array
-from feature_localizer.sim.flight_writer import write_flight
-from feature_localizer.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope='module')
-def hover(tmp_path_factory) -> Path:
+def hover(rendered_flight) -> Path:
     """2 s of hover_rotate as an MCAP dataset folder."""
-    out = tmp_path_factory.mktemp('interop') / 'hover'
-    write_flight(load_scenario('hover_rotate', duration_s=2.0), out)
-    return out
+    return rendered_flight('hover_rotate', 2.0)
 
 
 def command(name: str) -> str:

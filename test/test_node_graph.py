@@ -21,8 +21,6 @@ from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.image_messages import image_to_array
-from feature_localizer.sim.flight_writer import write_flight
-from feature_localizer.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
 
@@ -32,11 +30,9 @@ EVALUATOR = 'extractor_descriptor_evaluator_node'
 
 
 @pytest.fixture(scope='module')
-def hover_dataset(tmp_path_factory) -> Path:
+def hover_dataset(rendered_flight) -> Path:
     """12 s of hover_rotate (241 frames, 120° of yaw)."""
-    out = tmp_path_factory.mktemp('graph') / 'hover'
-    write_flight(load_scenario('hover_rotate', duration_s=12.0), out)
-    return out
+    return rendered_flight('hover_rotate', 12.0)
 
 
 def feature_localizer_command() -> str:

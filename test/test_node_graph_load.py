@@ -17,7 +17,6 @@ import shutil
 
 import pytest
 
-from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
@@ -26,11 +25,9 @@ EVALUATOR = 'extractor_descriptor_evaluator_node'
 
 
 @pytest.fixture(scope='module')
-def long_dataset(tmp_path_factory) -> Path:
+def long_dataset(rendered_flight) -> Path:
     """105 s of hover_rotate at 20 Hz: 2 101 frames (about 760 MB of mono8 images)."""
-    out = tmp_path_factory.mktemp('load') / 'hover'
-    write_flight(load_scenario('hover_rotate', duration_s=105.0), out)
-    return out
+    return rendered_flight('hover_rotate', 105.0)
 
 
 def children(pid: int) -> list[int]:

@@ -12,8 +12,6 @@ from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.io.bag_writer import BagWriter
 from feature_localizer.io.image_messages import image_to_array
-from feature_localizer.sim.flight_writer import write_flight
-from feature_localizer.sim.scenario import load_scenario
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
 
@@ -22,11 +20,9 @@ CAMERA = CameraModel.pinhole(160, 120, 120.0, 121.0, 79.5, 59.5, 'radtan',
 
 
 @pytest.fixture(scope='module')
-def small_dataset(tmp_path_factory) -> Path:
+def small_dataset(rendered_flight) -> Path:
     """3 s of z_sweep as a dataset folder."""
-    out = tmp_path_factory.mktemp('nodes') / 'sweep'
-    write_flight(load_scenario('z_sweep', duration_s=3.0), out)
-    return out
+    return rendered_flight('z_sweep', 3.0)
 
 
 def stamp_ns(msg) -> int:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Sequence
-import json
 import math
 import os
 from pathlib import Path
@@ -51,14 +50,6 @@ def write_image(path: str | os.PathLike[str], image: NDArray[Any]) -> None:
         raise CommandError(f'{path}: cannot write the image: {err.msg}') from err
     if not written:
         raise CommandError(f'{path}: cannot write the image')
-
-
-def write_json(path: str | os.PathLike[str], document: Any) -> None:
-    """Write a JSON document (indented, UTF-8)."""
-    try:
-        Path(path).write_text(json.dumps(document, indent=1) + '\n', encoding='utf-8')
-    except OSError as err:
-        raise CommandError(f'{path}: cannot write: {err.strerror}') from err
 
 
 # --- option types: checked while parsing, before any work ----------------------------------

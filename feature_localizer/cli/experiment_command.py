@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict
-import json
-from pathlib import Path
 
 from feature_localizer.cli.common import (
     add_algorithm_list_option,
@@ -17,8 +15,9 @@ from feature_localizer.cli.common import (
     output_file,
     progress_bar,
 )
-from feature_localizer.evaluation.experiments import breakdown, MAP_HEIGHT_M, sweep, SweepPoint
+from feature_localizer.evaluation.experiments import breakdown, MAP_HEIGHT_M, sweep
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
+from feature_localizer.io.json_file import write_json
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -60,33 +59,12 @@ def run(args: argparse.Namespace) -> int:
               + ' | '.join(cells) + ' |')
     print('(cells: correct trials / median ratio-test matches)')
     if args.json:
-        Path(args.json).write_text(json.dumps(
-            [{'algorithm': name, 'breakdown': breakdown(points, start),
-              'points': [asdict(p) | {'correct_rate': p.correct_rate} for p in points]}
-             for name, points in results.items()], indent=1) + '\n', encoding='utf-8')
+        write_json(args.json, [{'algorithm': name, 'breakdown': breakdown(points, start),
+                                'points': [asdict(p) | {'correct_rate': p.correct_rate}
+                                           for p in points]}
+                               for name, points in results.items()])
     if args.plot:
-        _plot(args.plot, args.kind, results)
+        from feature_localizer.evaluation.plots import write_sweep_figure
+
+        print(f'plot: {write_sweep_figure(args.plot, args.kind, results)}')
     return 0
-
-
-def _plot(path: str, kind: str, results: dict[str, list[SweepPoint]]) -> None:
-    import matplotlib.pyplot as plt
-
-    from feature_localizer.evaluation.plots import save_figure
-
-    figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    for name, points in results.items():
-        x = [p.value for p in points]
-        top.plot(x, [100 * p.correct_rate for p in points], 'o-', markersize=3, label=name)
-        bottom.plot(x, [p.median_matches for p in points], 'o-', markersize=3, label=name)
-    top.axhline(90, color='grey', linestyle='--', linewidth=0.8)
-    top.set_ylabel('correct localizations (%)')
-    bottom.set_ylabel('median ratio-test matches')
-    bottom.set_xlabel('scale change, frame GSD / map GSD' if kind == 'scale'
-                      else 'yaw difference between frame and map (deg)')
-    top.set_title(f'{kind} experiment on the rendered orthophoto')
-    for axes in (top, bottom):
-        axes.grid(alpha=0.3)
-    top.legend(loc='best')
-    print(f'plot: {save_figure(figure, path)}')
-

@@ -15,10 +15,10 @@ from feature_localizer.cli.common import (
     output_image,
     read_image,
     write_image,
-    write_json,
 )
 from feature_localizer.core.drawing import draw_keypoints
 from feature_localizer.core.features import create_feature_algorithm
+from feature_localizer.io.json_file import write_json
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:

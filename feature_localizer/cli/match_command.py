@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import time
 
 from feature_localizer.cli.common import (
     add_algorithm_options,
@@ -14,13 +13,14 @@ from feature_localizer.cli.common import (
     positive,
     read_image,
     write_image,
-    write_json,
 )
 from feature_localizer.core.drawing import draw_matches, draw_text
 from feature_localizer.core.features import create_feature_algorithm
 from feature_localizer.core.footprint import apply_homography, frame_corners
-from feature_localizer.core.homography import estimate_homography, ESTIMATORS, HomographyConfig
+from feature_localizer.core.homography import ESTIMATORS, HomographyConfig
+from feature_localizer.core.localizer import match_and_fit, StageTimer
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig, METHODS
+from feature_localizer.io.json_file import write_json
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -52,24 +52,17 @@ def run(args: argparse.Namespace) -> int:
     matcher = DescriptorMatcher(algorithm.norm, MatcherConfig(args.ratio, args.mutual,
                                                               args.matcher))
     config = HomographyConfig(args.estimator, args.threshold)
-    timings = {}
-    start = time.perf_counter()
+    size_a, size_b = (image_a.shape[1], image_a.shape[0]), (image_b.shape[1], image_b.shape[0])
+    timer = StageTimer()
     features_a = algorithm.detect_and_compute(image_a)
     features_b = algorithm.detect_and_compute(image_b)
-    timings['detect'] = (time.perf_counter() - start) * 1e3
-    clock = time.perf_counter()
     matcher.set_map(features_b.descriptors)
-    matches = matcher.match(features_a.descriptors)
-    timings['match'] = (time.perf_counter() - clock) * 1e3
-    clock = time.perf_counter()
-    size_a, size_b = (image_a.shape[1], image_a.shape[0]), (image_b.shape[1], image_b.shape[0])
-    xy_a = features_a.points_xy[matches.frame_idx]
-    xy_b = features_b.points_xy[matches.map_idx]
-    estimate = estimate_homography(xy_a, xy_b, size_a, size_b, config)
-    timings['homography'] = (time.perf_counter() - clock) * 1e3
-    ratio = estimate.inliers / len(matches) if len(matches) else 0.0
+    timer.lap('detect')
+    found = match_and_fit(features_a, features_b, matcher, size_a, size_b, config, timer)
+    xy_a, xy_b, estimate, timings = found.frame_xy, found.map_xy, found.estimate, timer.ms
+    ratio = estimate.inliers / len(xy_a) if len(xy_a) else 0.0
     print(f'{algorithm.name}: features A {len(features_a)}, B {len(features_b)}; '
-          f'ratio-test matches {len(matches)}; inliers {estimate.inliers} ({ratio:.0%})')
+          f'ratio-test matches {len(xy_a)}; inliers {estimate.inliers} ({ratio:.0%})')
     print('ms: ' + ', '.join(f'{stage} {ms:.1f}' for stage, ms in timings.items()))
     if estimate.H is None:
         print(f'no homography: {estimate.failure}')
@@ -82,13 +75,13 @@ def run(args: argparse.Namespace) -> int:
             'algorithm': algorithm.name, 'image_a': args.image_a, 'image_b': args.image_b,
             'H': None if estimate.H is None else estimate.H.tolist(),
             'features_a': len(features_a), 'features_b': len(features_b),
-            'matches_ratio': len(matches), 'inliers': estimate.inliers, 'inlier_ratio': ratio,
+            'matches_ratio': len(xy_a), 'inliers': estimate.inliers, 'inlier_ratio': ratio,
             'timings_ms': timings, 'failure': estimate.failure})
     if args.draw:
         outline = None if estimate.H is None else apply_homography(estimate.H,
                                                                    frame_corners(*size_a))
         canvas = draw_matches(image_a, image_b, xy_a, xy_b, estimate.inlier_mask, outline)
-        draw_text(canvas, [f'{algorithm.name}: {len(matches)} matches, {estimate.inliers} '
+        draw_text(canvas, [f'{algorithm.name}: {len(xy_a)} matches, {estimate.inliers} '
                            f'inliers', estimate.failure or 'outline of A in B in yellow'])
         write_image(args.draw, canvas)
     return 0 if estimate.H is not None else 1

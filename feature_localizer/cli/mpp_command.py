@@ -59,27 +59,8 @@ def run(args: argparse.Namespace) -> int:
     match = camera.height_for(args.orbital_mpp)
     print(f'{args.orbital_mpp:g} m/px is reached at {match:.1f} m')
     if args.plot:
-        _plot(args.plot, camera, max(max(args.heights), 1.2 * match), args.orbital_mpp, match)
+        from feature_localizer.evaluation.plots import write_mpp_figure
+
+        top = max(max(args.heights), 1.2 * match)
+        print(f'plot: {write_mpp_figure(args.plot, camera, top, args.orbital_mpp)}')
     return 0
-
-
-def _plot(path: str, camera: NadirCamera, top: float, orbital_mpp: float, match: float) -> None:
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from feature_localizer.evaluation.plots import save_figure
-
-    heights = np.linspace(0.0, top, 200)
-    figure, axes = plt.subplots(figsize=(7, 4.5))
-    axes.plot(heights, [camera.meters_per_pixel(h) for h in heights],
-              label=f'camera, f = {camera.focal_px:g} px')
-    axes.axhline(orbital_mpp, color='grey', linestyle='--', label=f'orbital {orbital_mpp:g} m/px')
-    axes.plot([match], [orbital_mpp], 'o', color='black')
-    axes.annotate(f'{match:.1f} m', (match, orbital_mpp), textcoords='offset points',
-                  xytext=(8, -14))
-    axes.set_xlabel('height above ground (m)')
-    axes.set_ylabel('meters per pixel')
-    axes.set_title('Ground resolution against height')
-    axes.grid(alpha=0.3)
-    axes.legend(loc='upper left')
-    print(f'plot: {save_figure(figure, path)}')

@@ -28,7 +28,11 @@ from feature_localizer.core.features import (
     Features,
 )
 from feature_localizer.core.footprint import apply_homography, five_points
-from feature_localizer.core.homography import estimate_homography, HomographyConfig
+from feature_localizer.core.homography import (
+    estimate_homography,
+    HomographyConfig,
+    HomographyEstimate,
+)
 from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
@@ -92,6 +96,48 @@ class LocalizationResult:
     def inlier_ratio(self) -> float:
         """Inliers over ratio-test matches (0 without matches)."""
         return self.inliers / self.matches_ratio if self.matches_ratio else 0.0
+
+
+class StageTimer:
+    """Milliseconds of each pipeline stage (`STAGES`) and ``total`` since the timer was made."""
+
+    def __init__(self) -> None:
+        self.ms: dict[str, float] = {}
+        self._start = self._clock = time.perf_counter()
+
+    def lap(self, stage: str) -> None:
+        """End ``stage`` now: its time since the last lap, and the total so far."""
+        now = time.perf_counter()
+        self.ms[stage] = (now - self._clock) * 1e3
+        self.ms['total'] = (now - self._start) * 1e3
+        self._clock = now
+
+
+@dataclass(frozen=True)
+class FeatureMatch:
+    """A frame's features matched to a map's, and the homography frame → map they give."""
+
+    #: Ratio-test matches: frame pixels and the map pixels they matched.
+    frame_xy: FloatArray
+    map_xy: FloatArray
+    estimate: HomographyEstimate
+
+
+def match_and_fit(features: Features, map_features: Features, matcher: DescriptorMatcher,
+                  frame_size: tuple[int, int], map_size: tuple[int, int],
+                  config: HomographyConfig, timer: StageTimer) -> FeatureMatch:
+    """Match (``matcher`` holds the map's descriptors) and fit the homography, timed.
+
+    The ``match`` and ``homography`` stages of the pipeline, which `Localizer.localize` and
+    ``feature-localizer match`` share.
+    """
+    matches = matcher.match(features.descriptors)
+    timer.lap('match')
+    frame_xy = features.points_xy[matches.frame_idx]
+    map_xy = map_features.points_xy[matches.map_idx]
+    estimate = estimate_homography(frame_xy, map_xy, frame_size, map_size, config)
+    timer.lap('homography')
+    return FeatureMatch(frame_xy, map_xy, estimate)
 
 
 class Localizer:
@@ -168,40 +214,28 @@ class Localizer:
         if (width, height) != self.frame_camera.size:
             raise ValueError(f'frame is {width}×{height}, the camera model is '
                              f'{self.frame_camera.width}×{self.frame_camera.height}')
-        timings: dict[str, float] = {}
-        start = time.perf_counter()
-        clock = start
-
-        def lap(stage: str) -> None:
-            nonlocal clock
-            now = time.perf_counter()
-            timings[stage] = (now - clock) * 1e3
-            timings['total'] = (now - start) * 1e3
-            clock = now
-
+        timer = StageTimer()
+        timings = timer.ms
         counts: dict[str, Any] = {'features_map': len(self._map_features)}
         features = self._algorithm.detect_and_compute(frame)
-        lap('detect')
+        timer.lap('detect')
         counts['features_frame'] = len(features)
         if len(features) == 0:
             return LocalizationResult(**counts, timings_ms=timings,
                                       failure='no features in the frame (no texture?)')
-        matches = self._matcher.match(features.descriptors)
-        lap('match')
-        counts['matches_ratio'] = len(matches)
-        frame_xy = features.points_xy[matches.frame_idx]
-        map_xy = self._map_features.points_xy[matches.map_idx]
-        counts.update(matched_frame_xy=frame_xy, matched_map_xy=map_xy)
-        estimate = estimate_homography(frame_xy, map_xy, self.frame_camera.size,
-                                       self.map_view.camera.size, self.homography_config)
-        lap('homography')
-        counts.update(inliers=estimate.inliers, inlier_mask=estimate.inlier_mask)
+        found = match_and_fit(features, self._map_features, self._matcher,
+                              self.frame_camera.size, self.map_view.camera.size,
+                              self.homography_config, timer)
+        frame_xy, map_xy, estimate = found.frame_xy, found.map_xy, found.estimate
+        counts.update(matches_ratio=len(frame_xy), matched_frame_xy=frame_xy,
+                      matched_map_xy=map_xy, inliers=estimate.inliers,
+                      inlier_mask=estimate.inlier_mask)
         if estimate.H is None:
             return LocalizationResult(**counts, timings_ms=timings, failure=estimate.failure)
         H = estimate.H
         footprint = apply_homography(H, five_points(*self.frame_camera.size))
         choice = self._decompose(H, map_xy[estimate.inlier_mask])
-        lap('decompose')
+        timer.lap('decompose')
         motion = choice.motion
         if motion is None:
             return LocalizationResult(**counts, H=H, decomposition=choice,
@@ -215,7 +249,7 @@ class Localizer:
             T_world_cam = refine_on_plane(
                 T_world_cam, frame_xy[inliers], ground_points(self.map_view, map_xy[inliers]),
                 self.frame_camera.K)
-            lap('refine')
+            timer.lap('refine')
         return LocalizationResult(**counts, H=H, decomposition=choice, T_world_cam=T_world_cam,
                                   T_map_cam=T_world_map.inverse() @ T_world_cam,
                                   footprint_xy=footprint, timings_ms=timings)

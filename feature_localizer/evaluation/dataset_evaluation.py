@@ -15,7 +15,7 @@ from pathlib import Path
 from feature_localizer.evaluation.report import (
     markdown_table,
     write_csv,
-    write_json,
+    write_reports_json,
     write_trajectories,
 )
 from feature_localizer.evaluation.run import (
@@ -83,7 +83,7 @@ def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], 
 def write_outputs(evaluation: DatasetEvaluation, paths: OutputPaths) -> list[Path]:
     """Write the files of ``paths``; return the figures written (none without ``plots``)."""
     if paths.json:
-        write_json(paths.json, evaluation.reports)
+        write_reports_json(paths.json, evaluation.reports)
     if paths.csv:
         write_csv(paths.csv, evaluation.reports)
     if paths.tum:

@@ -7,11 +7,14 @@
 - ``matches_vs_yaw.png``: the same against the yaw difference between frame and map.
 - ``position_error.png``: position error over time.
 - ``trajectory.png``: estimated and true camera positions, top down, on the map image.
+
+And the figures of two commands: ``experiment --plot`` (`write_sweep_figure`) and ``mpp
+--plot`` (`write_mpp_figure`, the thesis's Fig. 5.4).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -23,6 +26,8 @@ import numpy as np  # noqa: E402
 
 from feature_localizer.core.footprint import apply_homography  # noqa: E402
 from feature_localizer.core.map_view import MapView  # noqa: E402
+from feature_localizer.core.meters_per_pixel import NadirCamera  # noqa: E402
+from feature_localizer.evaluation.experiments import REQUIRED_RATE, SweepPoint  # noqa: E402
 from feature_localizer.evaluation.run import AlgorithmReport  # noqa: E402
 from feature_localizer.sim.plane_view import plane_to_image  # noqa: E402
 
@@ -122,3 +127,46 @@ def _trajectory(folder: Path, reports: Sequence[AlgorithmReport], map_view: MapV
     axes.legend(loc='best', markerscale=3)
     axes.axis('off')
     return save_figure(figure, folder / 'trajectory.png')
+
+
+def write_sweep_figure(path: str | Path, kind: str,
+                       results: Mapping[str, Sequence[SweepPoint]]) -> Path:
+    """Correct % and median matches against the swept value per algorithm (``experiment``)."""
+    figure, (top, bottom) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    for name, points in results.items():
+        x = [p.value for p in points]
+        top.plot(x, [100 * p.correct_rate for p in points], 'o-', markersize=3, label=name)
+        bottom.plot(x, [p.median_matches for p in points], 'o-', markersize=3, label=name)
+    top.axhline(100 * REQUIRED_RATE, color='grey', linestyle='--', linewidth=0.8)
+    top.set_ylabel('correct localizations (%)')
+    bottom.set_ylabel('median ratio-test matches')
+    bottom.set_xlabel('scale change, frame GSD / map GSD' if kind == 'scale'
+                      else 'yaw difference between frame and map (deg)')
+    top.set_title(f'{kind} experiment on the rendered orthophoto')
+    for axes in (top, bottom):
+        axes.grid(alpha=0.3)
+    top.legend(loc='best')
+    return save_figure(figure, path)
+
+
+def write_mpp_figure(path: str | Path, camera: NadirCamera, top: float,
+                     orbital_mpp: float) -> Path:
+    """Metres per pixel against height up to ``top``, the orbital resolution's height marked.
+
+    The thesis's Fig. 5.4 (``mpp --plot``).
+    """
+    match = camera.height_for(orbital_mpp)
+    heights = np.linspace(0.0, top, 200)
+    figure, axes = plt.subplots(figsize=(7, 4.5))
+    axes.plot(heights, [camera.meters_per_pixel(h) for h in heights],
+              label=f'camera, f = {camera.focal_px:g} px')
+    axes.axhline(orbital_mpp, color='grey', linestyle='--', label=f'orbital {orbital_mpp:g} m/px')
+    axes.plot([match], [orbital_mpp], 'o', color='black')
+    axes.annotate(f'{match:.1f} m', (match, orbital_mpp), textcoords='offset points',
+                  xytext=(8, -14))
+    axes.set_xlabel('height above ground (m)')
+    axes.set_ylabel('meters per pixel')
+    axes.set_title('Ground resolution against height')
+    axes.grid(alpha=0.3)
+    axes.legend(loc='upper left')
+    return save_figure(figure, path)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-import json
 import math
 import os
 from pathlib import Path
@@ -15,6 +14,7 @@ from feature_localizer.core.ground_truth import write_tum
 from feature_localizer.core.localizer import STAGES
 from feature_localizer.evaluation.criteria import is_correct
 from feature_localizer.evaluation.run import AlgorithmReport
+from feature_localizer.io.json_file import write_json
 
 COLUMNS = ('algorithm', 'frames', 'localized %', 'pos RMSE m', 'pos RMSE % h', 'yaw RMSE °',
            'tilt RMSE °', 'median ms')
@@ -59,13 +59,11 @@ def stage_table(reports: Sequence[AlgorithmReport]) -> str:
     return '\n'.join(lines)
 
 
-def write_json(path: str | os.PathLike[str], reports: Sequence[AlgorithmReport]) -> None:
+def write_reports_json(path: str | os.PathLike[str],
+                       reports: Sequence[AlgorithmReport]) -> None:
     """One report's document, or a list of them for several algorithms."""
     documents: Any = [r.document() for r in reports]
-    if len(documents) == 1:
-        documents = documents[0]
-    Path(path).write_text(json.dumps(documents, indent=1, allow_nan=True) + '\n',
-                          encoding='utf-8')
+    write_json(path, documents[0] if len(documents) == 1 else documents)
 
 
 def write_csv(path: str | os.PathLike[str], reports: Sequence[AlgorithmReport]) -> None:

@@ -91,6 +91,11 @@ def message_class(msgtype: str) -> Any:
 class BagReplayNode(Node):
     """Publishes a bag's messages at their recorded times (scaled by ``rate``)."""
 
+    #: Set at the end of construction (by the concrete node's constructor). rclpy's context
+    #: destroys every node it made at shutdown, also one whose constructor raised (Kilted):
+    #: such a node has nothing to finish.
+    _constructed = False
+
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self.parameters = NodeParameters(self, PARAMETERS)
@@ -137,6 +142,7 @@ class BagReplayNode(Node):
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
+        self._constructed = True
 
     def finish(self) -> None:
         """Stop playing."""
@@ -145,8 +151,9 @@ class BagReplayNode(Node):
             self._thread.join(timeout=5.0)
 
     def destroy_node(self) -> None:
-        """Stop playing, then destroy the node."""
-        self.finish()
+        """Stop playing (if constructed), then destroy the node."""
+        if self._constructed:
+            self.finish()
         super().destroy_node()
 
     @property

@@ -111,6 +111,7 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth,
                                  GROUND_TRUTH_QOS, raw=True)
         self.create_timer(0.1, self._settle_overdue)
+        self._constructed = True
 
     def finish(self) -> None:
         """Stop processing, settle the frames still waiting for truth, close the CSV file."""

@@ -81,6 +81,11 @@ PARAMETERS = (
 class LocalizationNode(Node):
     """Localizes each undistorted frame against the map, in a worker thread."""
 
+    #: Set at the end of construction (by the concrete node's constructor). rclpy's context
+    #: destroys every node it made at shutdown, also one whose constructor raised (Kilted):
+    #: such a node has nothing to finish.
+    _constructed = False
+
     def __init__(self, name: str, parameters: Sequence[ParameterSpec] = ()) -> None:
         super().__init__(name)
         self.parameters = NodeParameters(self, (*PARAMETERS, *parameters), self._apply)
@@ -171,8 +176,9 @@ class LocalizationNode(Node):
         self._worker.join(timeout=10.0)
 
     def destroy_node(self) -> None:
-        """Finish, then destroy the node."""
-        self.finish()
+        """Finish (if constructed), then destroy the node."""
+        if self._constructed:
+            self.finish()
         super().destroy_node()
 
     # --- processing -------------------------------------------------------------------------

@@ -21,6 +21,7 @@ class PictureAlignNode(LocalizationNode):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
+        self._constructed = True
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -102,6 +102,27 @@ def spin_until() -> Callable[..., bool]:
     return spin
 
 
+def parameter_client(node: object, target: str, spin_until: Callable[..., bool],
+                     timeout_s: float = 60.0) -> object:
+    """An `AsyncParameterClient` of node ``target`` once its services answer.
+
+    ``services_are_ready`` says the request topics are matched, not that the reply can come
+    back: a first request sent while the server's reply writer is not yet matched to us is
+    answered into the void (on a busy machine that window is seconds long). So the client asks
+    for a parameter every 2 s until one answer arrives; every request after that is answered.
+    """
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(node, target)
+    deadline = time.monotonic() + timeout_s
+    assert spin_until([node], client.services_are_ready, timeout_s), f'no {target} services'
+    while time.monotonic() < deadline:
+        future = client.get_parameters(['use_sim_time'])
+        if spin_until([node], future.done, 2.0):
+            return client
+    raise AssertionError(f'{target} never answered a parameter request')
+
+
 def copy_checkout(destination: Path) -> Path:
     """Copy what a clone of the repository holds (tracked and new, not ignored, files)."""
     listed = subprocess.run(['git', 'ls-files', '--cached', '--others', '--exclude-standard',

@@ -14,7 +14,7 @@ import shutil
 import signal
 import time
 
-from conftest import installed_executable
+from conftest import installed_executable, parameter_client
 import pytest
 
 from feature_localizer.core.undistortion import Undistorter
@@ -272,7 +272,6 @@ def test_integers_for_floats_are_taken_and_live_values_pass_the_same_checks(
     """``ratio:=1`` (how ROS users write it) is the float 1.0; live values meet the same rules."""
     import rclpy
     from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
 
     align = start_process(installed_executable('picture_align_node'), '--ros-args', '-p',
                           f'dataset:={hover}', '-p', 'ratio:=1')
@@ -285,10 +284,8 @@ def test_integers_for_floats_are_taken_and_live_values_pass_the_same_checks(
         assert spin_until([node], future.done, 30)
         return future.result()
 
-    align_client = AsyncParameterClient(node, 'picture_align_node')
-    replay_client = AsyncParameterClient(node, 'bag_replay_node')
-    assert spin_until([node], lambda: align_client.services_are_ready()
-                      and replay_client.services_are_ready(), 60), align.output()
+    align_client = parameter_client(node, 'picture_align_node', spin_until)
+    replay_client = parameter_client(node, 'bag_replay_node', spin_until)
     ratio = call(align_client, lambda c: c.get_parameters(['ratio'])).values[0]
     assert ratio.type == Parameter.Type.DOUBLE.value and ratio.double_value == 1.0
 

@@ -83,26 +83,40 @@ def test_replay_refuses_a_topic_the_bag_lacks(tmp_path, start_process):
     assert 'Traceback' not in replay.output()[1]
 
 
-def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
-        ros_context, spin_until, start_process):
-    from diagnostic_msgs.msg import DiagnosticArray
+def started_undistort_node(name, ros_context, spin_until, start_process):
+    """The undistortion node (camera model from camera_info) and a test node wired to it.
+
+    Returns the test node, its image_raw and camera_info publishers, the list image_rect
+    messages arrive in, and the started process.
+    """
     import rclpy
     from sensor_msgs.msg import CameraInfo, Image
-    from std_msgs.msg import Header
 
-    from feature_localizer.nodes.conversions import image_message, model_to_camera_info
-
-    node = rclpy.create_node('undistort_test', context=ros_context)
-    rectified, infos, diagnostics = [], [], []
-    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 50)
+    node = rclpy.create_node(name, context=ros_context)
+    rectified = []
     node.create_subscription(Image, 'image_rect', rectified.append, 10)
-    node.create_subscription(CameraInfo, 'camera_info_rect', infos.append, 10)
     images = node.create_publisher(Image, 'image_raw', 10)
     camera_info = node.create_publisher(CameraInfo, 'camera_info', 10)
     undistort = start_process(installed_executable('image_undistort_node'))
     assert spin_until([node], lambda: images.get_subscription_count() > 0
                       and camera_info.get_subscription_count() > 0
                       and node.count_publishers('image_rect') > 0), undistort.output()
+    return node, images, camera_info, rectified, undistort
+
+
+def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
+        ros_context, spin_until, start_process):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import CameraInfo
+    from std_msgs.msg import Header
+
+    from feature_localizer.nodes.conversions import image_message, model_to_camera_info
+
+    node, images, camera_info, rectified, undistort = started_undistort_node(
+        'undistort_test', ros_context, spin_until, start_process)
+    infos, diagnostics = [], []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 50)
+    node.create_subscription(CameraInfo, 'camera_info_rect', infos.append, 10)
     rng = np.random.default_rng(3)
     frame = rng.integers(0, 256, (120, 160), dtype=np.uint8)
     header = Header(frame_id='cam0')
@@ -133,21 +147,12 @@ def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
 def test_undistort_node_converts_bayer_and_nv12_frames_before_it_resamples_them(
         ros_context, spin_until, start_process):
     import cv2
-    import rclpy
-    from sensor_msgs.msg import CameraInfo, Image
     from std_msgs.msg import Header
 
     from feature_localizer.nodes.conversions import image_message, model_to_camera_info
 
-    node = rclpy.create_node('undistort_encodings_test', context=ros_context)
-    rectified = []
-    node.create_subscription(Image, 'image_rect', rectified.append, 10)
-    images = node.create_publisher(Image, 'image_raw', 10)
-    camera_info = node.create_publisher(CameraInfo, 'camera_info', 10)
-    undistort = start_process(installed_executable('image_undistort_node'))
-    assert spin_until([node], lambda: images.get_subscription_count() > 0
-                      and camera_info.get_subscription_count() > 0
-                      and node.count_publishers('image_rect') > 0), undistort.output()
+    node, images, camera_info, rectified, undistort = started_undistort_node(
+        'undistort_encodings_test', ros_context, spin_until, start_process)
     y, x = np.mgrid[0:120, 0:160]
     colours = np.dstack([40 + x, 60 + y, 220 - x // 2 - y]).astype(np.uint8)
     raw = colours[:, :, 1].copy()  # an RGGB mosaic: R, G / G, B

@@ -4,7 +4,7 @@ import math
 from pathlib import Path
 import signal
 
-from conftest import installed_executable
+from conftest import installed_executable, parameter_client
 import pytest
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
@@ -167,12 +167,10 @@ def test_transform_stamped_input_gives_the_same_camera_pose(graph, spin_until):
 def test_frame_id_changes_live_and_an_empty_one_is_refused(graph, spin_until):
     from geometry_msgs.msg import PoseStamped
     from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
 
     _, node = graph('-p', f'transform_file:={MOCAP_YAML}')
     publisher, received = connect(node, spin_until, PoseStamped)
-    client = AsyncParameterClient(node, NODE)
-    assert spin_until([node], lambda: client.services_are_ready())
+    client = parameter_client(node, NODE, spin_until)
 
     def set_frame(value):
         future = client.set_parameters([Parameter('frame_id', value=value)])

@@ -13,6 +13,8 @@
   <buildtool_depend>ament_cmake</buildtool_depend>
   <buildtool_depend>ament_cmake_python</buildtool_depend>
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
+  <!-- setup.py, which the build runs to install the Python package -->
+  <buildtool_depend>python3-setuptools</buildtool_depend>
 
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
@@ -29,6 +31,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numba</exec_depend>
 
+  <test_depend>ament_cmake_pytest</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <member_of_group>rosidl_interface_packages</member_of_group>

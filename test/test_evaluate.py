@@ -20,7 +20,9 @@ pytestmark = pytest.mark.slow
 SUMMARY_KEYS = {'algorithm': str, 'frames': int, 'localized': int, 'success_rate': float,
                 'position_rmse_m': float, 'position_rmse_rel_height': float,
                 'yaw_rmse_deg': float, 'tilt_rmse_deg': float, 'median_ms': float,
-                'mean_inlier_ratio': float}
+                'mean_inlier_ratio': float, 'correct_rate': float, 'false_fixes': int,
+                'frames_with_covariance': int, 'inside_95_ellipsoid': float,
+                'mean_position_nees': float}
 FRAME_KEYS = {'index': int, 'stamp': float, 'height_m': float, 'scale': float,
               'yaw_gt_deg': float, 'features_map': int, 'features_frame': int,
               'matches_ratio': int, 'inliers': int, 'inlier_ratio': float, 'localized': bool,
@@ -61,6 +63,31 @@ def test_json_has_the_documented_shape_for_each_algorithm(evaluated):
                 assert frame[key] is None or isinstance(frame[key], float)
             assert frame['localized'] == (frame['position_error_m'] is not None)
         assert [f['index'] for f in document['per_frame']] == list(range(0, 61, 2))
+
+
+def test_each_localized_frame_has_its_covariance_error_vector_and_verdicts(evaluated):
+    _, out = evaluated
+    for document in json.loads((out / 'e.json').read_text()):
+        correct = false_fixes = inside = 0
+        for frame in document['per_frame']:
+            if not frame['localized']:
+                assert frame['covariance'] is None and frame['position_error_xyz_m'] is None
+                continue
+            covariance = np.array(frame['covariance'])
+            assert covariance.shape == (6, 6) and np.all(np.linalg.eigvalsh(covariance) > 0)
+            error = np.array(frame['position_error_xyz_m'])
+            assert np.linalg.norm(error) == pytest.approx(frame['position_error_m'], rel=1e-9)
+            nees = error @ np.linalg.solve(covariance[:3, :3], error)
+            assert frame['position_nees'] == pytest.approx(nees, rel=1e-9)
+            inside += nees <= 7.815
+            relative, rotation = frame['position_error_rel_height'], frame['rotation_error_deg']
+            correct += relative <= 0.02 and rotation <= 2.0
+            false_fixes += relative > 0.05 or rotation > 5.0
+        assert document['correct_rate'] == correct / document['frames']
+        assert document['false_fixes'] == false_fixes
+        assert document['inside_95_ellipsoid'] == inside / document['localized']
+    table = evaluated[0].stdout
+    assert '| correct % | false fixes |' in table and '| in 95 % ellipsoid | NEES |' in table
 
 
 def test_values_agree_with_the_rendered_ground_truth(evaluated, sweep):

@@ -171,6 +171,10 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     assert without_truth == [], (without_truth, rows[0]['stamp'], rows[-1]['stamp'],
                                  graph.output()[1][-3000:])
     assert max(float(r['position_error_rel_height']) for r in localized) < 0.01
+    # each localized row carries its pose's σ (x, y, z, yaw), finite and small for this hover
+    for row in localized:
+        sigmas = [float(row[k]) for k in ('sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg')]
+        assert all(0 < v < 0.05 for v in sigmas[:3]) and 0 < sigmas[3] < 2.0, row
 
     # the annotated image shows the footprint where the footprint topic puts it
     footprints = {stamp_of(m): m for m in got['footprint']}

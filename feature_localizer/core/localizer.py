@@ -36,7 +36,12 @@ from feature_localizer.core.homography import (
 from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
-from feature_localizer.core.pose_refinement import ground_points, refine_on_plane
+from feature_localizer.core.pose_refinement import (
+    ground_points,
+    pose_covariance,
+    PoseCovariance,
+    refine_on_plane,
+)
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
 #: Pipeline stages, in order, as keys of `LocalizationResult.timings_ms`.
@@ -65,6 +70,8 @@ class LocalizationResult:
         The same pose in the map camera frame.
     footprint_xy : ndarray, shape (5, 2), or None
         The thesis's five points (centre, square) projected into the map image.
+    covariance : PoseCovariance or None
+        Uncertainty of ``T_world_cam`` (`pose_refinement.pose_covariance`).
     timings_ms : dict
         Milliseconds per stage of `STAGES` that ran.
     failure : str or None
@@ -81,6 +88,7 @@ class LocalizationResult:
     T_world_cam: RigidTransform | None = None
     T_map_cam: RigidTransform | None = None
     footprint_xy: FloatArray | None = None
+    covariance: PoseCovariance | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
     failure: str | None = None
     matched_frame_xy: FloatArray | None = field(default=None, repr=False)
@@ -244,15 +252,19 @@ class Localizer:
         self._previous_R = motion.R
         T_world_map = self.map_view.T_world_cam
         T_world_cam = T_world_map @ motion.T_map_frame(self.map_view.plane_distance)
+        inliers = estimate.inlier_mask
+        frame_points = frame_xy[inliers]
+        world_points = ground_points(self.map_view, map_xy[inliers])
         if self.refine:
-            inliers = estimate.inlier_mask
-            T_world_cam = refine_on_plane(
-                T_world_cam, frame_xy[inliers], ground_points(self.map_view, map_xy[inliers]),
-                self.frame_camera.K)
-            timer.lap('refine')
+            T_world_cam = refine_on_plane(T_world_cam, frame_points, world_points,
+                                          self.frame_camera.K)
+        covariance = pose_covariance(T_world_cam, frame_points, world_points,
+                                     self.frame_camera.K)
+        timer.lap('refine')
         return LocalizationResult(**counts, H=H, decomposition=choice, T_world_cam=T_world_cam,
                                   T_map_cam=T_world_map.inverse() @ T_world_cam,
-                                  footprint_xy=footprint, timings_ms=timings)
+                                  footprint_xy=footprint, covariance=covariance,
+                                  timings_ms=timings)
 
     def _decompose(self, H: FloatArray, map_inliers_xy: FloatArray) -> DecompositionChoice:
         K_map = self.map_view.camera.K

@@ -5,9 +5,18 @@ unknowns), so its pose is noisier than it need be. The plane is known from the m
 pose: the map keypoints of the inlier matches are points of the ground whose world coordinates
 follow exactly, and the frame camera's pose is refined by Levenberg–Marquardt on their
 reprojection error in the frame (planar PnP), starting from the decomposition.
+
+`pose_covariance` gives the refined pose's 6×6 covariance from the same problem: the Jacobian
+J of the reprojection residuals at the solution, scaled by the residuals actually observed,
+Σ = s² (JᵀJ)⁻¹ with s² = Σr² / (2N − 6), the Gauss–Newton approximation (Hartley & Zisserman,
+*Multiple View Geometry*, 2nd ed., §5.2.3 and §A6.4). Parameters: the camera position in the
+world (x, y, z, m) and a rotation about the world axes applied to the camera's orientation
+(rad), the order and units the evaluation and the outputs use.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -55,3 +64,100 @@ def refine_on_plane(T_world_cam: RigidTransform, frame_xy: FloatArray, world_xyz
     R_cam_world, _ = cv2.Rodrigues(rvec)
     return RigidTransform(np.asarray(R_cam_world, np.float64),
                           np.asarray(tvec, np.float64).reshape(3)).inverse()
+
+
+#: Step of the numerical Jacobian: metres of position, radians of rotation.
+_JACOBIAN_STEP = 1e-6
+
+
+@dataclass(frozen=True)
+class PoseCovariance:
+    """Uncertainty of a refined pose: covariance and the residuals it was scaled by.
+
+    Attributes
+    ----------
+    covariance : ndarray, shape (6, 6)
+        World x, y, z of the camera (m), then rotation about world x, y, z (rad); m², rad².
+    rms_px : float
+        Root mean square reprojection residual of the points (pixels).
+    points : int
+        Points the refinement used.
+
+    """
+
+    covariance: FloatArray
+    rms_px: float
+    points: int
+
+    @property
+    def position_sigma_m(self) -> FloatArray:
+        """Standard deviations of world x, y, z (m)."""
+        return np.sqrt(np.clip(np.diag(self.covariance)[:3], 0.0, None))
+
+    @property
+    def xyz_yaw_sigmas(self) -> tuple[float, float, float, float]:
+        """σ of world x, y, z (m) and of yaw, the rotation about world z (degrees)."""
+        return xyz_yaw_sigmas(self.covariance)
+
+    @property
+    def is_valid(self) -> bool:
+        """Finite, symmetric and positive definite."""
+        C = self.covariance
+        if not np.all(np.isfinite(C)) or not np.allclose(C, C.T, rtol=1e-9, atol=1e-18):
+            return False
+        return bool(np.all(np.linalg.eigvalsh(C) > 0.0))
+
+
+def xyz_yaw_sigmas(covariance: FloatArray) -> tuple[float, float, float, float]:
+    """σ of world x, y, z (m) and yaw (degrees) from a 6×6 pose covariance of this module."""
+    diagonal = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    return (float(diagonal[0]), float(diagonal[1]), float(diagonal[2]),
+            float(np.degrees(diagonal[5])))
+
+
+def reprojection_residuals(T_world_cam: RigidTransform, frame_xy: FloatArray,
+                           world_xyz: FloatArray, K_frame: FloatArray) -> FloatArray:
+    """Projected minus observed frame pixels of the world points, flattened (2N,)."""
+    T_cam_world = T_world_cam.inverse()
+    rvec, _ = cv2.Rodrigues(T_cam_world.R)
+    projected, _ = cv2.projectPoints(world_xyz.astype(np.float64), rvec,
+                                     T_cam_world.t.reshape(3, 1), K_frame, np.zeros(4))
+    return np.asarray((projected.reshape(-1, 2) - frame_xy).reshape(-1), np.float64)
+
+
+def pose_covariance(T_world_cam: RigidTransform, frame_xy: FloatArray, world_xyz: FloatArray,
+                    K_frame: FloatArray) -> PoseCovariance:
+    """Covariance of the pose that `refine_on_plane` returned (module docstring).
+
+    With fewer than four points (2N − 6 < 2 degrees of freedom) or a singular problem, the
+    covariance is not finite (`PoseCovariance.is_valid` is False).
+    """
+    residuals = reprojection_residuals(T_world_cam, frame_xy, world_xyz, K_frame)
+    n = len(frame_xy)
+    jacobian = np.empty((2 * n, 6))
+    for k in range(6):
+        step = np.zeros(6)
+        step[k] = _JACOBIAN_STEP
+        plus = reprojection_residuals(_perturbed(T_world_cam, step), frame_xy, world_xyz,
+                                      K_frame)
+        minus = reprojection_residuals(_perturbed(T_world_cam, -step), frame_xy, world_xyz,
+                                       K_frame)
+        jacobian[:, k] = (plus - minus) / (2 * _JACOBIAN_STEP)
+    rms = float(np.sqrt(np.mean(residuals ** 2))) if n else float('nan')
+    dof = 2 * n - 6
+    if dof < 2:
+        return PoseCovariance(np.full((6, 6), np.nan), rms, n)
+    scale = float(residuals @ residuals) / dof
+    try:
+        information = jacobian.T @ jacobian
+        covariance = scale * np.linalg.inv(information)
+    except np.linalg.LinAlgError:
+        covariance = np.full((6, 6), np.nan)
+    return PoseCovariance((covariance + covariance.T) / 2, rms, n)
+
+
+def _perturbed(T_world_cam: RigidTransform, delta: FloatArray) -> RigidTransform:
+    """Move a pose by ``delta``: position + delta[:3], then a rotation delta[3:] (world axes)."""
+    rotation, _ = cv2.Rodrigues(np.asarray(delta[3:], np.float64).reshape(3, 1))
+    return RigidTransform(np.asarray(rotation, np.float64) @ T_world_cam.R,
+                          T_world_cam.t + delta[:3])

@@ -16,20 +16,29 @@ from feature_localizer.evaluation.criteria import is_correct
 from feature_localizer.evaluation.run import AlgorithmReport
 from feature_localizer.io.json_file import write_json
 
-COLUMNS = ('algorithm', 'frames', 'localized %', 'pos RMSE m', 'pos RMSE % h', 'yaw RMSE °',
-           'tilt RMSE °', 'median ms')
+COLUMNS = ('algorithm', 'frames', 'localized %', 'correct %', 'false fixes', 'pos RMSE m',
+           'pos RMSE % h', 'yaw RMSE °', 'tilt RMSE °', 'in 95 % ellipsoid', 'NEES',
+           'median ms')
 
 
 def table_rows(reports: Sequence[AlgorithmReport]) -> list[list[str]]:
-    """One row of `COLUMNS` per report."""
+    """One row of `COLUMNS` per report.
+
+    *Correct*: within 2 % of the height and 2°; *false fixes*: localized but more than 5 % or
+    5° off (`criteria`). The ellipsoid share and the mean position NEES (3 for a covariance
+    that fits the errors) say how honest the covariances are.
+    """
     rows = []
     for report in reports:
         s = report.summary()
         rows.append([s['algorithm'], str(s['frames']), f"{100 * s['success_rate']:.1f}",
+                     f"{100 * s['correct_rate']:.1f}", str(s['false_fixes']),
                      _number(s['position_rmse_m'], 4),
                      _number(100 * s['position_rmse_rel_height'], 2),
                      _number(s['yaw_rmse_deg'], 2), _number(s['tilt_rmse_deg'], 2),
-                     _number(s['median_ms'], 1)])
+                     _number(100 * s['inside_95_ellipsoid'], 0) + ' %'
+                     if not math.isnan(s['inside_95_ellipsoid']) else '—',
+                     _number(s['mean_position_nees'], 1), _number(s['median_ms'], 1)])
     return rows
 
 
@@ -74,7 +83,7 @@ def write_csv(path: str | os.PathLike[str], reports: Sequence[AlgorithmReport]) 
         writer = None
         for report in reports:
             for frame in report.frames:
-                row = {'algorithm': report.algorithm, **frame.document()}
+                row = {'algorithm': report.algorithm, **frame.csv_row()}
                 if writer is None:
                     writer = csv.DictWriter(stream, fieldnames=list(row))
                     writer.writeheader()

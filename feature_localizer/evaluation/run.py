@@ -19,8 +19,10 @@ import numpy as np
 from feature_localizer.core.ground_truth import heading_deg, pose_error, rmse, wrap_deg
 from feature_localizer.core.localizer import LocalizationResult, Localizer
 from feature_localizer.core.map_view import MapView
+from feature_localizer.core.pose_refinement import xyz_yaw_sigmas
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.undistortion import Undistorter
+from feature_localizer.evaluation.criteria import CHI2_3DOF_95, is_correct, is_false_fix
 from feature_localizer.io.bag_reader import BagReader
 from feature_localizer.io.dataset import Dataset, GroundTruth
 from feature_localizer.io.image_messages import ImageEncodingError, to_opencv
@@ -55,6 +57,15 @@ class FrameRecord:
     yaw_error_deg: float | None
     tilt_error_deg: float | None
     ms: float
+    #: Angle of the rotation between estimated and true orientation (degrees).
+    rotation_error_deg: float | None = None
+    #: Estimate minus truth, world x, y, z (m).
+    position_error_xyz_m: tuple[float, float, float] | None = None
+    #: 6×6 pose covariance (`pose_refinement.PoseCovariance`: world x, y, z in m, then
+    #: rotation about world x, y, z in rad), rows.
+    covariance: list[list[float]] | None = None
+    #: Normalised estimation error squared of the position: e·Σ⁻¹·e (3 degrees of freedom).
+    position_nees: float | None = None
     #: Milliseconds per pipeline stage (`Localizer` STAGES that ran).
     stage_ms: dict[str, float] = field(default_factory=dict)
     #: Why the frame was not localized (None if it was).
@@ -67,8 +78,26 @@ class FrameRecord:
         keys = ('index', 'stamp', 'height_m', 'scale', 'yaw_gt_deg', 'yaw_diff_deg',
                 'features_map', 'features_frame', 'matches_ratio', 'inliers', 'inlier_ratio',
                 'localized', 'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
-                'tilt_error_deg', 'ms', 'stage_ms', 'failure')
-        return {key: getattr(self, key) for key in keys}
+                'tilt_error_deg', 'rotation_error_deg', 'position_error_xyz_m', 'covariance',
+                'position_nees', 'ms', 'stage_ms', 'failure')
+        document = {key: getattr(self, key) for key in keys}
+        if self.position_error_xyz_m is not None:
+            document['position_error_xyz_m'] = list(self.position_error_xyz_m)
+        return document
+
+    def csv_row(self) -> dict[str, Any]:
+        """Return the per-frame CSV row: the JSON object with σ of x, y, z and yaw flat."""
+        row = {k: v for k, v in self.document().items()
+               if k not in ('covariance', 'position_error_xyz_m', 'stage_ms')}
+        sigmas = self.sigmas()
+        for name, value in zip(('sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg'),
+                               sigmas or (None,) * 4, strict=True):
+            row[name] = value
+        return row
+
+    def sigmas(self) -> tuple[float, float, float, float] | None:
+        """Return the standard deviations of world x, y, z (m) and yaw (deg, about world z)."""
+        return None if self.covariance is None else xyz_yaw_sigmas(np.asarray(self.covariance))
 
 
 @dataclass(frozen=True)
@@ -101,6 +130,18 @@ class AlgorithmReport:
         return [f.ms for f in self.frames if math.isfinite(f.ms)]
 
     @property
+    def correct(self) -> int:
+        """Localized frames within `criteria.is_correct`'s thresholds."""
+        return sum(f.localized and is_correct(f.position_error_rel_height, f.rotation_error_deg)
+                   for f in self.frames)
+
+    @property
+    def false_fixes(self) -> int:
+        """Localized frames more than 5 % of the height or 5° off (`criteria.is_false_fix`)."""
+        return sum(f.localized and is_false_fix(f.position_error_rel_height,
+                                                f.rotation_error_deg) for f in self.frames)
+
+    @property
     def with_truth(self) -> int:
         """Frames the ground truth covers."""
         return sum(f.T_world_true is not None for f in self.frames)
@@ -115,6 +156,8 @@ class AlgorithmReport:
         return {
             'algorithm': self.algorithm, 'frames': len(self.frames), 'localized': self.localized,
             'success_rate': self.success_rate,
+            'correct_rate': self.correct / len(self.frames) if self.frames else 0.0,
+            'false_fixes': self.false_fixes,
             'position_rmse_m': rmse(self._errors('position_error_m')),
             'position_rmse_rel_height': rmse(self._errors('position_error_rel_height')),
             'yaw_rmse_deg': rmse(self._errors('yaw_error_deg')),
@@ -123,7 +166,16 @@ class AlgorithmReport:
             'mean_inlier_ratio': float(np.mean(ratios)) if ratios else 0.0,
             'frames_with_ground_truth': self.with_truth,
             'undecodable_frames': len(self.undecodable), 'bag_damage': self.damage,
+            **self._calibration(),
         }
+
+    def _calibration(self) -> dict[str, float | int]:
+        """How well the covariances describe the errors: the 95 % ellipsoid share and NEES."""
+        nees = self._errors('position_nees')
+        inside = sum(v <= CHI2_3DOF_95 for v in nees)
+        return {'frames_with_covariance': len(nees),
+                'inside_95_ellipsoid': inside / len(nees) if nees else math.nan,
+                'mean_position_nees': float(np.mean(nees)) if nees else math.nan}
 
     def document(self) -> dict[str, Any]:
         """Return the JSON object of the report: the summary and ``per_frame``."""
@@ -226,6 +278,14 @@ def _record(index: int, stamp: float, result: LocalizationResult,
     error = (pose_error(result.T_world_cam, T_true)
              if result.T_world_cam is not None and T_true is not None else None)
     yaw = heading_deg(T_true) if T_true is not None else math.nan
+    covariance = result.covariance
+    offset_xyz, nees = None, None
+    if result.T_world_cam is not None and T_true is not None:
+        offset = result.T_world_cam.t - T_true.t
+        x, y, z = (float(v) for v in offset)
+        offset_xyz = (x, y, z)
+        if covariance is not None and covariance.is_valid:
+            nees = float(offset @ np.linalg.solve(covariance.covariance[:3, :3], offset))
     return FrameRecord(
         index=index, stamp=stamp, height_m=height,
         scale=_scale(map_view, inputs.undistorter, T_true), yaw_gt_deg=yaw,
@@ -234,6 +294,10 @@ def _record(index: int, stamp: float, result: LocalizationResult,
         matches_ratio=result.matches_ratio, inliers=result.inliers,
         inlier_ratio=float(result.inlier_ratio), localized=result.localized,
         position_error_m=error.position_m if error else None,
+        rotation_error_deg=error.rotation_deg if error else None,
+        position_error_xyz_m=offset_xyz,
+        covariance=None if covariance is None else covariance.covariance.tolist(),
+        position_nees=nees,
         position_error_rel_height=error.position_rel_height if error else None,
         yaw_error_deg=error.yaw_deg if error else None,
         tilt_error_deg=error.tilt_deg if error else None,

@@ -63,7 +63,8 @@ CSV_COLUMNS = (['stamp', 'algorithm', 'features_map', 'features_frame', 'matches
                + ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw',
                   'true_x', 'true_y', 'true_z', 'true_qx', 'true_qy', 'true_qz', 'true_qw',
                   'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
-                  'tilt_error_deg', 'rotation_error_deg'])
+                  'tilt_error_deg', 'rotation_error_deg',
+                  'sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg'])
 
 PARAMETERS = (
     ParameterSpec('world_frame', 'world', 'frame_id of the poses and errors', read_only=True,
@@ -225,11 +226,13 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         true = _pose_values(truth) if truth is not None else nan7
         errors = ([e.position_m, e.position_rel_height, e.yaw_deg, e.tilt_deg, e.rotation_deg]
                   if e is not None else [math.nan] * 5)
+        sigmas = (list(result.covariance.xyz_yaw_sigmas) if result.covariance is not None
+                  else [math.nan] * 4)
         return ([f'{item.stamp:.9f}', item.algorithm, result.features_map,
                  result.features_frame, result.matches_ratio, result.inliers,
                  int(result.localized), result.failure or '']
                 + [f'{result.timings_ms.get(stage, 0.0):.3f}' for stage in STAGES]
-                + estimate + true + errors)
+                + estimate + true + errors + sigmas)
 
 
 def _open_csv(path: str) -> tuple[TextIO | None, Any]:

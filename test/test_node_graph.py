@@ -84,7 +84,7 @@ def set_parameter(node, spin_until, name: str, value: str):
 
 def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_until,
                                            start_process, tmp_path):
-    from geometry_msgs.msg import PolygonStamped, PoseStamped
+    from geometry_msgs.msg import PolygonStamped, PoseStamped, PoseWithCovarianceStamped
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Image
@@ -94,7 +94,7 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
 
     node = rclpy.create_node('graph_test', context=ros_context)
     got: dict[str, list] = {k: [] for k in ('decomposed', 'pose', 'error', 'stats', 'matches',
-                                            'footprint', 'frustums')}
+                                            'footprint', 'frustums', 'camera_cov', 'body_cov')}
     subscriptions = [
         (DecomposedHomography, '/decomposed_homography', 'decomposed'),
         (PoseStamped, f'/{EVALUATOR}/pose', 'pose'),
@@ -103,6 +103,8 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         (Image, f'/{EVALUATOR}/matches', 'matches'),
         (PolygonStamped, f'/{EVALUATOR}/footprint', 'footprint'),
         (MarkerArray, '/camera_visualisation_node/frustums', 'frustums'),
+        (PoseWithCovarianceStamped, f'/{EVALUATOR}/pose_with_covariance', 'camera_cov'),
+        (PoseWithCovarianceStamped, f'/{EVALUATOR}/body_pose_with_covariance', 'body_cov'),
     ]
     for kind, topic, key in subscriptions:
         qos = qos_profile_sensor_data if key == 'matches' else 100
@@ -147,6 +149,33 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     # an error for every pose: ground truth covers the flight
     assert poses_and_errors_agree(got) and len(got['error']) >= 40
     assert max(m.position_rel_height for m in got['error']) < 0.01
+
+    # poses with their covariance: the camera's (the same pose as ~/pose) and the body's, which
+    # is the camera's through mocap.yaml's mount, its covariance carried through that lever arm
+    from feature_localizer.core.pose_refinement import attached_frame_covariance
+
+    T_cam_body = load_dataset(hover_dataset).mocap.T_body_cam.inverse()
+    assert np.linalg.norm(T_cam_body.t) > 0.01  # a real lever arm, or the body test is empty
+    poses = {stamp_of(m): m.pose for m in got['pose']}
+    bodies = {stamp_of(m): m.pose for m in got['body_cov']}
+    assert len(got['camera_cov']) >= 40 and len(bodies) >= 40
+    for msg in got['camera_cov']:
+        stamp, covariance = stamp_of(msg), np.array(msg.pose.covariance).reshape(6, 6)
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        camera = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+        assert msg.header.frame_id == 'world' and np.all(np.linalg.eigvalsh(covariance) > 0)
+        assert np.sqrt(covariance[2, 2]) < 0.01 * camera.t[2]  # σ of height < 1 % of it
+        if stamp in poses:
+            assert poses[stamp] == msg.pose.pose
+        if stamp in bodies:
+            expected_pose, expected = attached_frame_covariance(camera, covariance, T_cam_body)
+            b = bodies[stamp].pose
+            body = RigidTransform.from_pose([b.position.x, b.position.y, b.position.z],
+                                            [b.orientation.x, b.orientation.y,
+                                             b.orientation.z, b.orientation.w])
+            assert np.allclose(body.as_matrix(), expected_pose.as_matrix(), atol=1e-9)
+            np.testing.assert_allclose(np.array(bodies[stamp].covariance).reshape(6, 6),
+                                       expected, rtol=1e-9, atol=1e-15)
 
     # the decomposition alone (before refinement on the plane) is metric too
     dataset = load_dataset(hover_dataset)

@@ -89,3 +89,29 @@ def test_a_covariance_that_is_not_positive_definite_is_not_valid():
     assert not PoseCovariance(indefinite, 0.5, 20).is_valid
     assert not PoseCovariance(np.full((6, 6), np.nan), 0.5, 20).is_valid
     assert PoseCovariance(np.eye(6) * 1e-6, 0.5, 20).is_valid
+
+
+def test_the_body_pose_covariance_is_the_camera_one_carried_through_the_mount():
+    """Sampled camera poses, moved to the body, scatter as the transformed covariance says."""
+    from feature_localizer.core.pose_refinement import attached_frame_covariance
+
+    rng = np.random.default_rng(5)
+    T_world_cam = RigidTransform(cv2.Rodrigues(np.array([np.pi, 0.1, 0.4]))[0],
+                                 np.array([0.5, 1.0, 2.0]))
+    T_cam_body = RigidTransform(cv2.Rodrigues(np.array([0.0, 0.0, np.pi / 2]))[0],
+                                np.array([0.05, -0.12, -0.30]))
+    A = rng.normal(size=(6, 6))
+    covariance = (A @ A.T + np.eye(6)) * 1e-4
+    T_world_body, expected = attached_frame_covariance(T_world_cam, covariance, T_cam_body)
+    assert np.allclose((T_world_cam @ T_cam_body).as_matrix(), T_world_body.as_matrix())
+    offsets = []
+    for delta in rng.multivariate_normal(np.zeros(6), covariance, 20000):
+        turn = cv2.Rodrigues(delta[3:].reshape(3, 1))[0]
+        camera = RigidTransform(turn @ T_world_cam.R, T_world_cam.t + delta[:3])
+        body = camera @ T_cam_body
+        rotation = cv2.Rodrigues(body.R @ T_world_body.R.T)[0].reshape(3)
+        offsets.append(np.concatenate([body.t - T_world_body.t, rotation]))
+    empirical = np.cov(np.array(offsets).T)
+    np.testing.assert_allclose(empirical, expected, atol=0.05 * np.abs(expected).max())
+    # not the camera's: the lever arm of the mount moves the position with every turn
+    assert not np.allclose(expected[:3, :3], covariance[:3, :3], rtol=0.05)

@@ -161,3 +161,19 @@ def _perturbed(T_world_cam: RigidTransform, delta: FloatArray) -> RigidTransform
     rotation, _ = cv2.Rodrigues(np.asarray(delta[3:], np.float64).reshape(3, 1))
     return RigidTransform(np.asarray(rotation, np.float64) @ T_world_cam.R,
                           T_world_cam.t + delta[:3])
+
+
+def attached_frame_covariance(T_world_cam: RigidTransform, covariance: FloatArray,
+                              T_cam_other: RigidTransform) -> tuple[RigidTransform, FloatArray]:
+    """Return pose and covariance of a frame rigidly attached to the camera (the MAV's body).
+
+    With this module's perturbation (position + δp, orientation exp([δθ]×)·R, δθ about the world
+    axes), the attached frame at ``T_world_cam · T_cam_other`` moves by δp − [r]× δθ with
+    r = R·t_cam_other, and turns by the same δθ: Σ' = J Σ Jᵀ, J = [[I, −[r]×], [0, I]].
+    """
+    r = T_world_cam.R @ T_cam_other.t
+    skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+    J = np.eye(6)
+    J[:3, 3:] = -skew
+    moved = J @ covariance @ J.T
+    return T_world_cam @ T_cam_other, (moved + moved.T) / 2

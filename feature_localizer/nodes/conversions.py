@@ -5,7 +5,7 @@ from __future__ import annotations
 from array import array
 from typing import Any
 
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Pose, PoseWithCovarianceStamped
 import numpy as np
 from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, Image
@@ -25,6 +25,20 @@ def rigid_to_pose(T: RigidTransform) -> Pose:
     pose.orientation.x, pose.orientation.y = float(q[0]), float(q[1])
     pose.orientation.z, pose.orientation.w = float(q[2]), float(q[3])
     return pose
+
+
+def pose_with_covariance(T: RigidTransform, covariance: NDArray[np.float64],
+                         header: Header) -> PoseWithCovarianceStamped:
+    """``PoseWithCovarianceStamped`` of ``T`` and its 6×6 covariance.
+
+    The covariance is `pose_refinement`'s: x, y, z, then rotation about the x, y, z axes of the
+    header's frame, row-major, as ``geometry_msgs/PoseWithCovariance`` orders it.
+    """
+    msg = PoseWithCovarianceStamped()
+    msg.header = header
+    msg.pose.pose = rigid_to_pose(T)
+    msg.pose.covariance = [float(v) for v in np.asarray(covariance).reshape(36)]
+    return msg
 
 
 def camera_info_to_model(msg: CameraInfo) -> CameraModel:

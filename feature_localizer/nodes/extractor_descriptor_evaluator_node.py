@@ -6,6 +6,12 @@ Everything `LocalizationNode` does (``~/stats``, ``~/matches``, ``~/footprint``)
   camera's distance to the plane is known from the map pose); frame_id ``map_frame``.
 - ``~/pose`` (``PoseStamped``): the MAV camera pose in the world frame (``world_frame``),
   refined on the ground plane, published as soon as the frame is localized.
+- ``~/pose_with_covariance`` and ``~/body_pose_with_covariance``
+  (``PoseWithCovarianceStamped``, frame ``world_frame``): the camera's pose, and the MAV body's
+  (through ``T_body_cam`` of the dataset's mocap.yaml, identity without one), each with its 6×6
+  covariance from the plane refinement (`pose_refinement`). A pose whose covariance is not
+  finite and positive definite goes out on ``~/pose`` only, counted as skipped here: never a
+  pose with a covariance that cannot be trusted.
 - ``~/error`` (`LocalizationError`): against ``mav/pose_ground_truth`` (``PoseStamped`` of the
   camera in the world, from position_rotation_transform_node) interpolated at the frame stamp.
 - ``results_csv`` (read-only parameter; '' for none): one row per processed frame, for plotting
@@ -35,17 +41,19 @@ import threading
 import time
 from typing import Any, TextIO
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
 from feature_localizer.core.ground_truth import pose_error, PoseBuffer, PoseError
 from feature_localizer.core.localizer import LocalizationResult, STAGES
+from feature_localizer.core.pose_refinement import attached_frame_covariance
 from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.pose_cdr import parse_pose_stamped
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import DecomposedHomography, LocalizationError
-from feature_localizer.nodes.conversions import rigid_to_pose
+from feature_localizer.nodes.conversions import pose_with_covariance, rigid_to_pose
 from feature_localizer.nodes.localization_node import LocalizationNode
 from feature_localizer.nodes.node_runner import run_node
 from feature_localizer.nodes.parameters import non_empty, ParameterError, ParameterSpec
@@ -108,6 +116,13 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         self._decomposed = self.create_publisher(DecomposedHomography, 'decomposed_homography',
                                                  reliable)
         self._pose = self.create_publisher(PoseStamped, '~/pose', reliable)
+        self._pose_cov = self.create_publisher(PoseWithCovarianceStamped,
+                                               '~/pose_with_covariance', reliable)
+        self._body_pose_cov = self.create_publisher(PoseWithCovarianceStamped,
+                                                    '~/body_pose_with_covariance', reliable)
+        dataset = self.parameters['dataset']
+        self._T_cam_body = (load_dataset(dataset).mocap.T_body_cam.inverse() if dataset
+                            else RigidTransform.identity())
         self._error = self.create_publisher(LocalizationError, '~/error', reliable)
         self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth,
                                  GROUND_TRUTH_QOS, raw=True)
@@ -177,11 +192,23 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             pose.header.stamp, pose.header.frame_id = header.stamp, self.world_frame
             pose.pose = rigid_to_pose(result.T_world_cam)
             self._pose.publish(pose)
+            self._publish_with_covariance(pose.header, result)
         deadline = time.monotonic() + self.parameters['truth_wait']
         with self._truth_lock:
             self._awaiting.append(_Awaiting(stamp_seconds(header), header, algorithm, result,
                                             deadline))
             self._settle()
+
+    def _publish_with_covariance(self, header: Header, result: LocalizationResult) -> None:
+        assert result.T_world_cam is not None
+        if result.covariance is None or not result.covariance.is_valid:
+            self.health.skip('invalid covariance', 'pose published without covariance')
+            return
+        covariance = result.covariance.covariance
+        self._pose_cov.publish(pose_with_covariance(result.T_world_cam, covariance, header))
+        T_world_body, body_covariance = attached_frame_covariance(
+            result.T_world_cam, covariance, self._T_cam_body)
+        self._body_pose_cov.publish(pose_with_covariance(T_world_body, body_covariance, header))
 
     def _finish(self, item: _Awaiting, truth: RigidTransform | None) -> None:
         result = item.result

@@ -7,14 +7,12 @@ import sys
 import xml.etree.ElementTree as ElementTree
 
 from conftest import copy_checkout
+from conftest import NODE_EXECUTABLES as NODES
 import pytest
 
 pytestmark = pytest.mark.ros
 
 REPO = Path(__file__).resolve().parents[1]
-NODES = ('bag_replay_node', 'image_undistort_node', 'picture_align_node',
-         'extractor_descriptor_evaluator_node', 'position_rotation_transform_node',
-         'camera_visualisation_node')
 
 
 @pytest.fixture(scope='module')

@@ -17,6 +17,7 @@ import sys
 import zipfile
 
 from conftest import copy_checkout
+from conftest import NODE_EXECUTABLES as NODES
 from packaging.requirements import Requirement
 import pytest
 
@@ -24,9 +25,6 @@ from feature_localizer.evaluation.dataset_evaluation import evaluate_dataset
 
 pytestmark = pytest.mark.slow
 
-NODES = ('bag_replay_node', 'image_undistort_node', 'picture_align_node',
-         'extractor_descriptor_evaluator_node', 'position_rotation_transform_node',
-         'camera_visualisation_node')
 
 
 def requirement_closure(requirements: list[str]) -> dict[str, Distribution]:

@@ -83,6 +83,7 @@ def evaluated(dataset: Path, tmp_path: Path, *extra):
 
 # --- broken data inside a bag --------------------------------------------------------------
 
+@pytest.mark.slow
 def test_broken_mocap_samples_are_left_out_and_counted_not_fatal(hover, tmp_path):
     """Before: one zero quaternion aborted the whole evaluation with a ValueError."""
     def edit(topic, index, msg):
@@ -100,6 +101,7 @@ def test_broken_mocap_samples_are_left_out_and_counted_not_fatal(hover, tmp_path
     assert document['position_rmse_rel_height'] < 0.01
 
 
+@pytest.mark.slow
 def test_undecodable_frames_are_counted_failures_and_the_rest_is_evaluated(hover, tmp_path):
     """Before: one frame that did not decode ended the run with no results."""
     def edit(topic, index, msg):

@@ -42,6 +42,7 @@ def marker_texture(points_xy, gsd, size=3000, sigma_texels=3.0) -> GroundTexture
     return GroundTexture(np.clip(image * 250, 0, 255).astype(np.uint8), gsd)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('pose', [camera_pose(0.05, -0.03, 1.2, 8, -5, 30),
                                   camera_pose(-0.1, 0.1, 0.9, -3, 9, 200)])
 def test_ground_points_appear_at_the_distorted_pixel_the_camera_model_predicts(pose):

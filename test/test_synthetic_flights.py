@@ -86,6 +86,7 @@ def survey_dataset(tmp_path_factory) -> tuple[Path, object]:
     return out, scenario
 
 
+@pytest.mark.slow
 def test_dataset_folder_holds_what_the_architecture_names(survey_dataset):
     out, scenario = survey_dataset
     dataset = load_dataset(out)
@@ -103,6 +104,7 @@ def test_dataset_folder_holds_what_the_architecture_names(survey_dataset):
     assert stamps == sorted(stamps)
 
 
+@pytest.mark.slow
 def test_ground_truth_from_the_bag_is_the_flown_camera_pose_despite_the_clock_offset(
         survey_dataset):
     """Mocap poses, brought into the world and back onto the camera clock, give T_world_cam."""
@@ -169,6 +171,7 @@ def test_extract_returns_the_exact_rendered_frame_and_its_pose(tmp_path, bag_for
     assert 'ground_truth' not in yaml.safe_load(by_time.stdout)
 
 
+@pytest.mark.slow
 def test_extract_keeps_colour_frames_in_their_colours(tmp_path):
     manifest = tmp_path / 'colour.yaml'
     manifest.write_text(yaml.safe_dump({

@@ -32,6 +32,7 @@ import time
 from typing import Any
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
+import numpy as np
 from rclpy.node import Node
 
 from feature_localizer.core.frame_conventions import (
@@ -169,7 +170,8 @@ class MavlinkBridgeNode(Node):
         except ValueError as err:
             self.health.skip('broken pose', str(err))
             return
-        fit = PoseCovariance(_covariance_matrix(msg.pose.covariance), math.nan, 0)
+        fit = PoseCovariance(np.asarray(msg.pose.covariance, np.float64).reshape(6, 6),
+                             math.nan, 0)
         if not fit.is_valid:
             self.health.skip(BAD_COVARIANCE, 'pose not sent without a usable uncertainty')
             return
@@ -219,12 +221,6 @@ class MavlinkBridgeNode(Node):
         if link is not None:
             link.close()
         super().destroy_node()
-
-
-def _covariance_matrix(values: Sequence[float]) -> Any:
-    import numpy as np
-
-    return np.asarray(values, np.float64).reshape(6, 6)
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -56,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
     timer = StageTimer()
     features_a = algorithm.detect_and_compute(image_a)
     features_b = algorithm.detect_and_compute(image_b)
-    matcher.set_map(features_b.descriptors)
     timer.lap('detect')
+    matcher.set_map(features_b.descriptors)  # the index is built in the match stage
     found = match_and_fit(features_a, features_b, matcher, size_a, size_b, config, timer)
     xy_a, xy_b, estimate, timings = found.frame_xy, found.map_xy, found.estimate, timer.ms
     ratio = estimate.inliers / len(xy_a) if len(xy_a) else 0.0

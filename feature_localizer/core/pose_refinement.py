@@ -101,11 +101,16 @@ class PoseCovariance:
 
     @property
     def is_valid(self) -> bool:
-        """Finite, symmetric and positive definite."""
-        C = self.covariance
-        if not np.all(np.isfinite(C)) or not np.allclose(C, C.T, rtol=1e-9, atol=1e-18):
-            return False
-        return bool(np.all(np.linalg.eigvalsh(C) > 0.0))
+        """Finite, symmetric and positive definite (`is_usable_covariance`)."""
+        return is_usable_covariance(self.covariance)
+
+
+def is_usable_covariance(covariance: FloatArray) -> bool:
+    """Whether a covariance matrix is finite, symmetric and positive definite."""
+    C = np.asarray(covariance, np.float64)
+    if not np.all(np.isfinite(C)) or not np.allclose(C, C.T, rtol=1e-9, atol=1e-18):
+        return False
+    return bool(np.all(np.linalg.eigvalsh(C) > 0.0))
 
 
 def xyz_yaw_sigmas(covariance: FloatArray) -> tuple[float, float, float, float]:

@@ -12,7 +12,6 @@ from feature_localizer.core.rigid_transform import FloatArray
 
 #: Output intrinsics policies: keep the input camera matrix, or OpenCV's optimal new one.
 OUTPUT_POLICIES = ('keep', 'optimal')
-#: An image: shape (H, W) or (H, W, C), integer or floating dtype.
 
 
 class Undistorter:

@@ -49,7 +49,6 @@ from feature_localizer.core.ground_truth import pose_error, PoseBuffer, PoseErro
 from feature_localizer.core.localizer import LocalizationResult, STAGES
 from feature_localizer.core.pose_refinement import attached_frame_covariance
 from feature_localizer.core.rigid_transform import RigidTransform
-from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.pose_cdr import parse_pose_stamped
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import DecomposedHomography, LocalizationError
@@ -120,8 +119,7 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                                                '~/pose_with_covariance', reliable)
         self._body_pose_cov = self.create_publisher(PoseWithCovarianceStamped,
                                                     '~/body_pose_with_covariance', reliable)
-        dataset = self.parameters['dataset']
-        self._T_cam_body = (load_dataset(dataset).mocap.T_body_cam.inverse() if dataset
+        self._T_cam_body = (self.dataset.mocap.T_body_cam.inverse() if self.dataset is not None
                             else RigidTransform.identity())
         self._error = self.create_publisher(LocalizationError, '~/error', reliable)
         self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth,

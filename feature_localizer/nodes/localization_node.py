@@ -90,7 +90,10 @@ class LocalizationNode(Node):
         super().__init__(name)
         self.parameters = NodeParameters(self, (*PARAMETERS, *parameters), self._apply)
         p = self.parameters
-        self.map_view = _load_map(p['dataset'], p['map_image'], p['map_camchain'], p['map_pose'])
+        #: The dataset folder, if the map came from one (None for separate map files).
+        self.dataset = load_dataset(p['dataset']) if p['dataset'] else None
+        self.map_view = (self.dataset.map_view() if self.dataset is not None
+                         else _load_map_files(p['map_image'], p['map_camchain'], p['map_pose']))
         self.health = NodeHealth(self)
         self.health.expect('frames', SILENT_AFTER_S, 'frame on image_rect')
         self.health.expect('camera_info', SILENT_AFTER_S, 'camera model on camera_info_rect')
@@ -267,9 +270,7 @@ class LocalizationNode(Node):
                                f"{p['max_features']}, ratio {p['ratio']})")
 
 
-def _load_map(dataset: str, map_image: str, map_camchain: str, map_pose: str) -> MapView:
-    if dataset:
-        return load_dataset(dataset).map_view()
+def _load_map_files(map_image: str, map_camchain: str, map_pose: str) -> MapView:
     if not (map_image and map_camchain and map_pose):
         raise ParameterError('dataset', 'give dataset, or all of map_image, map_camchain and '
                              'map_pose')

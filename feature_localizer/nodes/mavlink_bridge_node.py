@@ -43,7 +43,7 @@ from feature_localizer.core.frame_conventions import (
     pose_to_mavlink,
     upper_triangle,
 )
-from feature_localizer.core.pose_refinement import PoseCovariance
+from feature_localizer.core.pose_refinement import is_usable_covariance
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
@@ -170,15 +170,14 @@ class MavlinkBridgeNode(Node):
         except ValueError as err:
             self.health.skip('broken pose', str(err))
             return
-        fit = PoseCovariance(np.asarray(msg.pose.covariance, np.float64).reshape(6, 6),
-                             math.nan, 0)
-        if not fit.is_valid:
+        pose_covariance = np.asarray(msg.pose.covariance, np.float64).reshape(6, 6)
+        if not is_usable_covariance(pose_covariance):
             self.health.skip(BAD_COVARIANCE, 'pose not sent without a usable uncertainty')
             return
         frame = self.parameters['frame']
         T = pose_to_mavlink(T_world_body, frame)
         try:
-            covariance = euler_covariance(T.R, covariance_to_mavlink(fit.covariance, frame))
+            covariance = euler_covariance(T.R, covariance_to_mavlink(pose_covariance, frame))
         except ValueError as err:
             self.health.skip('attitude', str(err))
             return

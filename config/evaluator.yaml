@@ -18,16 +18,19 @@ extractor_descriptor_evaluator_node:
     algorithm: ORB             # SIFT | SURF | USURF | ORB | AKAZE | BRISK | KAZE | DET+DESC
     max_features: 2000
     ratio: 0.75
-    world_frame: world
+    world_frame: map           # REP 105 names: map (world), base_link (body)
+    camera_frame: cam0_optical_frame
+    body_frame: base_link
     map_frame: cam1
+    integrity_checks: true     # report only poses that pass the integrity checks
     results_csv: ''            # a path to write one row per frame
 position_rotation_transform_node:
   ros__parameters:
     input_type: PoseStamped
     input_reliability: reliable     # the replay publishes reliably: lose no mocap sample
-    frame_id: world
+    frame_id: map
 camera_visualisation_node:
   ros__parameters:
-    world_frame: world
+    world_frame: map
     rate_hz: 10.0
     path_length: 2000

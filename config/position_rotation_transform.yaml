@@ -6,4 +6,4 @@ position_rotation_transform_node:
     transform_file: config/mocap.yaml
     input_type: PoseStamped
     input_reliability: best_effort   # or reliable: loses no sample (needs a reliable publisher)
-    frame_id: world
+    frame_id: map                # REP 105: the world frame is map

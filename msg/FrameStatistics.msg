@@ -14,6 +14,10 @@ uint32 inliers             # matches supporting the homography (RANSAC/MAGSAC in
 float32 inlier_ratio       # inliers / matches (0 without matches)
 bool localized             # a metric pose was found
 string failure             # why not, if not localized; empty otherwise
+# The check that failed the frame, empty when localized: features, homography, decomposition
+# (the pipeline's stages), or an integrity check that a pose failed: covariance, spread,
+# uniqueness, uncertainty (feature_localizer.core.integrity).
+string check
 
 # Milliseconds per pipeline stage (0 for a stage that did not run).
 float32 detect_ms

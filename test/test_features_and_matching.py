@@ -153,3 +153,26 @@ def test_too_few_matches_is_a_failure_not_an_exception():
     assert estimate.inliers == 0
     with pytest.raises(ValueError, match="unknown homography method 'PROSACX'"):
         HomographyConfig(method='PROSACX')
+
+
+@pytest.mark.parametrize('name', ['SIFT', 'ORB', 'ORB+BEBLID', 'SIFT+FREAK', 'AKAZE', 'BRISK'])
+def test_keypoints_are_where_the_features_are(name, crop):
+    """Keypoints of an image and of the image turned by 180° map onto each other exactly.
+
+    A feature at x is at W − 1 − x in the turned image. OpenCV's SIFT and ORB report positions
+    off by their pyramids' resampling (SIFT by (0.25, 0.25) px, ORB by up to 0.8 px at its
+    coarse levels) unless corrected; odd sizes too, where ORB's levels round.
+    """
+    image = np.ascontiguousarray(crop[:479, :751])
+    height, width = image.shape[:2]
+    algorithm = create_feature_algorithm(name)
+    points = algorithm.detect_and_compute(image).points_xy
+    turned = algorithm.detect_and_compute(np.ascontiguousarray(image[::-1, ::-1])).points_xy
+    back = np.column_stack([width - 1 - turned[:, 0], height - 1 - turned[:, 1]])
+    distance = np.linalg.norm(points[:, None, :] - back[None, :, :], axis=2)
+    nearest = distance.argmin(axis=1)
+    paired = distance[np.arange(len(points)), nearest] < 1.5
+    assert paired.sum() > 0.7 * len(points)
+    offset = (points[paired] - back[nearest[paired]]) / 2  # each image's share of the gap
+    assert np.all(np.abs(np.median(offset, axis=0)) < 0.01)
+    assert np.abs(offset).mean() < 0.05

@@ -85,6 +85,7 @@ def set_parameter(node, spin_until, name: str, value: str):
 def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_until,
                                            start_process, tmp_path):
     from geometry_msgs.msg import PolygonStamped, PoseStamped, PoseWithCovarianceStamped
+    from nav_msgs.msg import Odometry
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Image
@@ -105,6 +106,7 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         (MarkerArray, '/camera_visualisation_node/frustums', 'frustums'),
         (PoseWithCovarianceStamped, f'/{EVALUATOR}/pose_with_covariance', 'camera_cov'),
         (PoseWithCovarianceStamped, f'/{EVALUATOR}/body_pose_with_covariance', 'body_cov'),
+        (Odometry, f'/{EVALUATOR}/body_odometry', 'body_odometry'),
     ]
     for kind, topic, key in subscriptions:
         qos = qos_profile_sensor_data if key == 'matches' else 100
@@ -163,7 +165,7 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         stamp, covariance = stamp_of(msg), np.array(msg.pose.covariance).reshape(6, 6)
         p, q = msg.pose.pose.position, msg.pose.pose.orientation
         camera = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
-        assert msg.header.frame_id == 'world' and np.all(np.linalg.eigvalsh(covariance) > 0)
+        assert msg.header.frame_id == 'map' and np.all(np.linalg.eigvalsh(covariance) > 0)
         assert np.sqrt(covariance[2, 2]) < 0.01 * camera.t[2]  # σ of height < 1 % of it
         if stamp in poses:
             assert poses[stamp] == msg.pose.pose
@@ -176,6 +178,30 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
             assert np.allclose(body.as_matrix(), expected_pose.as_matrix(), atol=1e-9)
             np.testing.assert_allclose(np.array(bodies[stamp].covariance).reshape(6, 6),
                                        expected, rtol=1e-9, atol=1e-15)
+
+    # odometry of the body (REP 105 names): the body pose, and the velocity since the fix
+    # before, in base_link's axes, against the ground truth's motion over the same interval
+    assert len(got['body_odometry']) >= 30
+    T_body_cam = T_cam_body.inverse()
+    speeds = []
+    for msg in got['body_odometry']:
+        assert msg.header.frame_id == 'map' and msg.child_frame_id == 'base_link'
+        stamp = stamp_of(msg)
+        if stamp in bodies:
+            assert msg.pose.pose == bodies[stamp].pose
+        twist = np.array(msg.twist.covariance).reshape(6, 6)
+        assert np.all(np.linalg.eigvalsh(twist) > 0)
+        v = msg.twist.twist.linear
+        p = msg.pose.pose.position
+        q = msg.pose.pose.orientation
+        body = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+        dt = 0.05  # the truth's body velocity, by central difference
+        before = track.interpolate(stamp - dt) @ T_body_cam
+        after = track.interpolate(stamp + dt) @ T_body_cam
+        true_velocity = body.R.T @ (after.t - before.t) / (2 * dt)
+        speeds.append(np.linalg.norm(np.array([v.x, v.y, v.z]) - true_velocity))
+    # the hover drifts by centimetres a second; a fix's velocity is good to a few mm/s
+    assert np.median(speeds) < 0.02, np.median(speeds)
 
     # the decomposition alone (before refinement on the plane) is metric too
     dataset = load_dataset(hover_dataset)

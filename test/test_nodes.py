@@ -207,6 +207,9 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     localized = [s for s in stats if s.localized]
     assert len(localized) >= 0.8 * len(stats)
     assert all(s.inliers <= s.matches <= s.features_frame for s in stats)
+    # every frame says which check decided: none for a localized one, one for the others
+    assert all(s.check == '' for s in localized)
+    assert all(s.check and s.failure for s in stats if not s.localized)
     assert all(s.total_ms >= s.detect_ms > 0 for s in localized)
     assert all(s.features_map == stats[0].features_map > 1000 for s in stats)
     processed = [s.frames_processed for s in stats]
@@ -218,15 +221,32 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     (['-p', 'dataset:=/nonexistent/dataset'], '/nonexistent/dataset: not a dataset folder'),
     (['-p', 'algorithm:=HARRIS'], "unknown feature algorithm 'HARRIS'"),
     ([], 'give dataset, or all of map_image, map_camchain and map_pose'),
+    (['-p', 'covariance_calibration:=/nonexistent/calibration.yaml'],
+     "parameter 'covariance_calibration': /nonexistent/calibration.yaml: cannot read"),
+    (['-p', 'integrity_checks:=3'], "parameter 'integrity_checks': must be a boolean"),
 ])
 def test_picture_align_node_refuses_bad_start_up_input_with_one_clear_line(
         small_dataset, start_process, arguments, complaint):
-    if arguments and arguments[1].startswith('algorithm'):
+    if arguments and not arguments[1].startswith('dataset'):
         arguments = ['-p', f'dataset:={small_dataset}', *arguments]
     node = start_process(installed_executable('picture_align_node'), '--ros-args', *arguments)
     assert node.wait(60) == 1
     assert complaint in node.output()[1], node.output()
     assert 'Traceback' not in node.output()[1]
+
+
+@pytest.mark.parametrize(('value', 'complaint'), [
+    ('[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]', 'must be [] or [x, y, z, qx, qy, qz, qw], got 6'),
+    ('[0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 2.0]', 'has norm 2, not 1'),
+    ("['a']", 'must be a list of numbers'),
+])
+def test_evaluator_refuses_a_broken_camera_mount(small_dataset, start_process, value,
+                                                 complaint):
+    node = start_process(installed_executable('extractor_descriptor_evaluator_node'),
+                         '--ros-args', '-p', f'dataset:={small_dataset}', '-p',
+                         f'T_body_cam:={value}')
+    assert node.wait(60) == 1
+    assert f"parameter 'T_body_cam': {complaint}" in node.output()[1], node.output()
 
 
 def test_missing_map_image_is_named(small_dataset, tmp_path, start_process):

@@ -90,7 +90,7 @@ def check_expected_camera_pose(msg):
     assert rotate(quat, (0, 0, 1)) == pytest.approx((0, 0, -1), abs=1e-9)
     assert rotate(quat, (1, 0, 0)) == pytest.approx(
         (math.sin(math.radians(120)), -math.cos(math.radians(120)), 0), abs=1e-9)
-    assert msg.header.frame_id == 'world'
+    assert msg.header.frame_id == 'map'  # REP 105's name of the world frame
 
 
 def skips_reported(diagnostics, kind):
@@ -185,11 +185,11 @@ def test_frame_id_changes_live_and_an_empty_one_is_refused(graph, spin_until):
 
     good = make_pose(5, (1.0, 2.0, 3.0), YAW_30)
     publish_until(node, spin_until, publisher, [good], lambda: bool(received))
-    assert received[-1].header.frame_id == 'world'  # the refused value left the old one
+    assert received[-1].header.frame_id == 'map'  # the refused value left the old one
 
-    assert set_frame('map').successful
+    assert set_frame('world').successful
     publish_until(node, spin_until, publisher, [good],
-                  lambda: received[-1].header.frame_id == 'map')
+                  lambda: received[-1].header.frame_id == 'world')
 
 
 @pytest.mark.parametrize(('content', 'key'), [

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from feature_localizer.cli.common import (
     add_dataset_run_options,
@@ -12,6 +13,8 @@ from feature_localizer.cli.common import (
     print_warnings,
     progress_bar,
 )
+from feature_localizer.core.covariance_calibration import load_covariance_calibration
+from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.evaluation.dataset_evaluation import (
     evaluate_dataset,
     OutputPaths,
@@ -36,6 +39,12 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help='write the figures here')
     parser.add_argument('--tum', type=output_folder, metavar='DIR',
                         help='write ground_truth.tum and ALGORITHM.tum here (for evo_ape tum)')
+    parser.add_argument('--no-integrity', action='store_true',
+                        help='report every pose the pipeline finds, without the integrity '
+                             'checks (to measure what they reject)')
+    parser.add_argument('--covariance-calibration', type=Path, metavar='FILE.yaml',
+                        help='variance factors of the pose covariance (from calibrate; '
+                             'default: the packaged config/covariance_calibration.yaml)')
     parser.set_defaults(run=run)
 
 
@@ -43,7 +52,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     evaluation = evaluate_dataset(args.dataset, algorithms, args.every,
-                                  lambda name: progress_bar(f'{name:>8}'))
+                                  lambda name: progress_bar(f'{name:>8}'),
+                                  IntegrityConfig(enabled=not args.no_integrity),
+                                  load_covariance_calibration(args.covariance_calibration)
+                                  if args.covariance_calibration else None)
     print(evaluation.table())
     print_warnings(evaluation.warnings())
     figures = write_outputs(evaluation, OutputPaths(args.json, args.csv, args.tum, args.plots))

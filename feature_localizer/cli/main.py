@@ -17,8 +17,8 @@ from feature_localizer.errors import FeatureLocalizerError
 
 #: The subcommands' modules in `feature_localizer.cli`, in the order ``--help`` lists them.
 SUBCOMMANDS = ('features_command', 'match_command', 'mpp_command', 'synth_command',
-               'extract_command', 'evaluate_command', 'experiment_command', 'bench_command',
-               'main_command', 'launch_command')
+               'extract_command', 'evaluate_command', 'calibrate_command', 'experiment_command',
+               'bench_command', 'main_command', 'launch_command')
 
 
 def build_parser() -> argparse.ArgumentParser:

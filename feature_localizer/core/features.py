@@ -23,6 +23,8 @@ from feature_localizer.core.rigid_transform import FloatArray
 
 #: The OpenCV objects an algorithm runs: a detector, and a descriptor extractor (maybe the same).
 Backend = Any
+#: Corrects keypoint positions in place: ``(keypoints, (width, height), parameters)``.
+KeypointFix = Callable[[Any, tuple[int, int], Mapping[str, Any]], None]
 # OpenCV's type stubs do not list the feature factories (nor the contrib module's).
 _cv: Any = cv2
 _contrib: Any = cv2.xfeatures2d
@@ -69,6 +71,10 @@ class AlgorithmSpec:
     norm: int | None
     #: Sets the budget inside the detector itself (else the strongest keypoints are kept after).
     native_budget: bool = False
+    #: Moves the detector's keypoints (in place) to where the features are in the image:
+    #: ``(keypoints, (width, height), parameters)`` (`sift_keypoints_in_place`,
+    #: `orb_keypoints_in_place`).
+    keypoint_fix: KeypointFix | None = None
 
 
 def _orb(p: Mapping[str, Any]) -> Backend:
@@ -108,6 +114,41 @@ def _surf(p: Mapping[str, Any], upright: bool) -> Backend:
                 p['max_features'])
 
 
+#: Keypoint positions as OpenCV's SIFT and ORB report them are off where their image pyramids
+#: resample: pixel j of an image resized by bilinear interpolation from width W to w lies at
+#: (j + 0.5) · W / w − 0.5 of the original, while the detectors scale j back by W / w alone.
+#: SIFT doubles the image first and so reports every keypoint 0.25 px right of and below the
+#: feature; ORB's level l (scale factor f) has w = round(W / f^l) and is off by up to ~0.8 px.
+#: Measured: keypoints of an image and of the image turned by 180° disagree by twice the
+#: offset (SIFT (0.25, 0.25) px, median of 1900; ORB 0.1 to 0.8 px by level), after the
+#: corrections below by 0.000, as AKAZE, BRISK and our SURF without any
+#: (test_features.py). Uncorrected, the offset is a pose bias that no number of matches
+#: averages away: with the frame turning against the map, SIFT's hover at 1 m was off by 0.8 mm
+#: in a fixed and 0.8 mm in a turning direction.
+SIFT_PIXEL_OFFSET = 0.25
+
+
+def sift_keypoints_in_place(keypoints: Any, size: tuple[int, int],
+                            params: Mapping[str, Any]) -> None:
+    """Move SIFT's keypoints by −`SIFT_PIXEL_OFFSET` in x and y."""
+    for keypoint in keypoints:
+        x, y = keypoint.pt
+        keypoint.pt = (x - SIFT_PIXEL_OFFSET, y - SIFT_PIXEL_OFFSET)
+
+
+def orb_keypoints_in_place(keypoints: Any, size: tuple[int, int],
+                           params: Mapping[str, Any]) -> None:
+    """Move ORB's keypoints of level l from ``x_l · f^l`` to ``(x_l + 0.5) · W / w_l − 0.5``."""
+    width, height = size
+    factor = params['scale_factor']
+    for keypoint in keypoints:
+        if keypoint.octave == 0:
+            continue
+        scale = factor ** keypoint.octave
+        x, y = keypoint.pt
+        keypoint.pt = ((x / scale + 0.5) * width / round(width / scale) - 0.5,
+                       (y / scale + 0.5) * height / round(height / scale) - 0.5)
+
 DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
     'SIFT': AlgorithmSpec({
         'max_features': MAX_FEATURES,
@@ -117,7 +158,7 @@ DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
         'sigma': Param(1.6, 'Gaussian sigma of the first octave', 0.1),
     }, lambda p: _cv.SIFT_create(p['max_features'], p['n_octave_layers'],
                                  p['contrast_threshold'], p['edge_threshold'], p['sigma']),
-        cv2.NORM_L2, native_budget=True),
+        cv2.NORM_L2, native_budget=True, keypoint_fix=sift_keypoints_in_place),
     'ORB': AlgorithmSpec({
         'max_features': MAX_FEATURES,
         'scale_factor': Param(1.2, 'pyramid decimation ratio (Rublee et al. 2011)', 1.01, 2.0),
@@ -126,7 +167,7 @@ DETECTORS_AND_DESCRIPTORS: dict[str, AlgorithmSpec] = {
         'fast_threshold': Param(20, 'FAST intensity threshold', 1, 255),
         'wta_k': Param(2, 'points per BRIEF comparison (2, 3 or 4)', 2, 4),
         'patch_size': Param(31, 'BRIEF patch size, px', 2, 200),
-    }, _orb, cv2.NORM_HAMMING, native_budget=True),
+    }, _orb, cv2.NORM_HAMMING, native_budget=True, keypoint_fix=orb_keypoints_in_place),
     'AKAZE': AlgorithmSpec(_NONLINEAR_SCALE_SPACE, lambda p: _contrib.AKAZE_create(
         threshold=p['threshold'], nOctaves=p['n_octaves'], nOctaveLayers=p['n_octave_layers']),
         cv2.NORM_HAMMING),
@@ -223,6 +264,7 @@ class FeatureAlgorithm:
     _detector: Backend = field(repr=False)
     _descriptor: Backend = field(repr=False)
     _budget_after_detect: bool = field(repr=False)
+    _keypoint_fix: KeypointFix | None = field(default=None, repr=False)
 
     @property
     def binary(self) -> bool:
@@ -248,15 +290,21 @@ class FeatureAlgorithm:
             return self._no_features()
         if self._detector is self._descriptor and not self._budget_after_detect:
             keypoints, descriptors = self._detector.detectAndCompute(gray, None)
+            self._fix(keypoints, gray)
         else:
             keypoints = self._detector.detect(gray, None)
             budget = self.params['max_features']
             if budget and len(keypoints) > budget:
                 keypoints = sorted(keypoints, key=lambda kp: -kp.response)[:budget]
+            self._fix(keypoints, gray)  # described where the feature is
             keypoints, descriptors = self._descriptor.compute(gray, keypoints)
         if descriptors is None or len(keypoints) == 0:
             return self._no_features()
         return Features(tuple(keypoints), np.asarray(descriptors))
+
+    def _fix(self, keypoints: Any, gray: NDArray[np.uint8]) -> None:
+        if self._keypoint_fix is not None:
+            self._keypoint_fix(keypoints, (gray.shape[1], gray.shape[0]), self.params)
 
     def _no_features(self) -> Features:
         empty = np.zeros((0, 32), np.uint8) if self.binary else np.zeros((0, 128), np.float32)
@@ -286,9 +334,11 @@ def create_feature_algorithm(name: str, **params: Any) -> FeatureAlgorithm:
         assert spec.norm is not None
         norm = _orb_norm(values) if detector_name == 'ORB' else spec.norm
         return FeatureAlgorithm(name, values, norm, detector, detector,
-                                not spec.native_budget and bool(values['max_features']))
+                                not spec.native_budget and bool(values['max_features']),
+                                spec.keypoint_fix)
     make_descriptor, norm = DESCRIPTORS[descriptor_name]
-    return FeatureAlgorithm(name, values, norm, detector, make_descriptor(detector_name), True)
+    return FeatureAlgorithm(name, values, norm, detector, make_descriptor(detector_name), True,
+                            spec.keypoint_fix)
 
 
 def _split(name: str) -> tuple[str, str | None]:

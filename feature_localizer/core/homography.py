@@ -129,19 +129,32 @@ def estimate_homography(
     if len(src) < config.min_inliers:
         return HomographyEstimate(None, none, f'too few matches ({len(src)} < '
                                               f'{config.min_inliers})')
-    found, mask = cv2.findHomography(src, dst, ESTIMATORS[config.method],
+    H, inlier_mask = robust_fit(src, dst, config)
+    if H is None:
+        return HomographyEstimate(None, none, 'no homography found')
+    failure = _quality_failure(H, int(inlier_mask.sum()), frame_size, map_size, config)
+    if failure:
+        return HomographyEstimate(None, inlier_mask, failure)
+    return HomographyEstimate(H / H[2, 2], inlier_mask)
+
+
+def robust_fit(frame_xy: FloatArray, map_xy: FloatArray, config: HomographyConfig
+               ) -> tuple[FloatArray | None, NDArray[np.bool_]]:
+    """Return the robust estimator's homography and inlier mask, before any quality gate.
+
+    None and no inliers when it finds no model (fewer than four points, all degenerate).
+    """
+    none = np.zeros(len(frame_xy), dtype=bool)
+    if len(frame_xy) < 4:
+        return None, none
+    found, mask = cv2.findHomography(frame_xy, map_xy, ESTIMATORS[config.method],
                                      config.reprojection_threshold,
                                      maxIters=config.max_iterations,
                                      confidence=config.confidence)
     # OpenCV returns None (not typed so) when no model was found
     if found is None or mask is None or np.size(found) != 9:
-        return HomographyEstimate(None, none, 'no homography found')
-    inlier_mask = np.asarray(mask).reshape(-1).astype(bool)
-    H = np.asarray(found, dtype=np.float64)
-    failure = _quality_failure(H, int(inlier_mask.sum()), frame_size, map_size, config)
-    if failure:
-        return HomographyEstimate(None, inlier_mask, failure)
-    return HomographyEstimate(H / H[2, 2], inlier_mask)
+        return None, none
+    return np.asarray(found, dtype=np.float64), np.asarray(mask).reshape(-1).astype(bool)
 
 
 def _quality_failure(H: FloatArray, inliers: int, frame_size: tuple[int, int],

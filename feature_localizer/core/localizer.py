@@ -16,6 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.covariance_calibration import (
+    CovarianceCalibration,
+    packaged_covariance_calibration,
+)
 from feature_localizer.core.decomposition import (
     choose,
     decompose,
@@ -34,6 +38,13 @@ from feature_localizer.core.homography import (
     HomographyEstimate,
 )
 from feature_localizer.core.image_array import ImageArray
+from feature_localizer.core.integrity import (
+    check_pose,
+    inlier_spread,
+    IntegrityConfig,
+    PoseEvidence,
+    rival_placement,
+)
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
 from feature_localizer.core.pose_refinement import (
@@ -46,6 +57,10 @@ from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
 #: Pipeline stages, in order, as keys of `LocalizationResult.timings_ms`.
 STAGES = ('detect', 'match', 'homography', 'decompose', 'refine', 'total')
+#: What `LocalizationResult.check` names when a frame fails before the integrity checks
+#: (`integrity.CHECKS` name the others): no features, no acceptable homography, no
+#: physically possible decomposition.
+STAGE_CHECKS = ('features', 'homography', 'decomposition')
 
 
 @dataclass(frozen=True)
@@ -76,6 +91,11 @@ class LocalizationResult:
         Milliseconds per stage of `STAGES` that ran.
     failure : str or None
         Why the frame was not localized.
+    check : str or None
+        The check that failed it (one of `STAGE_CHECKS` or `integrity.CHECKS`); None when
+        localized.
+    spread : float or None
+        `integrity.inlier_spread` of the inliers, once there was a pose to check.
 
     """
 
@@ -91,6 +111,8 @@ class LocalizationResult:
     covariance: PoseCovariance | None = None
     timings_ms: dict[str, float] = field(default_factory=dict)
     failure: str | None = None
+    check: str | None = None
+    spread: float | None = None
     matched_frame_xy: FloatArray | None = field(default=None, repr=False)
     matched_map_xy: FloatArray | None = field(default=None, repr=False)
     inlier_mask: NDArray[np.bool_] | None = field(default=None, repr=False)
@@ -164,13 +186,20 @@ class Localizer:
     homography : HomographyConfig, optional
     refine : bool
         Refine the decomposed pose on the known ground plane (`pose_refinement`).
+    integrity : IntegrityConfig, optional
+        The checks a pose must pass to be reported (`integrity`; default: on).
+    covariance_calibration : CovarianceCalibration, optional
+        Variance factors of the pose covariance per algorithm (`covariance_calibration`;
+        default: the packaged calibration; ``CovarianceCalibration()`` for the raw one).
 
     """
 
     def __init__(self, map_view: MapView, frame_camera: CameraModel, algorithm: str = 'SIFT',
                  algorithm_params: dict[str, Any] | None = None,
                  matcher: MatcherConfig | None = None,
-                 homography: HomographyConfig | None = None, refine: bool = True) -> None:
+                 homography: HomographyConfig | None = None, refine: bool = True,
+                 integrity: IntegrityConfig | None = None,
+                 covariance_calibration: CovarianceCalibration | None = None) -> None:
         if frame_camera.is_distorted:
             raise ValueError('the Localizer takes undistorted frames: give it the pinhole '
                              'model of the undistorted images')
@@ -179,6 +208,10 @@ class Localizer:
         self.matcher_config = matcher or MatcherConfig()
         self.homography_config = homography or HomographyConfig()
         self.refine = refine
+        self.integrity = integrity or IntegrityConfig()
+        self.covariance_calibration = (packaged_covariance_calibration()
+                                       if covariance_calibration is None
+                                       else covariance_calibration)
         self._previous_R: FloatArray | None = None
         self.set_algorithm(algorithm, **(algorithm_params or {}))
 
@@ -206,6 +239,7 @@ class Localizer:
         matcher = DescriptorMatcher(algorithm.norm, self.matcher_config)
         matcher.set_map(map_features.descriptors)
         self._algorithm, self._map_features, self._matcher = algorithm, map_features, matcher
+        self._variance_factor = self.covariance_calibration.factor(algorithm.name)
         self._previous_R = None
 
     def localize(self, frame: ImageArray) -> LocalizationResult:
@@ -229,7 +263,7 @@ class Localizer:
         timer.lap('detect')
         counts['features_frame'] = len(features)
         if len(features) == 0:
-            return LocalizationResult(**counts, timings_ms=timings,
+            return LocalizationResult(**counts, timings_ms=timings, check='features',
                                       failure='no features in the frame (no texture?)')
         found = match_and_fit(features, self._map_features, self._matcher,
                               self.frame_camera.size, self.map_view.camera.size,
@@ -239,7 +273,8 @@ class Localizer:
                       matched_map_xy=map_xy, inliers=estimate.inliers,
                       inlier_mask=estimate.inlier_mask)
         if estimate.H is None:
-            return LocalizationResult(**counts, timings_ms=timings, failure=estimate.failure)
+            return LocalizationResult(**counts, timings_ms=timings, check='homography',
+                                      failure=estimate.failure)
         H = estimate.H
         footprint = apply_homography(H, five_points(*self.frame_camera.size))
         choice = self._decompose(H, map_xy[estimate.inlier_mask])
@@ -248,8 +283,7 @@ class Localizer:
         if motion is None:
             return LocalizationResult(**counts, H=H, decomposition=choice,
                                       footprint_xy=footprint, timings_ms=timings,
-                                      failure=choice.failure)
-        self._previous_R = motion.R
+                                      check='decomposition', failure=choice.failure)
         T_world_map = self.map_view.T_world_cam
         T_world_cam = T_world_map @ motion.T_map_frame(self.map_view.plane_distance)
         inliers = estimate.inlier_mask
@@ -259,12 +293,27 @@ class Localizer:
             T_world_cam = refine_on_plane(T_world_cam, frame_points, world_points,
                                           self.frame_camera.K)
         covariance = pose_covariance(T_world_cam, frame_points, world_points,
-                                     self.frame_camera.K)
+                                     self.frame_camera.K).scaled(self._variance_factor)
+        spread = inlier_spread(frame_points, H, self.frame_camera.size,
+                               self.map_view.camera.size)
+        rejected = None
+        if self.integrity.enabled:
+            rival = rival_placement(frame_xy, map_xy, inliers, H, self.frame_camera.size,
+                                    self.homography_config)
+            evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
+                                    estimate.inliers, rival)
+            rejected = check_pose(evidence, self.integrity, self.homography_config.min_inliers)
         timer.lap('refine')
+        if rejected is not None:
+            return LocalizationResult(**counts, H=H, decomposition=choice,
+                                      footprint_xy=footprint, timings_ms=timings,
+                                      check=rejected.check, failure=rejected.reason,
+                                      spread=spread)
+        self._previous_R = motion.R
         return LocalizationResult(**counts, H=H, decomposition=choice, T_world_cam=T_world_cam,
                                   T_map_cam=T_world_map.inverse() @ T_world_cam,
                                   footprint_xy=footprint, covariance=covariance,
-                                  timings_ms=timings)
+                                  timings_ms=timings, spread=spread)
 
     def _decompose(self, H: FloatArray, map_inliers_xy: FloatArray) -> DecompositionChoice:
         K_map = self.map_view.camera.K

@@ -99,6 +99,10 @@ class PoseCovariance:
         """σ of world x, y, z (m) and of yaw, the rotation about world z (degrees)."""
         return xyz_yaw_sigmas(self.covariance)
 
+    def scaled(self, variance_factor: float) -> PoseCovariance:
+        """Return the same uncertainty with every variance times ``variance_factor``."""
+        return PoseCovariance(self.covariance * variance_factor, self.rms_px, self.points)
+
     @property
     def is_valid(self) -> bool:
         """Finite, symmetric and positive definite (`is_usable_covariance`)."""

@@ -6,6 +6,8 @@ of the height or `FALSE_FIX_ROTATION_DEG` off: a pose a flight controller would 
 
 from __future__ import annotations
 
+from feature_localizer.core import covariance_calibration
+
 #: A pose is correct within this share of the camera's height above the map plane ...
 CORRECT_POSITION_REL = 0.02
 #: ... and this rotation error (degrees).
@@ -15,8 +17,9 @@ CORRECT_ROTATION_DEG = 2.0
 #: A localized pose this far off (share of the height, or degrees of rotation) is a false fix.
 FALSE_FIX_POSITION_REL = 0.05
 FALSE_FIX_ROTATION_DEG = 5.0
-#: χ² quantile of 95 % for 3 degrees of freedom: the 95 % position ellipsoid.
-CHI2_3DOF_95 = 7.815
+#: χ² quantile of 95 % for 3 degrees of freedom: the 95 % position ellipsoid (defined where the
+#: covariance is calibrated).
+CHI2_3DOF_95 = covariance_calibration.CHI2_3DOF_95
 
 
 def is_false_fix(position_rel_height: float | None, rotation_deg: float | None) -> bool:

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import os
 from pathlib import Path
 
+from feature_localizer.core.covariance_calibration import CovarianceCalibration
+from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.evaluation.report import (
     markdown_table,
     write_csv,
@@ -60,11 +62,13 @@ class OutputPaths:
 
 
 def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], every: int = 1,
-                     progress: Callable[[str], Progress | None] | None = None
-                     ) -> DatasetEvaluation:
+                     progress: Callable[[str], Progress | None] | None = None,
+                     integrity: IntegrityConfig | None = None,
+                     calibration: CovarianceCalibration | None = None) -> DatasetEvaluation:
     """Evaluate each of ``algorithms`` on every ``every``-th frame of the dataset ``folder``.
 
-    ``progress(algorithm)`` gives the progress callback of one algorithm's run.
+    ``progress(algorithm)`` gives the progress callback of one algorithm's run; ``integrity``
+    and ``calibration`` configure the checks and the covariance (`evaluate`).
 
     Raises
     ------
@@ -75,8 +79,8 @@ def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], 
 
     """
     inputs = EvaluationInputs.of(load_dataset(folder))
-    reports = tuple(evaluate(inputs, name, every, progress(name) if progress else None)
-                    for name in algorithms)
+    reports = tuple(evaluate(inputs, name, every, progress(name) if progress else None,
+                             integrity, calibration) for name in algorithms)
     return DatasetEvaluation(inputs, reports)
 
 

@@ -3,7 +3,9 @@
 For each scenario of `FLIGHTS` the dataset folder ``BAGS/NAME/`` is rendered unless it holds a
 bag already, then it is evaluated as ``feature-localizer evaluate`` evaluates a dataset
 (`dataset_evaluation`), every `DEFAULT_ALGORITHMS` algorithm on every n-th frame (about 75
-frames a flight, so the whole job stays within minutes). Writes ``RESULTS/NAME/`` (JSON, plots,
+frames a flight, so the whole job stays within minutes); ``z_sweep`` once more without the
+integrity checks, to show what they cost, and the adversarial set (`adversarial`) with and
+without them. Writes ``RESULTS/NAME/`` (JSON, plots,
 TUM trajectories) and ``RESULTS/results.md``. ``feature-localizer main`` (``make main``) runs it.
 """
 
@@ -13,11 +15,15 @@ from collections.abc import Callable
 from pathlib import Path
 import time
 
+from feature_localizer.core.integrity import IntegrityConfig
+from feature_localizer.evaluation.adversarial import build_cases, outcome_table, run_cases
 from feature_localizer.evaluation.dataset_evaluation import (
+    DatasetEvaluation,
     evaluate_dataset,
     OutputPaths,
     write_outputs,
 )
+from feature_localizer.evaluation.integrity_cost import integrity_cost, integrity_cost_table
 from feature_localizer.evaluation.report import scale_bin_table
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
 from feature_localizer.sim.flight_writer import remove_bag, write_flight
@@ -25,6 +31,27 @@ from feature_localizer.sim.scenario import load_scenario
 
 #: Scenario → evaluate every n-th frame (about 75 frames each at the manifests' lengths).
 FLIGHTS = {'hover_rotate': 10, 'z_sweep': 8, 'survey': 16}
+#: Views of each adversarial case.
+ADVERSARIAL_VIEWS = 4
+
+
+def _integrity_cost_section(folder: Path, every: int, evaluation: DatasetEvaluation) -> str:
+    without = evaluate_dataset(folder, DEFAULT_ALGORITHMS, every,
+                               integrity=IntegrityConfig(enabled=False))
+    costs = [integrity_cost(off, on) for off, on in zip(without.reports, evaluation.reports,
+                                                           strict=True)]
+    return ('What the integrity checks cost, the same frames without and with them (kept: '
+            'correct without the checks and still reported with them):\n\n'
+            f'{integrity_cost_table(costs)}\n')
+
+
+def _adversarial_section() -> str:
+    cases = build_cases(views=ADVERSARIAL_VIEWS)
+    without = run_cases(cases, DEFAULT_ALGORITHMS, IntegrityConfig(enabled=False))
+    with_checks = run_cases(cases, DEFAULT_ALGORITHMS)
+    return (f'### adversarial set ({ADVERSARIAL_VIEWS} views a case; '
+            '`feature-localizer experiment adversarial`)\n\n'
+            f'{outcome_table(with_checks, without)}\n')
 
 
 def run_main_job(results: Path, bags: Path, say: Callable[[str], None] = print) -> str:
@@ -54,7 +81,11 @@ def run_main_job(results: Path, bags: Path, say: Callable[[str], None] = print) 
             section += ('\nCorrect % (position within 2 % of height; frames) per scale change, '
                         'frame GSD / map GSD:\n\n'
                         f'{scale_bin_table(evaluation.reports)}\n')
+            say(f'evaluating {name} again without the integrity checks ...')
+            section += f'\n{_integrity_cost_section(folder, every, evaluation)}\n'
         sections.append(section)
+    say('localizing the adversarial set with and without the integrity checks ...')
+    sections.append(_adversarial_section())
     elapsed = time.perf_counter() - started
     text = '\n'.join(sections) + f'\n(evaluated in {elapsed / 60:.1f} min)\n'
     results.mkdir(parents=True, exist_ok=True)

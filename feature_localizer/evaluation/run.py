@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from feature_localizer.core.covariance_calibration import CovarianceCalibration
 from feature_localizer.core.ground_truth import heading_deg, pose_error, rmse, wrap_deg
+from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import LocalizationResult, Localizer
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.pose_refinement import xyz_yaw_sigmas
@@ -70,6 +72,11 @@ class FrameRecord:
     stage_ms: dict[str, float] = field(default_factory=dict)
     #: Why the frame was not localized (None if it was).
     failure: str | None = None
+    #: The check that failed it (`Localizer` STAGE_CHECKS, `integrity.CHECKS`); None if
+    #: localized.
+    check: str | None = None
+    #: `integrity.inlier_spread` of the inliers (None before there was a pose).
+    inlier_spread: float | None = None
     T_world_est: RigidTransform | None = field(default=None, repr=False)
     T_world_true: RigidTransform | None = field(default=None, repr=False)
 
@@ -79,7 +86,7 @@ class FrameRecord:
                 'features_map', 'features_frame', 'matches_ratio', 'inliers', 'inlier_ratio',
                 'localized', 'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
                 'tilt_error_deg', 'rotation_error_deg', 'position_error_xyz_m', 'covariance',
-                'position_nees', 'ms', 'stage_ms', 'failure')
+                'position_nees', 'ms', 'stage_ms', 'failure', 'check', 'inlier_spread')
         document = {key: getattr(self, key) for key in keys}
         if self.position_error_xyz_m is not None:
             document['position_error_xyz_m'] = list(self.position_error_xyz_m)
@@ -212,8 +219,12 @@ class EvaluationInputs:
 
 
 def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
-             progress: Progress | None = None) -> AlgorithmReport:
+             progress: Progress | None = None, integrity: IntegrityConfig | None = None,
+             calibration: CovarianceCalibration | None = None) -> AlgorithmReport:
     """Localize every ``every``-th frame of the dataset with ``algorithm``.
+
+    ``integrity`` configures the checks a pose must pass (default: on, `IntegrityConfig`),
+    ``calibration`` the covariance's (default: the packaged one; `Localizer`).
 
     Raises
     ------
@@ -222,7 +233,8 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
 
     """
     dataset, undistorter = inputs.dataset, inputs.undistorter
-    localizer = Localizer(inputs.map_view, undistorter.output, algorithm)
+    localizer = Localizer(inputs.map_view, undistorter.output, algorithm,
+                          integrity=integrity, covariance_calibration=calibration)
     total = (inputs.frame_count + every - 1) // every
     records = []
     with BagReader(dataset.bag) as bag:
@@ -303,7 +315,8 @@ def _record(index: int, stamp: float, result: LocalizationResult,
         tilt_error_deg=error.tilt_deg if error else None,
         ms=float(result.timings_ms.get('total', math.nan)),
         stage_ms={k: float(v) for k, v in result.timings_ms.items()},
-        failure=result.failure, T_world_est=result.T_world_cam, T_world_true=T_true)
+        failure=result.failure, check=result.check, inlier_spread=result.spread,
+        T_world_est=result.T_world_cam, T_world_true=T_true)
 
 
 def _scale(map_view: MapView, undistorter: Undistorter, T_true: RigidTransform | None) -> float:

@@ -46,8 +46,8 @@ SILENT_AFTER_S = 5.0
 PARAMETERS = (
     ParameterSpec('dataset', '', 'dataset folder (map camera, its pose and the MAV camera)',
                   read_only=True, check=non_empty),
-    ParameterSpec('world_frame', 'world', 'frame_id of the markers', read_only=True,
-                  check=non_empty),
+    ParameterSpec('world_frame', 'map', 'frame_id of the markers (REP 105: map)',
+                  read_only=True, check=non_empty),
     ParameterSpec('rate_hz', 10.0, 'marker updates per second', read_only=True, low=0.0,
                   high=1000.0, check=positive),
     ParameterSpec('path_length', 2000, 'estimated positions kept for the path', read_only=True,

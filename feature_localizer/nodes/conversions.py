@@ -6,6 +6,7 @@ from array import array
 from typing import Any
 
 from geometry_msgs.msg import Pose, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
 import numpy as np
 from numpy.typing import NDArray
 from sensor_msgs.msg import CameraInfo, Image
@@ -13,6 +14,7 @@ from std_msgs.msg import Header
 
 from feature_localizer.core.calibration_files import camera_from_info_fields, camera_info_fields
 from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.fix_velocity import Twist
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.image_messages import array_to_image_fields
 
@@ -37,7 +39,31 @@ def pose_with_covariance(T: RigidTransform, covariance: NDArray[np.float64],
     msg = PoseWithCovarianceStamped()
     msg.header = header
     msg.pose.pose = rigid_to_pose(T)
-    msg.pose.covariance = [float(v) for v in np.asarray(covariance).reshape(36)]
+    msg.pose.covariance = _covariance_field(covariance)
+    return msg
+
+
+def _covariance_field(covariance: NDArray[np.float64]) -> list[float]:
+    """Return a 6×6 matrix as the 36 row-major floats of a ROS covariance field."""
+    return [float(v) for v in np.asarray(covariance).reshape(36)]
+
+
+def odometry_message(T: RigidTransform, covariance: NDArray[np.float64], twist: Twist,
+                     header: Header, child_frame_id: str) -> Odometry:
+    """``nav_msgs/Odometry`` of a fix and the twist since the one before.
+
+    Pose and covariance in the header's frame (as `pose_with_covariance`), the twist in
+    ``child_frame_id``'s axes with its covariance.
+    """
+    msg = Odometry()
+    msg.header = header
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose = rigid_to_pose(T)
+    msg.pose.covariance = _covariance_field(covariance)
+    linear, angular = msg.twist.twist.linear, msg.twist.twist.angular
+    linear.x, linear.y, linear.z = (float(v) for v in twist.linear)
+    angular.x, angular.y, angular.z = (float(v) for v in twist.angular)
+    msg.twist.covariance = _covariance_field(twist.covariance)
     return msg
 
 

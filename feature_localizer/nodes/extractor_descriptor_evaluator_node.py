@@ -8,10 +8,15 @@ Everything `LocalizationNode` does (``~/stats``, ``~/matches``, ``~/footprint``)
   refined on the ground plane, published as soon as the frame is localized.
 - ``~/pose_with_covariance`` and ``~/body_pose_with_covariance``
   (``PoseWithCovarianceStamped``, frame ``world_frame``): the camera's pose, and the MAV body's
-  (through ``T_body_cam`` of the dataset's mocap.yaml, identity without one), each with its 6×6
-  covariance from the plane refinement (`pose_refinement`). A pose whose covariance is not
-  finite and positive definite goes out on ``~/pose`` only, counted as skipped here: never a
-  pose with a covariance that cannot be trusted.
+  (through the ``T_body_cam`` parameter, else the dataset mocap.yaml's, else identity), each
+  with its 6×6 covariance from the plane refinement (`pose_refinement`, calibrated). A pose
+  whose covariance is not finite and positive definite goes out on ``~/pose`` only, counted as
+  skipped here: never a pose with a covariance that cannot be trusted.
+- ``~/odometry`` and ``~/body_odometry`` (``nav_msgs/Odometry``): the same poses with the
+  velocity since the previous fix (`fix_velocity`: its covariance from both fixes', in the
+  child frame's axes), ``child_frame_id`` ``camera_frame`` and ``body_frame``; only when there
+  was a fix at most ``velocity_gap`` seconds before (a pose without a velocity is on the topics
+  above). Frame names follow REP 105: ``map`` (the world), ``base_link`` (the body).
 - ``~/error`` (`LocalizationError`): against ``mav/pose_ground_truth`` (``PoseStamped`` of the
   camera in the world, from position_rotation_transform_node) interpolated at the frame stamp.
 - ``results_csv`` (read-only parameter; '' for none): one row per processed frame, for plotting
@@ -42,9 +47,12 @@ import time
 from typing import Any, TextIO
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
+from feature_localizer.core.fix_velocity import FixVelocity
 from feature_localizer.core.ground_truth import pose_error, PoseBuffer, PoseError
 from feature_localizer.core.localizer import LocalizationResult, STAGES
 from feature_localizer.core.pose_refinement import attached_frame_covariance
@@ -52,10 +60,19 @@ from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.pose_cdr import parse_pose_stamped
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import DecomposedHomography, LocalizationError
-from feature_localizer.nodes.conversions import pose_with_covariance, rigid_to_pose
+from feature_localizer.nodes.conversions import (
+    odometry_message,
+    pose_with_covariance,
+    rigid_to_pose,
+)
 from feature_localizer.nodes.localization_node import LocalizationNode
 from feature_localizer.nodes.node_runner import run_node
-from feature_localizer.nodes.parameters import non_empty, ParameterError, ParameterSpec
+from feature_localizer.nodes.parameters import (
+    non_empty,
+    ParameterError,
+    ParameterSpec,
+    positive,
+)
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'extractor_descriptor_evaluator_node'
@@ -73,9 +90,31 @@ CSV_COLUMNS = (['stamp', 'algorithm', 'features_map', 'features_frame', 'matches
                   'tilt_error_deg', 'rotation_error_deg',
                   'sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg'])
 
+def _mount(value: Any) -> str | None:
+    if len(value) == 0:
+        return None
+    if len(value) != 7:
+        return f'must be [] or [x, y, z, qx, qy, qz, qw], got {len(value)} numbers'
+    try:
+        RigidTransform.from_measured_pose(value[:3], value[3:])
+    except ValueError as err:
+        return str(err)
+    return None
+
+
 PARAMETERS = (
-    ParameterSpec('world_frame', 'world', 'frame_id of the poses and errors', read_only=True,
-                  check=non_empty),
+    ParameterSpec('world_frame', 'map', 'frame_id of the poses and errors (REP 105: map)',
+                  read_only=True, check=non_empty),
+    ParameterSpec('camera_frame', 'cam0_optical_frame', "child_frame_id of ~/odometry (the "
+                  "camera's optical frame)", read_only=True, check=non_empty),
+    ParameterSpec('body_frame', 'base_link', 'child_frame_id of ~/body_odometry (REP 105: '
+                  'base_link)', read_only=True, check=non_empty),
+    ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "
+                  "qz, qw] (m; [] for the dataset mocap.yaml's T_body_cam)", read_only=True,
+                  check=_mount, kind=Parameter.Type.DOUBLE_ARRAY),
+    ParameterSpec('velocity_gap', 0.5, 'longest time, in seconds, between two fixes that '
+                  'still gives a velocity on the odometry topics', low=0.0, high=3600.0,
+                  check=positive),
     ParameterSpec('map_frame', 'cam1', 'frame_id of the decomposition (the map camera)',
                   read_only=True, check=non_empty),
     ParameterSpec('results_csv', '', "file to write one row per processed frame to ('' for "
@@ -119,8 +158,11 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                                                '~/pose_with_covariance', reliable)
         self._body_pose_cov = self.create_publisher(PoseWithCovarianceStamped,
                                                     '~/body_pose_with_covariance', reliable)
-        self._T_cam_body = (self.dataset.mocap.T_body_cam.inverse() if self.dataset is not None
-                            else RigidTransform.identity())
+        self._T_cam_body = self._body_mount().inverse()
+        self._odometry = self.create_publisher(Odometry, '~/odometry', reliable)
+        self._body_odometry = self.create_publisher(Odometry, '~/body_odometry', reliable)
+        self._camera_velocity = FixVelocity(self.parameters['velocity_gap'])
+        self._body_velocity = FixVelocity(self.parameters['velocity_gap'])
         self._error = self.create_publisher(LocalizationError, '~/error', reliable)
         self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth,
                                  GROUND_TRUTH_QOS, raw=True)
@@ -197,6 +239,14 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                                             deadline))
             self._settle()
 
+    def _body_mount(self) -> RigidTransform:
+        """T_body_cam: the parameter, else the dataset's mocap.yaml, else identity."""
+        mount = self.parameters['T_body_cam']
+        if mount:
+            return RigidTransform.from_measured_pose(mount[:3], mount[3:])
+        return (self.dataset.mocap.T_body_cam if self.dataset is not None
+                else RigidTransform.identity())
+
     def _publish_with_covariance(self, header: Header, result: LocalizationResult) -> None:
         assert result.T_world_cam is not None
         if result.covariance is None or not result.covariance.is_valid:
@@ -207,6 +257,17 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         T_world_body, body_covariance = attached_frame_covariance(
             result.T_world_cam, covariance, self._T_cam_body)
         self._body_pose_cov.publish(pose_with_covariance(T_world_body, body_covariance, header))
+        stamp = stamp_seconds(header)
+        for velocity, publisher, child, T, C in (
+                (self._camera_velocity, self._odometry, self.parameters['camera_frame'],
+                 result.T_world_cam, covariance),
+                (self._body_velocity, self._body_odometry, self.parameters['body_frame'],
+                 T_world_body, body_covariance)):
+            twist = velocity.update(stamp, T, C)
+            if twist is None:
+                self.health.count(f'{child} fixes without velocity')
+                continue
+            publisher.publish(odometry_message(T, C, twist, header, child))
 
     def _finish(self, item: _Awaiting, truth: RigidTransform | None) -> None:
         result = item.result

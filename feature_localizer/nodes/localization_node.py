@@ -32,12 +32,17 @@ from sensor_msgs.msg import CameraInfo, Image
 from std_msgs.msg import Header
 
 from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.covariance_calibration import (
+    CovarianceCalibration,
+    load_covariance_calibration,
+)
 from feature_localizer.core.drawing import annotate_localization
 from feature_localizer.core.features import create_feature_algorithm, known_algorithms
+from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import LocalizationResult, Localizer, STAGES
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import MatcherConfig
-from feature_localizer.errors import FeatureLocalizerError
+from feature_localizer.errors import ConfigError, FeatureLocalizerError
 from feature_localizer.io.dataset import load_dataset, load_map_files
 from feature_localizer.io.image_messages import to_opencv
 from feature_localizer.msg import FrameStatistics
@@ -75,6 +80,10 @@ PARAMETERS = (
                   low=0, high=100000),
     ParameterSpec('ratio', 0.75, "Lowe's ratio test: a match is kept when its distance is "
                   'below this share of the second best', low=0.0, high=1.0, check=_ratio),
+    ParameterSpec('integrity_checks', True, 'report a pose only if it passes the integrity '
+                  'checks (spread, uniqueness, uncertainty; false: every pose found)'),
+    ParameterSpec('covariance_calibration', '', 'yaml of variance factors per algorithm '
+                  "(feature-localizer calibrate; '' for the packaged one)", read_only=True),
 )
 
 
@@ -94,6 +103,7 @@ class LocalizationNode(Node):
         self.dataset = load_dataset(p['dataset']) if p['dataset'] else None
         self.map_view = (self.dataset.map_view() if self.dataset is not None
                          else _load_map_files(p['map_image'], p['map_camchain'], p['map_pose']))
+        self.covariance_calibration = _load_calibration(p['covariance_calibration'])
         self.health = NodeHealth(self)
         self.health.expect('frames', SILENT_AFTER_S, 'frame on image_rect')
         self.health.expect('camera_info', SILENT_AFTER_S, 'camera model on camera_info_rect')
@@ -226,9 +236,11 @@ class LocalizationNode(Node):
             return None
         if self.localizer is None:
             p = self.parameters
-            self.localizer = Localizer(self.map_view, self.frame_model, p['algorithm'],
-                                       {'max_features': p['max_features']},
-                                       MatcherConfig(ratio=p['ratio']))
+            self.localizer = Localizer(
+                self.map_view, self.frame_model, p['algorithm'],
+                {'max_features': p['max_features']}, MatcherConfig(ratio=p['ratio']),
+                integrity=IntegrityConfig(enabled=p['integrity_checks']),
+                covariance_calibration=self.covariance_calibration)
         return self.localizer
 
     def _statistics(self, header: Header, algorithm: str,
@@ -240,6 +252,7 @@ class LocalizationNode(Node):
         stats.matches, stats.inliers = result.matches_ratio, result.inliers
         stats.inlier_ratio = float(result.inlier_ratio)
         stats.localized, stats.failure = result.localized, result.failure or ''
+        stats.check = result.check or ''
         for stage in STAGES:
             setattr(stats, f'{stage}_ms', float(result.timings_ms.get(stage, 0.0)))
         stats.frames_dropped = self.health.counter('frames dropped')
@@ -260,6 +273,12 @@ class LocalizationNode(Node):
     # --- parameters -------------------------------------------------------------------------
 
     def _apply(self, changed: dict[str, Any]) -> None:
+        if 'integrity_checks' in changed:
+            checks = IntegrityConfig(enabled=changed['integrity_checks'])
+            with self._lock:
+                if self.localizer is not None:
+                    self.localizer.integrity = checks
+            self.get_logger().info(f"integrity checks {'on' if checks.enabled else 'off'}")
         if not {'algorithm', 'max_features', 'ratio'} & set(changed):
             return
         with self._lock:
@@ -268,6 +287,16 @@ class LocalizationNode(Node):
         self.health.show('algorithm', p['algorithm'])
         self.get_logger().info(f"algorithm {p['algorithm']} (max_features "
                                f"{p['max_features']}, ratio {p['ratio']})")
+
+
+def _load_calibration(path: str) -> CovarianceCalibration | None:
+    """Read the parameter's calibration file (None: the packaged one); refuse a broken one."""
+    if not path:
+        return None
+    try:
+        return load_covariance_calibration(path)
+    except ConfigError as err:
+        raise ParameterError('covariance_calibration', str(err)) from err
 
 
 def _load_map_files(map_image: str, map_camchain: str, map_pose: str) -> MapView:

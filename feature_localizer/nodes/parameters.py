@@ -57,8 +57,8 @@ class ParameterSpec:
     Attributes
     ----------
     name : str
-    default : bool, int, float, str or list of str
-        Also gives the type (a list is a string array).
+    default : bool, int, float, str or list of str or float
+        Also gives the type (a list is a string array unless ``kind`` says otherwise).
     description : str
     read_only : bool
         Set at start-up only.
@@ -66,6 +66,8 @@ class ParameterSpec:
         Inclusive range declared to rclpy (``FloatingPointRange`` or ``IntegerRange``).
     check : callable, optional
         Further rule, see `Check`.
+    kind : Parameter.Type, optional
+        The type where the default does not tell it (``DOUBLE_ARRAY`` for an empty list).
 
     """
 
@@ -76,10 +78,13 @@ class ParameterSpec:
     low: float | None = None
     high: float | None = None
     check: Check | None = None
+    kind: Parameter.Type | None = None
 
     @property
     def type(self) -> Parameter.Type:
         """The parameter's ROS type."""
+        if self.kind is not None:
+            return self.kind
         if isinstance(self.default, list):
             return Parameter.Type.STRING_ARRAY
         kind: Parameter.Type = Parameter.Type.from_parameter_value(self.default)
@@ -135,7 +140,7 @@ class NodeParameters:
         return self.values[name]
 
     def _declare(self, spec: ParameterSpec) -> Any:
-        default: Any = spec.default if spec.default != [] else Parameter.Type.STRING_ARRAY
+        default: Any = spec.default if spec.default != [] else spec.type
         given = _overrides(self._node).get(spec.name)
         shown = repr(given.value) if given is not None else repr(spec.default)
         self._refusal = None
@@ -148,7 +153,7 @@ class NodeParameters:
             # refused by `check` (its reason), or else by the declared range
             reason = self._refusal or f'must be {spec.range_text()}, got {shown}'
             raise ParameterError(spec.name, reason) from err
-        return list(value or []) if spec.type == Parameter.Type.STRING_ARRAY else value
+        return list(value or []) if spec.type in _ARRAYS else value
 
     def _coerce_live(self, parameters: list[Parameter]) -> list[Parameter]:
         return [coerced(p, self.specs[p.name]) if p.name in self.specs else p
@@ -173,10 +178,18 @@ class NodeParameters:
             self._apply(changed)
 
 
+#: Array types, whose values are returned as lists.
+_ARRAYS = (Parameter.Type.STRING_ARRAY, Parameter.Type.DOUBLE_ARRAY)
+
+
 def coerced(parameter: Parameter, spec: ParameterSpec) -> Parameter:
-    """Return ``parameter`` with an integer value turned into a float for a float parameter."""
+    """Return ``parameter`` with integers turned into floats for a float (array) parameter."""
     if spec.type == Parameter.Type.DOUBLE and parameter.type_ == Parameter.Type.INTEGER:
         return Parameter(parameter.name, Parameter.Type.DOUBLE, float(parameter.value))
+    if (spec.type == Parameter.Type.DOUBLE_ARRAY
+            and parameter.type_ == Parameter.Type.INTEGER_ARRAY):
+        return Parameter(parameter.name, Parameter.Type.DOUBLE_ARRAY,
+                         [float(v) for v in parameter.value])
     return parameter
 
 
@@ -193,7 +206,8 @@ def _overrides(node: Node) -> dict[str, Parameter]:
 def _type_name(kind: Parameter.Type) -> str:
     return {Parameter.Type.BOOL: 'boolean (true or false)', Parameter.Type.INTEGER: 'integer',
             Parameter.Type.DOUBLE: 'number', Parameter.Type.STRING: 'string',
-            Parameter.Type.STRING_ARRAY: "list of strings (e.g. ['/a', '/b'])"}.get(
+            Parameter.Type.STRING_ARRAY: "list of strings (e.g. ['/a', '/b'])",
+            Parameter.Type.DOUBLE_ARRAY: 'list of numbers (e.g. [0.0, 0.5])'}.get(
                 kind, kind.name.lower())
 
 

@@ -37,8 +37,8 @@ PARAMETERS = (
                   check=non_empty),
     ParameterSpec('input_type', 'PoseStamped', 'message type of the mocap input: '
                   f"{' or '.join(INPUT_TYPES)}", read_only=True, check=one_of(INPUT_TYPES)),
-    ParameterSpec('frame_id', 'world', 'frame_id of the published poses (the world frame)',
-                  check=non_empty),
+    ParameterSpec('frame_id', 'map', 'frame_id of the published poses (the world frame; '
+                  'REP 105: map)', check=non_empty),
     ParameterSpec('input_reliability', 'best_effort', 'QoS reliability of the mocap '
                   'subscription: best_effort (matches every publisher, may drop samples when '
                   'busy) or reliable (loses none; needs a reliable publisher)', read_only=True,

@@ -1,0 +1,207 @@
+"""Integrity: checks a localized pose must pass before it is reported, each failure a reason.
+
+A homography can pass every gate of `homography` and still give a pose far off: from a patch
+of matches that covers a sliver of the view, the perspective part of the homography (the tilt,
+and with it the position) is barely constrained, yet the matches fit it to a fraction of a
+pixel. The checks below are about what the pixels can vouch for, not about the truth:
+
+``covariance``
+    The pose's covariance (`pose_refinement.pose_covariance`) is finite and positive definite.
+``spread``
+    The inliers are not crowded into one patch of what the frame sees of the map: the area of
+    their convex hull over the area of the map's outline in the frame (clipped to the frame) is
+    at least ``min_spread``. Where the map fills a sliver of the frame (flying high over a map
+    taken low) a correct fix needs inliers over most of that sliver.
+``uniqueness``
+    No second placement of the frame in the map is nearly as well supported: the robust
+    estimator run again on the matches the chosen homography left out (sequential RANSAC, as
+    in multi-model fitting: Vincent & Laganière 2001, "Detecting planar homographies in an
+    image pair") finds no homography with at least ``rival_share`` of the chosen one's inliers
+    (and at least the homography's ``min_inliers``) that puts the frame's centre elsewhere in
+    the map, more than ``rival_shift`` of the frame's footprint size away. Over a repeated
+    texture (a tiled floor, rows of crops) the copies one period apart get that support; the
+    ratio test does not catch them when the copies differ a little, and which copy wins is
+    chance.
+``uncertainty``
+    A protection level in the sense of GNSS integrity monitoring (RTCA DO-229; Ochieng et al.
+    2003, "GPS integrity and potential impact on aviation safety"): ``k`` standard deviations
+    along the worst direction of the (calibrated) position covariance, ``k ·
+    sqrt(λ_max(Σ_xyz))``, must stay within the alert limit, ``alert_limit`` of the camera's
+    height — the distance beyond which a fix counts as false. A pose the data do not pin down
+    to better than that is not a fix, however well it fits.
+
+`IntegrityConfig(enabled=False)` switches them off (the evaluation measures what they cost).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from feature_localizer.core.footprint import apply_homography, frame_corners, polygon_area
+from feature_localizer.core.homography import HomographyConfig, robust_fit
+from feature_localizer.core.pose_refinement import is_usable_covariance
+from feature_localizer.core.rigid_transform import FloatArray
+
+#: The checks, in the order they run, as `IntegrityFailure.check` names them.
+CHECKS = ('covariance', 'spread', 'uniqueness', 'uncertainty')
+
+
+@dataclass(frozen=True)
+class IntegrityConfig:
+    """Thresholds of the checks (module docstring).
+
+    Attributes
+    ----------
+    enabled : bool
+        Run the checks (else every pose that the pipeline finds is reported).
+    min_spread : float
+        Smallest inlier hull area over the area of the frame that sees the map.
+    rival_share : float
+        Support of a rival placement, as a share of the chosen one's inliers, that makes the
+        placement ambiguous.
+    rival_shift : float
+        Distance of the frame centre's two placements, over the square root of the frame's
+        footprint area in the map, beyond which they are different placements.
+    protection_sigmas : float
+        ``k``: standard deviations of the protection level.
+    alert_limit : float
+        Largest accepted protection level, as a fraction of the camera's height.
+
+    """
+
+    enabled: bool = True
+    min_spread: float = 0.25
+    rival_share: float = 0.5
+    rival_shift: float = 0.1
+    protection_sigmas: float = 2.0
+    alert_limit: float = 0.05
+
+    def __post_init__(self) -> None:
+        """Refuse thresholds outside their ranges."""
+        if not 0.0 <= self.min_spread <= 1.0:
+            raise ValueError(f'min_spread must be in [0, 1], got {self.min_spread:g}')
+        if not 0.0 < self.rival_share <= 1.0:
+            raise ValueError(f'rival_share must be in (0, 1], got {self.rival_share:g}')
+        if not self.rival_shift > 0.0:
+            raise ValueError(f'rival_shift must be positive, got {self.rival_shift:g}')
+        if not self.protection_sigmas > 0.0:
+            raise ValueError(f'protection_sigmas must be positive, got '
+                             f'{self.protection_sigmas:g}')
+        if not self.alert_limit > 0.0:
+            raise ValueError(f'alert_limit must be positive, got {self.alert_limit:g}')
+
+
+@dataclass(frozen=True)
+class IntegrityFailure:
+    """The check that rejected a pose, and why."""
+
+    check: str
+    reason: str
+
+
+def inlier_spread(frame_inliers_xy: FloatArray, H: FloatArray,
+                  frame_size: tuple[int, int], map_size: tuple[int, int]) -> float:
+    """Hull area of the inliers over the area of the frame that sees the map (0 to 1).
+
+    ``H`` maps frame pixels to map pixels; the map's outline goes into the frame through
+    ``H⁻¹`` and is clipped to the frame. 0 when fewer than three inliers or no overlap.
+    """
+    if len(frame_inliers_xy) < 3:
+        return 0.0
+    hull = cv2.convexHull(np.asarray(frame_inliers_xy, np.float32))
+    frame = frame_corners(*frame_size).astype(np.float32)
+    corners = np.column_stack([frame_corners(*map_size), np.ones(4)]) @ np.linalg.inv(H).T
+    if np.all(corners[:, 2] > 0):
+        outline = (corners[:, :2] / corners[:, 2:]).astype(np.float32)
+        area, _ = cv2.intersectConvexConvex(cv2.convexHull(outline), frame)
+    else:  # part of the map behind the frame camera: its outline is unbounded, take the frame
+        area = float(cv2.contourArea(frame))
+    if area <= 0.0:
+        return 0.0
+    return min(1.0, float(cv2.contourArea(hull)) / float(area))
+
+
+@dataclass(frozen=True)
+class Rival:
+    """The best-supported other placement of a frame (`rival_placement`)."""
+
+    inliers: int
+    #: Distance of its frame-centre placement from the chosen one's, over the square root of
+    #: the chosen footprint's area in the map.
+    shift: float
+
+
+def rival_placement(frame_xy: FloatArray, map_xy: FloatArray, inlier_mask: NDArray[np.bool_],
+                    H: FloatArray, frame_size: tuple[int, int],
+                    config: HomographyConfig) -> Rival | None:
+    """Return the placement the matches outside ``inlier_mask`` support best, or None."""
+    outliers = ~inlier_mask
+    if outliers.sum() < config.min_inliers:
+        return None
+    rival, mask = robust_fit(frame_xy[outliers], map_xy[outliers], config)
+    if rival is None:
+        return None
+    corners = frame_corners(*frame_size)
+    centre = np.array([[(frame_size[0] - 1) / 2, (frame_size[1] - 1) / 2]])
+    size = np.sqrt(abs(polygon_area(apply_homography(H, corners))))
+    shift = float(np.linalg.norm(apply_homography(rival, centre) - apply_homography(H, centre)))
+    return Rival(int(mask.sum()), shift / size if size > 0 else np.inf)
+
+
+def protection_level(position_covariance: FloatArray, sigmas: float) -> float:
+    """``sigmas`` standard deviations along the worst direction of a 3×3 covariance (m)."""
+    largest = float(np.linalg.eigvalsh(np.asarray(position_covariance, np.float64))[-1])
+    return sigmas * float(np.sqrt(max(largest, 0.0)))
+
+
+@dataclass(frozen=True)
+class PoseEvidence:
+    """What the checks look at, for one pose."""
+
+    #: The pose's height above the ground plane (its world z), m.
+    height_m: float
+    #: Its calibrated 6×6 covariance (`pose_refinement`), or None.
+    covariance: FloatArray | None
+    #: `inlier_spread` of its inliers.
+    spread: float
+    #: Inliers of its homography.
+    inliers: int
+    #: `rival_placement`, or None.
+    rival: Rival | None
+
+
+def check_pose(evidence: PoseEvidence, config: IntegrityConfig,
+               min_inliers: int) -> IntegrityFailure | None:
+    """Run the checks; the first that fails, or None if the pose passes (or checks are off).
+
+    ``min_inliers`` is the homography's (`HomographyConfig.min_inliers`): a rival needs as
+    many to count.
+    """
+    if not config.enabled:
+        return None
+    covariance = evidence.covariance
+    if covariance is None or not is_usable_covariance(covariance):
+        return IntegrityFailure('covariance', 'the pose covariance is not finite and positive '
+                                              'definite (degenerate geometry)')
+    spread = evidence.spread
+    if spread < config.min_spread:
+        return IntegrityFailure('spread', f'inliers crowded into {100 * spread:.0f} % of the '
+                                          f'view of the map (< {100 * config.min_spread:.0f} %)')
+    rival = evidence.rival
+    if (rival is not None and rival.shift > config.rival_shift
+            and rival.inliers >= max(min_inliers, config.rival_share * evidence.inliers)):
+        return IntegrityFailure('uniqueness', f'another placement {rival.shift:.2f} footprints '
+                                              f'away has {rival.inliers} inliers against '
+                                              f'{evidence.inliers} (repeated texture?)')
+    level = protection_level(covariance[:3, :3], config.protection_sigmas)
+    limit = config.alert_limit * evidence.height_m
+    if not level <= limit:
+        return IntegrityFailure('uncertainty', f'protection level {level:.3g} m '
+                                               f'({config.protection_sigmas:g} σ) exceeds the '
+                                               f'alert limit {limit:.3g} m '
+                                               f'({100 * config.alert_limit:g} % of height)')
+    return None

@@ -1,0 +1,88 @@
+"""The integrity checks on known geometry: spread, rival placements, protection level, order."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from feature_localizer.core.homography import HomographyConfig
+from feature_localizer.core.integrity import (
+    check_pose,
+    inlier_spread,
+    IntegrityConfig,
+    PoseEvidence,
+    protection_level,
+    Rival,
+    rival_placement,
+)
+
+FRAME = (640, 480)
+
+
+def test_spread_is_the_hull_over_the_part_of_the_frame_that_sees_the_map():
+    # the map (640×480) is the frame shifted right by 320 px: the frame sees the map in its
+    # right half (x from 320 to 639), 320×480 px
+    H = np.array([[1.0, 0.0, -320.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    square = np.array([[400.0, 100.0], [480.0, 100.0], [480.0, 260.0], [400.0, 260.0]])
+    seen = 319.0 * 479.0  # corners are pixel centres: 0 … width − 1
+    assert inlier_spread(square, H, FRAME, FRAME) == pytest.approx(80 * 160 / seen, rel=1e-6)
+    assert inlier_spread(square[:2], H, FRAME, FRAME) == 0.0  # no area from two points
+
+
+def test_a_second_placement_one_period_away_is_found_and_random_outliers_give_none():
+    rng = np.random.default_rng(3)
+    frame = rng.uniform([0, 0], FRAME, (120, 2))
+    shift = np.array([200.0, 0.0])
+    # 60 matches at the chosen place (identity), 60 at a copy 200 px away
+    map_xy = np.concatenate([frame[:60], frame[60:] + shift])
+    chosen = np.zeros(120, bool)
+    chosen[:60] = True
+    config = HomographyConfig()
+    rival = rival_placement(frame, map_xy, chosen, np.eye(3), FRAME, config)
+    assert rival is not None and rival.inliers >= 55
+    assert rival.shift == pytest.approx(200.0 / np.sqrt(639 * 479), rel=1e-3)
+    scattered = np.concatenate([frame[:60], rng.uniform([0, 0], FRAME, (60, 2))])
+    random_rival = rival_placement(frame, scattered, chosen, np.eye(3), FRAME, config)
+    assert random_rival is None or random_rival.inliers < 12
+
+
+def test_protection_level_is_k_sigma_along_the_worst_direction():
+    R = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
+    covariance = R @ np.diag([0.01, 0.04, 0.09]) @ R.T
+    assert protection_level(covariance, 2.0) == pytest.approx(2 * 0.3)
+
+
+def evidence(**changes):
+    good = {'height_m': 1.0, 'covariance': np.eye(6) * 1e-6, 'spread': 0.8, 'inliers': 100,
+            'rival': None}
+    return PoseEvidence(**(good | changes))
+
+
+@pytest.mark.parametrize('changes, check, words', [
+    ({'covariance': np.full((6, 6), np.nan)}, 'covariance', 'positive definite'),
+    ({'covariance': -np.eye(6)}, 'covariance', 'positive definite'),
+    ({'spread': 0.1}, 'spread', '10 %'),
+    ({'rival': Rival(60, 0.4)}, 'uniqueness', '60 inliers against 100'),
+    ({'covariance': np.eye(6) * 0.03 ** 2}, 'uncertainty', 'protection level 0.06 m'),
+])
+def test_each_check_rejects_with_its_name_and_a_reason(changes, check, words):
+    failure = check_pose(evidence(**changes), IntegrityConfig(), min_inliers=12)
+    assert failure is not None and failure.check == check and words in failure.reason
+
+
+def test_what_passes_and_what_switching_off_lets_through():
+    config = IntegrityConfig()
+    assert check_pose(evidence(), config, 12) is None
+    assert check_pose(evidence(rival=Rival(40, 0.4)), config, 12) is None  # < 50 % support
+    assert check_pose(evidence(rival=Rival(90, 0.02)), config, 12) is None  # same place
+    assert check_pose(evidence(covariance=np.eye(6) * 0.02 ** 2), config, 12) is None  # 4 cm
+    off = IntegrityConfig(enabled=False)
+    assert check_pose(evidence(spread=0.0, rival=Rival(99, 1.0)), off, 12) is None
+
+
+@pytest.mark.parametrize('field, value', [('min_spread', 1.5), ('rival_share', 0.0),
+                                          ('rival_shift', -1.0), ('protection_sigmas', 0.0),
+                                          ('alert_limit', 0.0)])
+def test_thresholds_outside_their_ranges_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        IntegrityConfig(**{field: value})

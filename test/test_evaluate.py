@@ -90,6 +90,66 @@ def test_each_localized_frame_has_its_covariance_error_vector_and_verdicts(evalu
     assert '| correct % | false fixes |' in table and '| in 95 % ellipsoid | NEES |' in table
 
 
+def test_every_frame_names_the_check_that_decided_it(evaluated):
+    known = {'decode', 'features', 'homography', 'decomposition', 'covariance', 'spread',
+             'uniqueness', 'uncertainty'}
+    for document in json.loads((evaluated[1] / 'e.json').read_text()):
+        for frame in document['per_frame']:
+            if frame['localized']:
+                assert frame['check'] is None and frame['failure'] is None
+                assert 0.0 < frame['inlier_spread'] <= 1.0
+            else:
+                assert frame['check'] in known and frame['failure'], frame
+
+
+def test_the_checks_switched_off_report_every_pose_the_pipeline_finds(sweep, evaluated,
+                                                                      tmp_path):
+    out = tmp_path / 'off.json'
+    run = subprocess.run([shutil.which('feature-localizer'), 'evaluate', str(sweep),
+                          '--algorithm', 'ORB', '--every', '2', '--no-integrity', '--json',
+                          str(out)], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    (off,) = json.loads(out.read_text())
+    on = json.loads((evaluated[1] / 'e.json').read_text())[0]
+    assert all(f['check'] not in ('spread', 'uniqueness', 'uncertainty', 'covariance')
+               for f in off['per_frame'])
+    # the checks only take poses away, and only poses they name a reason for
+    for f_off, f_on in zip(off['per_frame'], on['per_frame'], strict=True):
+        assert f_on['localized'] <= f_off['localized']
+        if f_off['localized'] and not f_on['localized']:
+            assert f_on['check'] in ('spread', 'uniqueness', 'uncertainty', 'covariance')
+    assert on['false_fixes'] <= off['false_fixes']
+
+
+def test_calibrate_writes_a_fit_that_evaluate_takes(sweep, tmp_path):
+    from feature_localizer.core.covariance_calibration import load_covariance_calibration
+
+    calibration = tmp_path / 'calibration.yaml'
+    command = shutil.which('feature-localizer')
+    run = subprocess.run([command, 'calibrate', str(sweep), '--algorithm', 'ORB', '--every',
+                          '2', '--out', str(calibration)], capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, run.stderr
+    fit = load_covariance_calibration(calibration)
+    assert fit.tuned_on == (sweep.name,) and set(fit.algorithms) == {'ORB'}
+    assert '| ORB |' in run.stdout and 'fitted by: feature-localizer calibrate' in (
+        calibration.read_text())
+    # evaluated with it, the frames the fit saw fall inside their ellipsoid as fitted
+    out = tmp_path / 'e.json'
+    run = subprocess.run([command, 'evaluate', str(sweep), '--algorithm', 'ORB', '--every', '2',
+                          '--covariance-calibration', str(calibration), '--json', str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    (document,) = json.loads(out.read_text())
+    assert document['frames_with_covariance'] > 10
+    assert 0.85 <= document['inside_95_ellipsoid'] <= 1.0
+    broken = tmp_path / 'broken.yaml'
+    broken.write_text('algorithms: {ORB: {variance_factor: -1}}\n', encoding='utf-8')
+    run = subprocess.run([command, 'evaluate', str(sweep), '--covariance-calibration',
+                          str(broken)], capture_output=True, text=True, timeout=600)
+    assert run.returncode == 2 and 'algorithms.ORB.variance_factor' in run.stderr, run.stderr
+
+
 def test_values_agree_with_the_rendered_ground_truth(evaluated, sweep):
     """Heights and scales are the renderer's; errors small where the geometry says so."""
     _, out = evaluated
@@ -181,6 +241,27 @@ def test_scale_experiment_finds_sift_correct_where_the_geometry_allows(tmp_path)
     assert '| SIFT | 2× |' in run.stdout
     image = cv2.imread(str(plot))
     assert image is not None and image.std() > 10
+
+
+def test_the_adversarial_set_gives_no_false_fix_with_the_checks_and_some_without(tmp_path):
+    """No false fix with the checks; without them some: the set is adversarial.
+
+    The views and their truth are rendered, so the truth is exact.
+    """
+    out = tmp_path / 'adversarial.json'
+    run = subprocess.run([shutil.which('feature-localizer'), 'experiment', 'adversarial',
+                          '--algorithm', 'SIFT', 'ORB', '--trials', '4', '--json', str(out)],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    result = json.loads(out.read_text())
+    cases = {o['case'] for o in result['with_checks']}
+    assert cases == {'other_scene', 'blank', 'low_texture', 'half_covered_map',
+                     'repeated_texture', 'motion_blur'}
+    assert sum(o['false_fixes'] for o in result['without_checks']) > 0
+    assert all(o['false_fixes'] == 0 for o in result['with_checks'])
+    for o in result['with_checks']:  # every view is a fix or a rejection with its check
+        assert o['localized'] + sum(o['rejected_by'].values()) == o['views'] == 4
+    assert '| repeated_texture | SIFT | 4 |' in run.stdout
 
 
 def test_bench_prints_a_row_of_stage_medians_per_algorithm(sweep):

@@ -54,16 +54,18 @@ def test_protection_level_is_k_sigma_along_the_worst_direction():
 
 def evidence(**changes):
     good = {'height_m': 1.0, 'covariance': np.eye(6) * 1e-6, 'spread': 0.8, 'inliers': 100,
-            'rival': None}
+            'matches': 150, 'rival': None}
     return PoseEvidence(**(good | changes))
 
 
 @pytest.mark.parametrize('changes, check, words', [
     ({'covariance': np.full((6, 6), np.nan)}, 'covariance', 'positive definite'),
     ({'covariance': -np.eye(6)}, 'covariance', 'positive definite'),
+    ({'inliers': 19, 'matches': 19}, 'support', '19 inliers of 19 matches'),
+    ({'inliers': 40, 'matches': 400}, 'support', '40 inliers of 400 matches'),
     ({'spread': 0.1}, 'spread', '10 %'),
     ({'rival': Rival(60, 0.4)}, 'uniqueness', '60 inliers against 100'),
-    ({'covariance': np.eye(6) * 0.03 ** 2}, 'uncertainty', 'protection level 0.06 m'),
+    ({'covariance': np.eye(6) * 0.03 ** 2}, 'uncertainty', 'protection level 0.072 m'),
 ])
 def test_each_check_rejects_with_its_name_and_a_reason(changes, check, words):
     failure = check_pose(evidence(**changes), IntegrityConfig(), min_inliers=12)
@@ -80,7 +82,8 @@ def test_what_passes_and_what_switching_off_lets_through():
     assert check_pose(evidence(spread=0.0, rival=Rival(99, 1.0)), off, 12) is None
 
 
-@pytest.mark.parametrize('field, value', [('min_spread', 1.5), ('rival_share', 0.0),
+@pytest.mark.parametrize('field, value', [('min_inliers', 3), ('min_inlier_share', 1.5),
+                                          ('min_spread', 1.5), ('rival_share', 0.0),
                                           ('rival_shift', -1.0), ('protection_sigmas', 0.0),
                                           ('alert_limit', 0.0)])
 def test_thresholds_outside_their_ranges_are_refused(field, value):

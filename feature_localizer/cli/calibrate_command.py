@@ -1,4 +1,4 @@
-"""``feature-localizer calibrate``: fit the pose covariance's variance factors on a flight."""
+"""``feature-localizer calibrate``: fit the pose covariance's calibration on flights."""
 
 from __future__ import annotations
 
@@ -6,12 +6,13 @@ import argparse
 import shlex
 
 from feature_localizer.cli.common import (
-    add_dataset_run_options,
+    add_algorithm_list_option,
+    at_least_one,
     chosen_algorithms,
     output_file,
     progress_bar,
 )
-from feature_localizer.core.covariance_calibration import CHI2_3DOF_95
+from feature_localizer.core.covariance_calibration import CHI2_3DOF_95, NEAR_SCALE
 from feature_localizer.evaluation.covariance_tuning import tune_covariance, write_calibration
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
 
@@ -19,14 +20,19 @@ from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register the subcommand."""
     parser = subcommands.add_parser(
-        'calibrate', help="fit the pose covariance to a flight's ground truth",
-        description='Runs each algorithm over a dataset with the raw pose covariance and fits '
-                    'the variance factor per algorithm that puts 95 %% of its localized frames '
-                    'inside their 95 %% position ellipsoid. Writes a calibration file that '
-                    'evaluate, the experiments and the nodes take (--covariance-calibration, '
-                    'covariance_calibration); the package ships one (config/'
-                    'covariance_calibration.yaml). Score it on other flights with evaluate.')
-    add_dataset_run_options(parser, DEFAULT_ALGORITHMS)
+        'calibrate', help="fit the pose covariance to flights' ground truth",
+        description='Runs each algorithm over the datasets with the raw pose covariance and '
+                    'fits, per algorithm, the variance factor that puts 95 %% of its localized '
+                    f'frames up to a scale change of {NEAR_SCALE:g}× inside their 95 %% '
+                    'position ellipsoid, and the exponent of the scale change that does the '
+                    'same beyond. Writes a calibration file that evaluate, the experiments and '
+                    'the nodes take (--covariance-calibration, covariance_calibration); the '
+                    'package ships one (config/covariance_calibration.yaml). Score it on other '
+                    'flights with evaluate.')
+    parser.add_argument('datasets', nargs='+', metavar='DATASET')
+    add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
+    parser.add_argument('--every', type=at_least_one, default=1, metavar='N',
+                        help='use every N-th frame only (default 1: all)')
     parser.add_argument('--out', type=output_file, required=True, metavar='FILE.yaml')
     parser.set_defaults(run=run)
 
@@ -34,18 +40,19 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
-    calibration, evaluation = tune_covariance(args.dataset, algorithms, args.every,
-                                              lambda name: progress_bar(f'{name:>8}'))
-    command = ' '.join(['feature-localizer calibrate', shlex.quote(evaluation.name),
+    calibration, evaluations = tune_covariance(args.datasets, algorithms, args.every,
+                                               lambda name: progress_bar(f'{name:>8}'))
+    command = ' '.join(['feature-localizer calibrate',
+                        *(shlex.quote(e.name) for e in evaluations),
                         '--algorithm', *algorithms, '--every', str(args.every)])
     write_calibration(args.out, calibration, command)
-    print('| algorithm | frames | raw: in 95 % ellipsoid | raw NEES | variance factor |')
+    near = f'{NEAR_SCALE:g}×'
+    print(f'| algorithm | frames ≤ {near} | frames > {near} | variance factor | '
+          'scale exponent |')
     print('| --- | ---: | ---: | ---: | ---: |')
-    for report in evaluation.reports:
-        summary = report.summary()
-        print(f"| {report.algorithm} | {calibration.frames[report.algorithm]} | "
-              f"{100 * summary['inside_95_ellipsoid']:.0f} % | "
-              f"{summary['mean_position_nees']:.2f} | "
-              f'{calibration.factor(report.algorithm):.2f} |')
-    print(f'(95 % ellipsoid: NEES ≤ χ²₃ = {CHI2_3DOF_95}); written to {args.out}')
+    for name, fit in calibration.algorithms.items():
+        print(f'| {name} | {fit.frames} | {fit.far_frames} | {fit.variance_factor:.3f} | '
+              f'{fit.scale_exponent:.3f} |')
+    print(f'(fitted so that 95 % of the raw NEES fall inside χ²₃ = {CHI2_3DOF_95}); written to '
+          f'{args.out}')
     return 0

@@ -1,24 +1,32 @@
-"""Calibration of the pose covariance against ground truth: one variance factor per algorithm.
+"""Calibration of the pose covariance against ground truth: a variance factor per algorithm.
 
 `pose_refinement.pose_covariance` scales (JᵀJ)⁻¹ by the residuals it sees, which assumes that
-the points' errors are independent. They are not quite: a detector's keypoints share errors
-that no number of matches averages away (its localisation in scale space, the resampling of
-frame and map), so the raw covariance is too small by a factor of its own. The factor is
-measured, not guessed: on a tuning flight with ground truth, the position NEES
-e·Σ⁻¹·e of every localized frame is computed with the raw covariance, and the factor is the
-one that puts 95 % of the frames inside their 95 % ellipsoid (its 95th percentile over
-χ²₃(0.95) = 7.815; never below 1). Calibrated covariance = factor × raw.
+the points' errors are independent and as large as the residuals say. They are not quite: a
+detector's keypoints share errors that no number of matches averages away (its localisation
+in scale space, the resampling of frame and map), and matching a frame against a map of
+another ground sampling distance pairs keypoints of different octaves, whose errors the
+frame's residuals understate. So the raw covariance is off by a factor of its own, which grows
+with the scale change. It is measured, not guessed:
+
+    calibrated covariance = f₀ · max(1, s)^p · raw covariance
+
+with s the scale change at the pose (`scale_change`: frame GSD over map GSD; above 1 the frame
+is the coarser). On flights with ground truth, every localized frame's position NEES e·Σ⁻¹·e
+with the raw covariance gives the fit: f₀ puts 95 % of the frames with s ≤ `NEAR_SCALE`
+inside their 95 % ellipsoid (the 95th percentile of their NEES over χ²₃(0.95) = 7.815), and p
+(≥ 0) does the same for the frames of larger s. A factor below 1 is kept: where the residuals
+overstate the errors (AKAZE's), a covariance too large is as wrong as one too small, and makes
+the integrity checks reject good fixes.
 
 A calibration file (``config/covariance_calibration.yaml``, written by ``feature-localizer
 calibrate``)::
 
-    tuned_on: hover_rotate            # the dataset the factors were fitted on
-    variance_factors:                 # algorithm -> factor (≥ 1)
-      SIFT: 2.3
-      ORB: 4.1
-    frames: {SIFT: 361, ORB: 361}     # frames each factor was fitted on
+    tuned_on: [hover_rotate, z_sweep]     # the datasets it was fitted on
+    algorithms:
+      SIFT: {variance_factor: 2.25, scale_exponent: 0.0, frames: 361, far_frames: 120}
 
-An algorithm without a factor gets the largest factor of the file (the most cautious known).
+An algorithm without an entry gets the largest factor and exponent of the file (the most
+cautious known).
 """
 
 from __future__ import annotations
@@ -37,47 +45,91 @@ from feature_localizer.package_files import package_file
 
 #: χ² of 3 degrees of freedom at 95 %: the 95 % position ellipsoid.
 CHI2_3DOF_95 = 7.815
-#: Share of the tuning frames the fitted factor puts inside their 95 % ellipsoid.
+#: Share of the tuning frames the fit puts inside their 95 % ellipsoid.
 TUNING_SHARE = 0.95
+#: Frames up to this scale change fit the factor; those beyond it, the exponent.
+NEAR_SCALE = 1.25
+#: Largest exponent the fit tries.
+MAX_EXPONENT = 4.0
 #: The packaged calibration, relative to the package's share folder.
 PACKAGED = 'config/covariance_calibration.yaml'
 
 
 @dataclass(frozen=True)
+class AlgorithmCalibration:
+    """One algorithm's fit: f₀, p, and the frames each was fitted on."""
+
+    variance_factor: float = 1.0
+    scale_exponent: float = 0.0
+    frames: int = 0
+    far_frames: int = 0
+
+    def factor(self, scale: float) -> float:
+        """Return f₀ · max(1, scale)^p."""
+        return float(self.variance_factor * max(1.0, scale) ** self.scale_exponent)
+
+
+@dataclass(frozen=True)
 class CovarianceCalibration:
-    """Variance factors per algorithm (module docstring); empty: the raw covariance."""
+    """The fits per algorithm (module docstring); empty: the raw covariance."""
 
-    variance_factors: Mapping[str, float] = field(default_factory=dict)
-    tuned_on: str = ''
-    frames: Mapping[str, int] = field(default_factory=dict)
+    algorithms: Mapping[str, AlgorithmCalibration] = field(default_factory=dict)
+    tuned_on: tuple[str, ...] = ()
 
-    def factor(self, algorithm: str) -> float:
-        """Return the factor of ``algorithm``: its own, else the largest of the file, else 1."""
-        if algorithm in self.variance_factors:
-            return float(self.variance_factors[algorithm])
-        return max(self.variance_factors.values(), default=1.0)
+    def of(self, algorithm: str) -> AlgorithmCalibration:
+        """Return the fit of ``algorithm``: its own, else the most cautious, else none."""
+        if algorithm in self.algorithms:
+            return self.algorithms[algorithm]
+        if not self.algorithms:
+            return AlgorithmCalibration()
+        fits = self.algorithms.values()
+        return AlgorithmCalibration(max(f.variance_factor for f in fits),
+                                    max(f.scale_exponent for f in fits))
 
     def document(self) -> dict[str, object]:
         """Return the yaml document of this calibration."""
-        return {'tuned_on': self.tuned_on,
-                'variance_factors': {k: round(float(v), 3)
-                                     for k, v in self.variance_factors.items()},
-                'frames': dict(self.frames)}
+        return {'tuned_on': list(self.tuned_on),
+                'algorithms': {name: {'variance_factor': round(fit.variance_factor, 3),
+                                      'scale_exponent': round(fit.scale_exponent, 3),
+                                      'frames': fit.frames, 'far_frames': fit.far_frames}
+                               for name, fit in self.algorithms.items()}}
 
 
-def fit_variance_factor(raw_nees: Sequence[float]) -> float:
-    """Return the factor putting `TUNING_SHARE` of frames inside their 95 % ellipsoid (≥ 1).
+def _share_factor(values: Sequence[float] | np.ndarray) -> float:
+    """Return the factor that puts `TUNING_SHARE` of NEES ``values`` inside the ellipsoid."""
+    return float(np.quantile(values, TUNING_SHARE)) / CHI2_3DOF_95
+
+
+def fit_calibration(raw_nees: Sequence[float], scales: Sequence[float]) -> AlgorithmCalibration:
+    """Fit f₀ and p to frames' raw-covariance NEES and scale changes (module docstring).
 
     Raises
     ------
     ValueError
-        Without any finite NEES to fit on.
+        Without frames at a scale change up to `NEAR_SCALE` to fit f₀ on.
 
     """
-    values = np.asarray([v for v in raw_nees if math.isfinite(v)], np.float64)
-    if len(values) == 0:
-        raise ValueError('no localized frame with ground truth and a covariance to fit on')
-    return max(1.0, float(np.quantile(values, TUNING_SHARE)) / CHI2_3DOF_95)
+    nees = np.asarray(raw_nees, np.float64)
+    scale = np.asarray(scales, np.float64)
+    usable = np.isfinite(nees) & np.isfinite(scale)
+    nees, scale = nees[usable], scale[usable]
+    near = scale <= NEAR_SCALE
+    if not near.any():
+        raise ValueError(f'no localized frame with ground truth and a covariance at a scale '
+                         f'change up to {NEAR_SCALE:g} to fit on')
+    factor = _share_factor(nees[near])
+    far_nees, far_scale = nees[~near], scale[~near]
+    exponent = 0.0
+    if len(far_nees) and _share_factor(far_nees / factor) > 1.0:
+        low, high = 0.0, MAX_EXPONENT
+        for _ in range(50):  # the share factor falls as p grows: bisect for 1
+            exponent = (low + high) / 2
+            if _share_factor(far_nees / (factor * far_scale ** exponent)) > 1.0:
+                low = exponent
+            else:
+                high = exponent
+        exponent = high
+    return AlgorithmCalibration(factor, exponent, int(near.sum()), int((~near).sum()))
 
 
 def load_covariance_calibration(path: str | os.PathLike[str]) -> CovarianceCalibration:
@@ -86,25 +138,37 @@ def load_covariance_calibration(path: str | os.PathLike[str]) -> CovarianceCalib
     Raises
     ------
     ConfigError
-        Naming the file and the key that is missing or wrong (a factor below 1, not a number).
+        Naming the file and the key that is missing or wrong (not a mapping, a factor that is
+        not a positive number, a negative exponent).
 
     """
     doc = load_yaml_mapping(path)
-    factors = require(doc, 'variance_factors', path)
-    if not isinstance(factors, dict):
-        raise ConfigError(path, 'variance_factors', 'expected a mapping algorithm -> factor')
-    checked = {}
-    for name, value in factors.items():
-        if (isinstance(value, bool) or not isinstance(value, (int, float))
-                or not math.isfinite(value) or value < 1.0):
-            raise ConfigError(path, f'variance_factors.{name}',
-                              f'expected a number ≥ 1, got {value!r}')
-        checked[str(name)] = float(value)
-    frames = doc.get('frames') or {}
-    if not isinstance(frames, dict):
-        raise ConfigError(path, 'frames', 'expected a mapping algorithm -> frames')
-    return CovarianceCalibration(checked, str(doc.get('tuned_on', '')),
-                                 {str(k): int(v) for k, v in frames.items()})
+    algorithms = require(doc, 'algorithms', path)
+    if not isinstance(algorithms, dict):
+        raise ConfigError(path, 'algorithms', 'expected a mapping algorithm -> fit')
+    fits = {}
+    for name, fit in algorithms.items():
+        key = f'algorithms.{name}'
+        if not isinstance(fit, dict):
+            raise ConfigError(path, key, 'expected a mapping with variance_factor')
+        factor = _number(fit.get('variance_factor'), path, f'{key}.variance_factor')
+        exponent = _number(fit.get('scale_exponent', 0.0), path, f'{key}.scale_exponent')
+        if factor <= 0.0:
+            raise ConfigError(path, f'{key}.variance_factor', f'must be > 0, got {factor:g}')
+        if exponent < 0.0:
+            raise ConfigError(path, f'{key}.scale_exponent', f'must be ≥ 0, got {exponent:g}')
+        fits[str(name)] = AlgorithmCalibration(factor, exponent, int(fit.get('frames', 0)),
+                                               int(fit.get('far_frames', 0)))
+    tuned_on = doc.get('tuned_on') or []
+    if not isinstance(tuned_on, list):
+        raise ConfigError(path, 'tuned_on', 'expected a list of dataset names')
+    return CovarianceCalibration(fits, tuple(str(t) for t in tuned_on))
+
+
+def _number(value: object, path: str | os.PathLike[str], key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(path, key, f'expected a number, got {value!r}')
+    return float(value)
 
 
 @lru_cache(maxsize=1)

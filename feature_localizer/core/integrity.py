@@ -7,6 +7,13 @@ pixel. The checks below are about what the pixels can vouch for, not about the t
 
 ``covariance``
     The pose's covariance (`pose_refinement.pose_covariance`) is finite and positive definite.
+``support``
+    Enough of the matches back the pose: at least ``min_inliers`` inliers (with fewer, the
+    residuals that scale the covariance have under 2·20 − 6 = 34 degrees of freedom, and the
+    covariance's own relative error, √(2/ν), passes 24 %: a protection level built on it would
+    not be one), and at least ``min_inlier_share`` of the ratio-test matches (a placement that
+    most matches disagree with is a minority's: over a repeated texture the matches scatter over
+    the copies, 12 % of them on the winning one).
 ``spread``
     The inliers are not crowded into one patch of what the frame sees of the map: the area of
     their convex hull over the area of the map's outline in the frame (clipped to the frame) is
@@ -47,7 +54,7 @@ from feature_localizer.core.pose_refinement import is_usable_covariance
 from feature_localizer.core.rigid_transform import FloatArray
 
 #: The checks, in the order they run, as `IntegrityFailure.check` names them.
-CHECKS = ('covariance', 'spread', 'uniqueness', 'uncertainty')
+CHECKS = ('covariance', 'support', 'spread', 'uniqueness', 'uncertainty')
 
 
 @dataclass(frozen=True)
@@ -58,6 +65,10 @@ class IntegrityConfig:
     ----------
     enabled : bool
         Run the checks (else every pose that the pipeline finds is reported).
+    min_inliers : int
+        Fewest inliers of a fix.
+    min_inlier_share : float
+        Smallest share of the ratio-test matches that are inliers.
     min_spread : float
         Smallest inlier hull area over the area of the frame that sees the map.
     rival_share : float
@@ -74,14 +85,21 @@ class IntegrityConfig:
     """
 
     enabled: bool = True
-    min_spread: float = 0.25
+    min_inliers: int = 20
+    min_inlier_share: float = 0.2
+    min_spread: float = 0.15
     rival_share: float = 0.5
     rival_shift: float = 0.1
-    protection_sigmas: float = 2.0
+    protection_sigmas: float = 2.4
     alert_limit: float = 0.05
 
     def __post_init__(self) -> None:
         """Refuse thresholds outside their ranges."""
+        if self.min_inliers < 4:
+            raise ValueError(f'min_inliers must be at least 4, got {self.min_inliers}')
+        if not 0.0 <= self.min_inlier_share <= 1.0:
+            raise ValueError(f'min_inlier_share must be in [0, 1], got '
+                             f'{self.min_inlier_share:g}')
         if not 0.0 <= self.min_spread <= 1.0:
             raise ValueError(f'min_spread must be in [0, 1], got {self.min_spread:g}')
         if not 0.0 < self.rival_share <= 1.0:
@@ -170,6 +188,8 @@ class PoseEvidence:
     spread: float
     #: Inliers of its homography.
     inliers: int
+    #: Ratio-test matches the homography was fitted to.
+    matches: int
     #: `rival_placement`, or None.
     rival: Rival | None
 
@@ -187,6 +207,11 @@ def check_pose(evidence: PoseEvidence, config: IntegrityConfig,
     if covariance is None or not is_usable_covariance(covariance):
         return IntegrityFailure('covariance', 'the pose covariance is not finite and positive '
                                               'definite (degenerate geometry)')
+    inliers, matches = evidence.inliers, evidence.matches
+    if inliers < config.min_inliers or inliers < config.min_inlier_share * matches:
+        return IntegrityFailure('support', f'{inliers} inliers of {matches} matches (a fix '
+                                           f'needs {config.min_inliers} and '
+                                           f'{100 * config.min_inlier_share:.0f} %)')
     spread = evidence.spread
     if spread < config.min_spread:
         return IntegrityFailure('spread', f'inliers crowded into {100 * spread:.0f} % of the '

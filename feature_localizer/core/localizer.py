@@ -42,6 +42,7 @@ from feature_localizer.core.integrity import (
     check_pose,
     inlier_spread,
     IntegrityConfig,
+    IntegrityFailure,
     PoseEvidence,
     rival_placement,
 )
@@ -92,8 +93,8 @@ class LocalizationResult:
     failure : str or None
         Why the frame was not localized.
     check : str or None
-        The check that failed it (one of `STAGE_CHECKS` or `integrity.CHECKS`); None when
-        localized.
+        The check that failed it (one of `STAGE_CHECKS` or `integrity.CHECKS`, or ``decode``
+        where a driver could not decode the frame); None when localized.
     spread : float or None
         `integrity.inlier_spread` of the inliers, once there was a pose to check.
 
@@ -239,7 +240,7 @@ class Localizer:
         matcher = DescriptorMatcher(algorithm.norm, self.matcher_config)
         matcher.set_map(map_features.descriptors)
         self._algorithm, self._map_features, self._matcher = algorithm, map_features, matcher
-        self._variance_factor = self.covariance_calibration.factor(algorithm.name)
+        self._calibration_fit = self.covariance_calibration.of(algorithm.name)
         self._previous_R = None
 
     def localize(self, frame: ImageArray) -> LocalizationResult:
@@ -292,18 +293,14 @@ class Localizer:
         if self.refine:
             T_world_cam = refine_on_plane(T_world_cam, frame_points, world_points,
                                           self.frame_camera.K)
+        scale = self.map_view.scale_change(T_world_cam, self.frame_camera.K)
         covariance = pose_covariance(T_world_cam, frame_points, world_points,
-                                     self.frame_camera.K).scaled(self._variance_factor)
+                                     self.frame_camera.K).scaled(
+                                         self._calibration_fit.factor(scale))
         spread = inlier_spread(frame_points, H, self.frame_camera.size,
                                self.map_view.camera.size)
-        rejected = None
-        if self.integrity.enabled:
-            rival = rival_placement(frame_xy, map_xy, inliers, H, self.frame_camera.size,
-                                    self.homography_config)
-            evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
-                                    estimate.inliers, rival)
-            rejected = check_pose(evidence, self.integrity, self.homography_config.min_inliers)
-        timer.lap('refine')
+        rejected = self._integrity_failure(found, T_world_cam, covariance, spread)
+        timer.lap('refine')  # refinement, covariance and the integrity checks
         if rejected is not None:
             return LocalizationResult(**counts, H=H, decomposition=choice,
                                       footprint_xy=footprint, timings_ms=timings,
@@ -314,6 +311,20 @@ class Localizer:
                                   T_map_cam=T_world_map.inverse() @ T_world_cam,
                                   footprint_xy=footprint, covariance=covariance,
                                   timings_ms=timings, spread=spread)
+
+    def _integrity_failure(self, found: FeatureMatch, T_world_cam: RigidTransform,
+                           covariance: PoseCovariance, spread: float
+                           ) -> IntegrityFailure | None:
+        """Run the integrity checks on a refined pose (`integrity`); None if it passes."""
+        if not self.integrity.enabled:
+            return None
+        estimate = found.estimate
+        assert estimate.H is not None
+        rival = rival_placement(found.frame_xy, found.map_xy, estimate.inlier_mask, estimate.H,
+                                self.frame_camera.size, self.homography_config)
+        evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
+                                estimate.inliers, len(found.frame_xy), rival)
+        return check_pose(evidence, self.integrity, self.homography_config.min_inliers)
 
     def _decompose(self, H: FloatArray, map_inliers_xy: FloatArray) -> DecompositionChoice:
         K_map = self.map_view.camera.K

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 import os
 
 import numpy as np
@@ -75,6 +76,21 @@ class MapView:
         """Ground normal in the map camera frame, pointing from the camera to the ground."""
         normal: FloatArray = self.T_world_cam.R.T @ -UP
         return normal
+
+    def scale_change(self, T_world_frame: RigidTransform, K_frame: FloatArray) -> float:
+        """Frame GSD over map GSD for a frame camera at ``T_world_frame`` (above 1: coarser).
+
+        Each camera's ground metres per pixel along its optical axis: its distance to the
+        ground along the axis over its mean focal length; inf where the axis misses the ground.
+        """
+        return (_axis_gsd(T_world_frame, K_frame)
+                / _axis_gsd(self.T_world_cam, self.camera.K))
+
+
+def _axis_gsd(T_world_cam: RigidTransform, K: FloatArray) -> float:
+    down = -float(T_world_cam.R[2, 2])
+    distance = float(T_world_cam.t[2]) / down if down > 1e-6 else math.inf
+    return distance / float(np.mean(np.diag(K)[:2]))
 
 
 def load_map_pose(path: str | os.PathLike[str]) -> RigidTransform:

@@ -1,53 +1,63 @@
-"""Fit the covariance's variance factors on a flight with ground truth (``calibrate``).
+"""Fit the covariance calibration on flights with ground truth (``calibrate``).
 
-Each algorithm runs over the dataset with the raw covariance (`CovarianceCalibration()`) and
-the integrity checks on, so the factors describe the poses that are reported; the position
-NEES of its localized frames gives its factor (`fit_variance_factor`).
+Each algorithm runs over the datasets with the raw covariance (`CovarianceCalibration()`) and
+the integrity checks on but the one that reads the covariance (``uncertainty``: its alert
+limit infinite), so the fit describes the poses that can be reported without depending on
+itself; the position NEES and the scale change of its localized frames, pooled over the
+datasets, give its factor and exponent (`fit_calibration`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+import math
 import os
 from pathlib import Path
 
 import yaml
 
 from feature_localizer.core.covariance_calibration import (
+    AlgorithmCalibration,
     CovarianceCalibration,
-    fit_variance_factor,
+    fit_calibration,
 )
+from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.evaluation.dataset_evaluation import DatasetEvaluation, evaluate_dataset
 from feature_localizer.evaluation.run import Progress
 
 
-def tune_covariance(folder: str | os.PathLike[str], algorithms: Sequence[str], every: int = 1,
+def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Sequence[str],
+                    every: int = 1,
                     progress: Callable[[str], Progress | None] | None = None
-                    ) -> tuple[CovarianceCalibration, DatasetEvaluation]:
-    """Return the calibration fitted on ``folder`` and the raw-covariance evaluation it used.
+                    ) -> tuple[CovarianceCalibration, list[DatasetEvaluation]]:
+    """Return the calibration fitted on ``folders`` and the raw-covariance evaluations.
 
     Raises
     ------
     ValueError
-        If an algorithm localized no frame with ground truth (nothing to fit on).
+        If an algorithm localized no frame to fit on (`fit_calibration`).
 
     """
-    evaluation = evaluate_dataset(folder, algorithms, every, progress,
-                                  calibration=CovarianceCalibration())
-    factors, frames = {}, {}
-    for report in evaluation.reports:
-        nees = [f.position_nees for f in report.frames if f.position_nees is not None]
+    checks = IntegrityConfig(alert_limit=math.inf)
+    evaluations = [evaluate_dataset(folder, algorithms, every, progress, checks,
+                                    CovarianceCalibration())
+                   for folder in folders]
+    fits: dict[str, AlgorithmCalibration] = {}
+    for index, name in enumerate(algorithms):
+        frames = [f for evaluation in evaluations for f in evaluation.reports[index].frames
+                  if f.position_nees is not None]
         try:
-            factors[report.algorithm] = fit_variance_factor(nees)
+            fits[evaluations[0].reports[index].algorithm] = fit_calibration(
+                [f.position_nees for f in frames if f.position_nees is not None],
+                [1.0 / f.scale for f in frames])
         except ValueError as err:
-            raise ValueError(f'{report.algorithm}: {err}') from err
-        frames[report.algorithm] = len(nees)
-    return CovarianceCalibration(factors, evaluation.name, frames), evaluation
+            raise ValueError(f'{name}: {err}') from err
+    return CovarianceCalibration(fits, tuple(e.name for e in evaluations)), evaluations
 
 
 def write_calibration(path: Path, calibration: CovarianceCalibration, command: str) -> None:
     """Write a calibration file, saying in its first lines how it was made."""
-    header = (f'# Variance factors of the pose covariance (feature_localizer.core.'
+    header = (f'# Calibration of the pose covariance (feature_localizer.core.'
               f'covariance_calibration),\n# fitted by: {command}\n')
     path.write_text(header + yaml.safe_dump(calibration.document(), sort_keys=False),
                     encoding='utf-8')

@@ -245,7 +245,8 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
             try:
                 frame = undistorter.undistort_image(to_opencv(item.message))
             except ImageEncodingError as err:
-                result = LocalizationResult(features_map=0, failure=f'{UNDECODABLE}: {err}')
+                result = LocalizationResult(features_map=0, failure=f'{UNDECODABLE}: {err}',
+                                            check='decode')
             else:
                 result = localizer.localize(frame)
             records.append(_record(index, stamp, result, inputs))
@@ -320,17 +321,7 @@ def _record(index: int, stamp: float, result: LocalizationResult,
 
 
 def _scale(map_view: MapView, undistorter: Undistorter, T_true: RigidTransform | None) -> float:
-    """Map GSD over frame GSD: ground metres per pixel along each camera's optical axis."""
+    """Map GSD over frame GSD at the true pose (`MapView.scale_change` inverted)."""
     if T_true is None:
         return math.nan
-    frame_gsd = _axis_distance(T_true) / float(np.mean(np.diag(undistorter.output.K)[:2]))
-    map_gsd = _axis_distance(map_view.T_world_cam) / float(
-        np.mean(np.diag(map_view.camera.K)[:2]))
-    return map_gsd / frame_gsd
-
-
-def _axis_distance(T_world_cam: RigidTransform) -> float:
-    """Distance from the camera to the ground along its optical axis."""
-    down = -float(T_world_cam.R[2, 2])
-    return float(T_world_cam.t[2]) / down if down > 1e-6 else math.inf
-
+    return 1.0 / map_view.scale_change(T_true, undistorter.output.K)

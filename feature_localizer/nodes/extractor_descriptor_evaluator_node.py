@@ -82,7 +82,7 @@ MAX_AWAITING = 600
 TRUTH_SILENT_AFTER_S = 3.0
 BROKEN_TRUTH = 'broken ground-truth pose'
 CSV_COLUMNS = (['stamp', 'algorithm', 'features_map', 'features_frame', 'matches', 'inliers',
-                'localized', 'failure']
+                'localized', 'failure', 'check']
                + [f'{stage}_ms' for stage in STAGES]
                + ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw',
                   'true_x', 'true_y', 'true_z', 'true_qx', 'true_qy', 'true_qz', 'true_qw',
@@ -113,8 +113,8 @@ PARAMETERS = (
                   "qz, qw] (m; [] for the dataset mocap.yaml's T_body_cam)", read_only=True,
                   check=_mount, kind=Parameter.Type.DOUBLE_ARRAY),
     ParameterSpec('velocity_gap', 0.5, 'longest time, in seconds, between two fixes that '
-                  'still gives a velocity on the odometry topics', low=0.0, high=3600.0,
-                  check=positive),
+                  'still gives a velocity on the odometry topics', read_only=True, low=0.0,
+                  high=3600.0, check=positive),
     ParameterSpec('map_frame', 'cam1', 'frame_id of the decomposition (the map camera)',
                   read_only=True, check=non_empty),
     ParameterSpec('results_csv', '', "file to write one row per processed frame to ('' for "
@@ -316,7 +316,7 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                   else [math.nan] * 4)
         return ([f'{item.stamp:.9f}', item.algorithm, result.features_map,
                  result.features_frame, result.matches_ratio, result.inliers,
-                 int(result.localized), result.failure or '']
+                 int(result.localized), result.failure or '', result.check or '']
                 + [f'{result.timings_ms.get(stage, 0.0):.3f}' for stage in STAGES]
                 + estimate + true + errors + sigmas)
 

@@ -7,6 +7,7 @@ import pytest
 
 from feature_localizer.core.homography import HomographyConfig
 from feature_localizer.core.integrity import (
+    blur_ratio,
     check_pose,
     inlier_spread,
     IntegrityConfig,
@@ -46,6 +47,22 @@ def test_a_second_placement_one_period_away_is_found_and_random_outliers_give_no
     assert random_rival is None or random_rival.inliers < 12
 
 
+def test_a_frame_smeared_along_one_direction_is_told_from_the_map_and_a_grainy_ground_is_not():
+    import cv2
+
+    rng = np.random.default_rng(5)
+    ground = cv2.GaussianBlur(rng.uniform(0, 255, (480, 640)).astype(np.float32), (0, 0), 2.0)
+    ground = np.clip(ground * 3 - 255, 0, 255).astype(np.uint8)
+    smear = np.zeros((21, 21), np.float32)
+    smear[10, :] = 1 / 21
+    smeared = cv2.filter2D(ground, -1, smear)
+    assert blur_ratio(ground, ground, np.eye(3)) == pytest.approx(1.0, abs=0.05)
+    assert blur_ratio(smeared, ground, np.eye(3)) > 3.0
+    # a ground with a grain of its own (rows): as directional in the map as in the frame
+    rows = cv2.filter2D(ground, -1, smear)
+    assert blur_ratio(rows, rows, np.eye(3)) == pytest.approx(1.0, abs=0.05)
+
+
 def test_protection_level_is_k_sigma_along_the_worst_direction():
     R = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))[0]
     covariance = R @ np.diag([0.01, 0.04, 0.09]) @ R.T
@@ -64,6 +81,7 @@ def evidence(**changes):
     ({'inliers': 19, 'matches': 19}, 'support', '19 inliers of 19 matches'),
     ({'inliers': 40, 'matches': 400}, 'support', '40 inliers of 400 matches'),
     ({'spread': 0.1}, 'spread', '10 %'),
+    ({'blur': 3.5}, 'blur', '3.5× as directional'),
     ({'rival': Rival(60, 0.4)}, 'uniqueness', '60 inliers against 100'),
     ({'covariance': np.eye(6) * 0.03 ** 2}, 'uncertainty', 'protection level 0.072 m'),
 ])
@@ -83,7 +101,8 @@ def test_what_passes_and_what_switching_off_lets_through():
 
 
 @pytest.mark.parametrize('field, value', [('min_inliers', 3), ('min_inlier_share', 1.5),
-                                          ('min_spread', 1.5), ('rival_share', 0.0),
+                                          ('min_spread', 1.5), ('max_blur_ratio', 0.5),
+                                          ('rival_share', 0.0),
                                           ('rival_shift', -1.0), ('protection_sigmas', 0.0),
                                           ('alert_limit', 0.0)])
 def test_thresholds_outside_their_ranges_are_refused(field, value):

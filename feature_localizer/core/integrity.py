@@ -19,6 +19,15 @@ pixel. The checks below are about what the pixels can vouch for, not about the t
     their convex hull over the area of the map's outline in the frame (clipped to the frame) is
     at least ``min_spread``. Where the map fills a sliver of the frame (flying high over a map
     taken low) a correct fix needs inliers over most of that sliver.
+``blur``
+    The frame is not smeared along one direction more than the map's view of the same ground:
+    the anisotropy of the image's structure tensor (the ratio of its eigenvalues, the gradient
+    energy across and along the dominant direction; Bigün & Granlund 1987) over the part of the
+    frame that sees the map, against the same of the map warped into the frame by the
+    homography, stays below ``max_blur_ratio``. Motion blur stretches every keypoint along the
+    motion, errors the covariance, which takes them as independent, cannot describe; a ground
+    with its own grain (crop rows, roads) has it in the map too. Sharp views of the adversarial
+    set measure 0.8–1.0, the same smeared over 21 px 3.5–4.0.
 ``uniqueness``
     No second placement of the frame in the map is nearly as well supported: the robust
     estimator run again on the matches the chosen homography left out (sequential RANSAC, as
@@ -54,7 +63,7 @@ from feature_localizer.core.pose_refinement import is_usable_covariance
 from feature_localizer.core.rigid_transform import FloatArray
 
 #: The checks, in the order they run, as `IntegrityFailure.check` names them.
-CHECKS = ('covariance', 'support', 'spread', 'uniqueness', 'uncertainty')
+CHECKS = ('covariance', 'support', 'spread', 'blur', 'uniqueness', 'uncertainty')
 
 
 @dataclass(frozen=True)
@@ -71,6 +80,8 @@ class IntegrityConfig:
         Smallest share of the ratio-test matches that are inliers.
     min_spread : float
         Smallest inlier hull area over the area of the frame that sees the map.
+    max_blur_ratio : float
+        Largest accepted anisotropy of the frame over the map's (`blur_ratio`).
     rival_share : float
         Support of a rival placement, as a share of the chosen one's inliers, that makes the
         placement ambiguous.
@@ -88,6 +99,7 @@ class IntegrityConfig:
     min_inliers: int = 20
     min_inlier_share: float = 0.2
     min_spread: float = 0.15
+    max_blur_ratio: float = 2.0
     rival_share: float = 0.5
     rival_shift: float = 0.1
     protection_sigmas: float = 2.4
@@ -102,6 +114,8 @@ class IntegrityConfig:
                              f'{self.min_inlier_share:g}')
         if not 0.0 <= self.min_spread <= 1.0:
             raise ValueError(f'min_spread must be in [0, 1], got {self.min_spread:g}')
+        if not self.max_blur_ratio >= 1.0:
+            raise ValueError(f'max_blur_ratio must be at least 1, got {self.max_blur_ratio:g}')
         if not 0.0 < self.rival_share <= 1.0:
             raise ValueError(f'rival_share must be in (0, 1], got {self.rival_share:g}')
         if not self.rival_shift > 0.0:
@@ -170,6 +184,35 @@ def rival_placement(frame_xy: FloatArray, map_xy: FloatArray, inlier_mask: NDArr
     return Rival(int(mask.sum()), shift / size if size > 0 else np.inf)
 
 
+def anisotropy(image: NDArray[np.uint8], mask: NDArray[np.bool_]) -> float:
+    """Eigenvalue ratio (≥ 1) of the structure tensor of ``image`` summed over ``mask``."""
+    pixels = np.asarray(image, np.float32)
+    gx = cv2.Sobel(pixels, cv2.CV_32F, 1, 0, ksize=3)[mask]
+    gy = cv2.Sobel(pixels, cv2.CV_32F, 0, 1, ksize=3)[mask]
+    tensor = np.array([[gx @ gx, gx @ gy], [gx @ gy, gy @ gy]], np.float64)
+    low, high = np.linalg.eigvalsh(tensor)
+    return float(high / low) if low > 0 else np.inf
+
+
+def blur_ratio(frame: NDArray[np.uint8], map_image: NDArray[np.uint8], H: FloatArray) -> float:
+    """`anisotropy` of the frame over that of the map warped into it by ``H`` (frame → map).
+
+    Both taken to half the frame's resolution alike (a smear of a few pixels is not what this
+    check is for, and it costs a quarter), over the pixels that see the map, eroded by the
+    gradient's reach; 1 when fewer than 100 such pixels.
+    """
+    height, width = frame.shape[:2]
+    warped = cv2.warpPerspective(map_image, H, (width, height),
+                                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+    seen = cv2.warpPerspective(np.full(map_image.shape[:2], 255, np.uint8), H,
+                               (width, height), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
+    mask = cv2.erode(np.asarray(cv2.pyrDown(seen)), np.ones((5, 5), np.uint8)) == 255
+    if mask.sum() < 100:
+        return 1.0
+    return (anisotropy(np.asarray(cv2.pyrDown(frame), np.uint8), mask)
+            / anisotropy(np.asarray(cv2.pyrDown(warped), np.uint8), mask))
+
+
 def protection_level(position_covariance: FloatArray, sigmas: float) -> float:
     """``sigmas`` standard deviations along the worst direction of a 3×3 covariance (m)."""
     largest = float(np.linalg.eigvalsh(np.asarray(position_covariance, np.float64))[-1])
@@ -192,6 +235,8 @@ class PoseEvidence:
     matches: int
     #: `rival_placement`, or None.
     rival: Rival | None
+    #: `blur_ratio` of the frame and the map.
+    blur: float = 1.0
 
 
 def check_pose(evidence: PoseEvidence, config: IntegrityConfig,
@@ -216,6 +261,9 @@ def check_pose(evidence: PoseEvidence, config: IntegrityConfig,
     if spread < config.min_spread:
         return IntegrityFailure('spread', f'inliers crowded into {100 * spread:.0f} % of the '
                                           f'view of the map (< {100 * config.min_spread:.0f} %)')
+    if evidence.blur > config.max_blur_ratio:
+        return IntegrityFailure('blur', f'the frame is {evidence.blur:.1f}× as directional as '
+                                        "the map's view of the same ground (motion blur?)")
     rival = evidence.rival
     if (rival is not None and rival.shift > config.rival_shift
             and rival.inliers >= max(min_inliers, config.rival_share * evidence.inliers)):

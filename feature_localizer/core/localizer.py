@@ -30,6 +30,7 @@ from feature_localizer.core.features import (
     create_feature_algorithm,
     FeatureAlgorithm,
     Features,
+    to_gray_uint8,
 )
 from feature_localizer.core.footprint import apply_homography, five_points
 from feature_localizer.core.homography import (
@@ -39,6 +40,7 @@ from feature_localizer.core.homography import (
 )
 from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.integrity import (
+    blur_ratio,
     check_pose,
     inlier_spread,
     IntegrityConfig,
@@ -210,6 +212,7 @@ class Localizer:
         self.homography_config = homography or HomographyConfig()
         self.refine = refine
         self.integrity = integrity or IntegrityConfig()
+        self._map_gray = to_gray_uint8(map_view.image)
         self.covariance_calibration = (packaged_covariance_calibration()
                                        if covariance_calibration is None
                                        else covariance_calibration)
@@ -299,7 +302,7 @@ class Localizer:
                                          self._calibration_fit.factor(scale))
         spread = inlier_spread(frame_points, H, self.frame_camera.size,
                                self.map_view.camera.size)
-        rejected = self._integrity_failure(found, T_world_cam, covariance, spread)
+        rejected = self._integrity_failure(frame, found, T_world_cam, covariance, spread)
         timer.lap('refine')  # refinement, covariance and the integrity checks
         if rejected is not None:
             return LocalizationResult(**counts, H=H, decomposition=choice,
@@ -312,9 +315,9 @@ class Localizer:
                                   footprint_xy=footprint, covariance=covariance,
                                   timings_ms=timings, spread=spread)
 
-    def _integrity_failure(self, found: FeatureMatch, T_world_cam: RigidTransform,
-                           covariance: PoseCovariance, spread: float
-                           ) -> IntegrityFailure | None:
+    def _integrity_failure(self, frame: ImageArray, found: FeatureMatch,
+                           T_world_cam: RigidTransform, covariance: PoseCovariance,
+                           spread: float) -> IntegrityFailure | None:
         """Run the integrity checks on a refined pose (`integrity`); None if it passes."""
         if not self.integrity.enabled:
             return None
@@ -322,8 +325,9 @@ class Localizer:
         assert estimate.H is not None
         rival = rival_placement(found.frame_xy, found.map_xy, estimate.inlier_mask, estimate.H,
                                 self.frame_camera.size, self.homography_config)
+        blur = blur_ratio(to_gray_uint8(frame), self._map_gray, estimate.H)
         evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
-                                estimate.inliers, len(found.frame_xy), rival)
+                                estimate.inliers, len(found.frame_xy), rival, blur)
         return check_pose(evidence, self.integrity, self.homography_config.min_inliers)
 
     def _decompose(self, H: FloatArray, map_inliers_xy: FloatArray) -> DecompositionChoice:

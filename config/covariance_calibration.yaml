@@ -11,26 +11,26 @@ algorithms:
     far_frames: 209
   SURF:
     variance_factor: 0.986
-    scale_exponent: 0.284
+    scale_exponent: 0.294
     frames: 451
-    far_frames: 200
+    far_frames: 205
   USURF:
-    variance_factor: 0.835
-    scale_exponent: 0.644
-    frames: 135
+    variance_factor: 0.741
+    scale_exponent: 0.79
+    frames: 130
     far_frames: 207
   ORB:
     variance_factor: 1.026
-    scale_exponent: 0.575
+    scale_exponent: 1.252
     frames: 451
-    far_frames: 103
+    far_frames: 148
   AKAZE:
     variance_factor: 0.629
-    scale_exponent: 0.43
+    scale_exponent: 0.471
     frames: 451
-    far_frames: 97
+    far_frames: 123
   BRISK:
     variance_factor: 2.551
-    scale_exponent: 0.406
+    scale_exponent: 0.404
     frames: 451
-    far_frames: 208
+    far_frames: 209

@@ -109,7 +109,7 @@ def test_the_checks_switched_off_report_every_pose_the_pipeline_finds(sweep, eva
                           '--algorithm', 'ORB', '--every', '2', '--no-integrity', '--json',
                           str(out)], capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
-    (off,) = json.loads(out.read_text())
+    off = json.loads(out.read_text())  # one algorithm: its document, not a list
     on = json.loads((evaluated[1] / 'e.json').read_text())[0]
     assert all(f['check'] not in ('spread', 'uniqueness', 'uncertainty', 'covariance')
                for f in off['per_frame'])
@@ -140,7 +140,7 @@ def test_calibrate_writes_a_fit_that_evaluate_takes(sweep, tmp_path):
                           '--covariance-calibration', str(calibration), '--json', str(out)],
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
-    (document,) = json.loads(out.read_text())
+    document = json.loads(out.read_text())
     assert document['frames_with_covariance'] > 10
     assert 0.85 <= document['inside_95_ellipsoid'] <= 1.0
     broken = tmp_path / 'broken.yaml'

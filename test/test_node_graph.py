@@ -95,7 +95,8 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
 
     node = rclpy.create_node('graph_test', context=ros_context)
     got: dict[str, list] = {k: [] for k in ('decomposed', 'pose', 'error', 'stats', 'matches',
-                                            'footprint', 'frustums', 'camera_cov', 'body_cov')}
+                                            'footprint', 'frustums', 'camera_cov', 'body_cov',
+                                            'body_odometry')}
     subscriptions = [
         (DecomposedHomography, '/decomposed_homography', 'decomposed'),
         (PoseStamped, f'/{EVALUATOR}/pose', 'pose'),
@@ -196,12 +197,14 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         q = msg.pose.pose.orientation
         body = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
         dt = 0.05  # the truth's body velocity, by central difference
-        before = track.interpolate(stamp - dt) @ T_body_cam
-        after = track.interpolate(stamp + dt) @ T_body_cam
+        before, after = track.interpolate(stamp - dt), track.interpolate(stamp + dt)
+        if before is None or after is None:  # the flight's first and last instants
+            continue
+        before, after = before @ T_body_cam, after @ T_body_cam
         true_velocity = body.R.T @ (after.t - before.t) / (2 * dt)
         speeds.append(np.linalg.norm(np.array([v.x, v.y, v.z]) - true_velocity))
     # the hover drifts by centimetres a second; a fix's velocity is good to a few mm/s
-    assert np.median(speeds) < 0.02, np.median(speeds)
+    assert len(speeds) >= 25 and np.median(speeds) < 0.02, (len(speeds), np.median(speeds))
 
     # the decomposition alone (before refinement on the plane) is metric too
     dataset = load_dataset(hover_dataset)

@@ -237,7 +237,7 @@ def test_picture_align_node_refuses_bad_start_up_input_with_one_clear_line(
 
 @pytest.mark.parametrize(('value', 'complaint'), [
     ('[0.0, 0.0, 0.1, 0.0, 0.0, 0.0]', 'must be [] or [x, y, z, qx, qy, qz, qw], got 6'),
-    ('[0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 2.0]', 'has norm 2, not 1'),
+    ('[0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 2.0]', '[0.0, 0.0, 0.0, 2.0] has norm 2, not 1'),
     ("['a']", 'must be a list of numbers'),
 ])
 def test_evaluator_refuses_a_broken_camera_mount(small_dataset, start_process, value,
@@ -246,7 +246,8 @@ def test_evaluator_refuses_a_broken_camera_mount(small_dataset, start_process, v
                          '--ros-args', '-p', f'dataset:={small_dataset}', '-p',
                          f'T_body_cam:={value}')
     assert node.wait(60) == 1
-    assert f"parameter 'T_body_cam': {complaint}" in node.output()[1], node.output()
+    assert "parameter 'T_body_cam': " in node.output()[1], node.output()
+    assert complaint in node.output()[1], node.output()
 
 
 def test_missing_map_image_is_named(small_dataset, tmp_path, start_process):

@@ -91,7 +91,7 @@ CSV_COLUMNS = (['stamp', 'algorithm', 'features_map', 'features_frame', 'matches
                   'sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg'])
 
 def _mount(value: Any) -> str | None:
-    if len(value) == 0:
+    if not value:  # [] (None while declared without a value): the dataset's
         return None
     if len(value) != 7:
         return f'must be [] or [x, y, z, qx, qy, qz, qw], got {len(value)} numbers'

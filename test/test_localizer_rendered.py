@@ -89,7 +89,9 @@ def test_result_carries_counts_footprint_timings_and_decomposition(map_view, for
     centre_in_map = MAP_CAMERA.project([NADIR.T @ (ground - [0, 0, MAP_HEIGHT])])
     np.testing.assert_allclose(result.footprint_xy[0], centre_in_map[0], atol=1.0)
     assert result.decomposition.rule in ('only_visible', 'normal_prior', 'small_tilt')
-    np.testing.assert_allclose(result.decomposition.motion.normal, [0, 0, 1], atol=0.01)
+    # the decomposition's own normal (before the refinement) is good to about 1° with ORB:
+    # 0.6–1.0° over yaws 0–90° (and as much before ORB's keypoints were corrected)
+    np.testing.assert_allclose(result.decomposition.motion.normal, [0, 0, 1], atol=0.03)
 
 
 def test_texture_free_frame_is_a_failed_result_not_an_exception(map_view):

@@ -141,7 +141,11 @@ def test_synth_and_evaluate_run_from_the_wheel_without_ros(bare_venv):
     assert evaluate.returncode == 0, evaluate.stderr
     reports = json.loads((bare_venv.parent / 'e.json').read_text())
     assert [r['algorithm'] for r in reports] == ['ORB', 'SIFT']
-    assert all(r['frames'] == 11 and r['localized'] >= 9 for r in reports), reports  # 41 frames
+    # 41 frames, every 4th; the sweep climbs to 4× the map's scale, where ORB's poses fail the
+    # integrity checks (with a reason) and SIFT's still pass
+    assert all(r['frames'] == 11 and r['false_fixes'] == 0 for r in reports), reports
+    assert reports[0]['localized'] >= 4 and reports[1]['localized'] >= 9, reports
+    assert all(f['check'] for r in reports for f in r['per_frame'] if not f['localized'])
     # the same numbers as the toolkit of this checkout gives on the same dataset
     here = evaluate_dataset(dataset, ['ORB', 'SIFT'], every=4).reports
     assert [without_timings(r) for r in reports] == [

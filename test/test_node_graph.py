@@ -82,6 +82,12 @@ def set_parameter(node, spin_until, name: str, value: str):
     return future.result().results[0]
 
 
+def annotated_with_footprint(got):
+    """The last annotated image whose footprint message has come, or None."""
+    footprints = {stamp_of(m) for m in got['footprint']}
+    return next((m for m in reversed(got['matches']) if stamp_of(m) in footprints), None)
+
+
 def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_until,
                                            start_process, tmp_path):
     from geometry_msgs.msg import PolygonStamped, PoseStamped, PoseWithCovarianceStamped
@@ -118,6 +124,11 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
                           '--linger', '3')
 
     assert spin_until([node], lambda: len(got['decomposed']) >= 20, 90), graph.output()
+    # ~/matches is best effort (a slow viewer must never stall the node): on a busy machine
+    # many of its 1 MB images are lost on the way, so wait, while the bag plays, for one whose
+    # footprint has come too
+    assert spin_until([node], lambda: annotated_with_footprint(got) is not None, 90), (
+        len(got['matches']), len(got['footprint']), graph.output())
     refused = set_parameter(node, spin_until, 'algorithm', 'NOT_AN_ALGORITHM')
     assert not refused.successful and 'SIFT' in refused.reason and 'ORB' in refused.reason
     assert set_parameter(node, spin_until, 'algorithm', 'AKAZE').successful
@@ -236,7 +247,7 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
 
     # the annotated image shows the footprint where the footprint topic puts it
     footprints = {stamp_of(m): m for m in got['footprint']}
-    image = next(m for m in reversed(got['matches']) if stamp_of(m) in footprints)
+    image = annotated_with_footprint(got)
     canvas = image_to_array(image)
     ARTIFACTS.mkdir(exist_ok=True)
     cv2.imwrite(str(ARTIFACTS / 'evaluator_matches.png'), canvas)

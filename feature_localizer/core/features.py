@@ -122,9 +122,9 @@ def _surf(p: Mapping[str, Any], upright: bool) -> Backend:
 #: Measured: keypoints of an image and of the image turned by 180° disagree by twice the
 #: offset (SIFT (0.25, 0.25) px, median of 1900; ORB 0.1 to 0.8 px by level), after the
 #: corrections below by 0.000, as AKAZE, BRISK and our SURF without any
-#: (test_features.py). Uncorrected, the offset is a pose bias that no number of matches
-#: averages away: with the frame turning against the map, SIFT's hover at 1 m was off by 0.8 mm
-#: in a fixed and 0.8 mm in a turning direction.
+#: (test_features_and_matching.py). Uncorrected, the offset is a pose bias that no number of
+#: matches averages away: with the frame turning against the map, SIFT's hover at 1 m was off
+#: by 0.8 mm in a fixed and 0.8 mm in a turning direction.
 SIFT_PIXEL_OFFSET = 0.25
 
 

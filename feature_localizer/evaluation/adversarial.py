@@ -7,12 +7,12 @@ camera), and views a wrong pose is easy to get from:
 - ``other_scene``: views of the other orthophoto (the meadow) — the map does not hold them, so
   every fix is false;
 - ``blank``: a uniform grey ground with sensor noise — no information, every fix is false;
-- ``low_texture``: true views with their contrast cut to 3 %;
+- ``low_texture``: true views with their contrast cut to 8 % (`LOW_CONTRAST`);
 - ``half_covered_map``: a map whose half is covered (flat grey with noise: a tarp over the map
   poster), with views over the covered half;
-- ``repeated_texture``: ground and map a 40-texel tile of the orthophoto repeated, so that every
-  place looks like the places one period away;
-- ``motion_blur``: true views smeared along a random direction over 41 px.
+- ``repeated_texture``: ground and map a 120-texel tile of the orthophoto repeated
+  (`TILE_TEXELS`), so that every place looks like the places one period away;
+- ``motion_blur``: true views smeared along a random direction over 21 px (`BLUR_PX`).
 
 Every view gets Gaussian sensor noise (σ = 1.5 grey levels) and a random yaw, position and
 height (0.9–1.4× the map's). A view is a *false fix* when it is localized but more than 5 % of

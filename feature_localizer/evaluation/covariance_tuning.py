@@ -44,12 +44,12 @@ def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Seque
                    for folder in folders]
     fits: dict[str, AlgorithmCalibration] = {}
     for index, name in enumerate(algorithms):
-        frames = [f for evaluation in evaluations for f in evaluation.reports[index].frames
+        fitted = [(f.position_nees, 1.0 / f.scale)
+                  for evaluation in evaluations for f in evaluation.reports[index].frames
                   if f.position_nees is not None]
         try:
             fits[evaluations[0].reports[index].algorithm] = fit_calibration(
-                [f.position_nees for f in frames if f.position_nees is not None],
-                [1.0 / f.scale for f in frames])
+                [nees for nees, _ in fitted], [scale for _, scale in fitted])
         except ValueError as err:
             raise ValueError(f'{name}: {err}') from err
     return CovarianceCalibration(fits, tuple(e.name for e in evaluations)), evaluations

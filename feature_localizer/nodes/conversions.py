@@ -58,8 +58,7 @@ def odometry_message(T: RigidTransform, covariance: NDArray[np.float64], twist: 
     msg = Odometry()
     msg.header = header
     msg.child_frame_id = child_frame_id
-    msg.pose.pose = rigid_to_pose(T)
-    msg.pose.covariance = _covariance_field(covariance)
+    msg.pose = pose_with_covariance(T, covariance, header).pose
     linear, angular = msg.twist.twist.linear, msg.twist.twist.angular
     linear.x, linear.y, linear.z = (float(v) for v in twist.linear)
     angular.x, angular.y, angular.z = (float(v) for v in twist.angular)

@@ -81,7 +81,8 @@ PARAMETERS = (
     ParameterSpec('ratio', 0.75, "Lowe's ratio test: a match is kept when its distance is "
                   'below this share of the second best', low=0.0, high=1.0, check=_ratio),
     ParameterSpec('integrity_checks', True, 'report a pose only if it passes the integrity '
-                  'checks (spread, uniqueness, uncertainty; false: every pose found)'),
+                  'checks (support, spread, blur, uniqueness, uncertainty; false: every pose '
+                  'found)'),
     ParameterSpec('covariance_calibration', '', 'yaml of variance factors per algorithm '
                   "(feature-localizer calibrate; '' for the packaged one)", read_only=True),
 )

@@ -9,14 +9,14 @@ import pytest
 
 from feature_localizer.core.calibration_files import load_camchain
 from feature_localizer.core.features import create_feature_algorithm
-from feature_localizer.core.footprint import apply_homography, frame_corners
+from feature_localizer.core.footprint import apply_homography, frame_corners, plane_to_image
 from feature_localizer.core.homography import estimate_homography
 from feature_localizer.core.matching import DescriptorMatcher
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.package_files import package_file
 from feature_localizer.sim.camera_renderer import CameraRenderer
-from feature_localizer.sim.plane_view import GroundTexture, plane_to_image
+from feature_localizer.sim.plane_view import GroundTexture
 from feature_localizer.sim.trajectories import attitude
 
 CAMERAS = load_camchain(package_file('config/camchain.yaml'))

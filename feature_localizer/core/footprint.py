@@ -8,6 +8,14 @@ from numpy.typing import ArrayLike
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
 
+def plane_to_image(K: FloatArray, T_world_cam: RigidTransform) -> FloatArray:
+    """Homography from ground-plane coordinates ``(X, Y, 1)`` (metres, z = 0) to pixels."""
+    T_cam_world = T_world_cam.inverse()
+    columns = np.column_stack([T_cam_world.R[:, 0], T_cam_world.R[:, 1], T_cam_world.t])
+    H: FloatArray = K @ columns
+    return H
+
+
 def frame_corners(width: int, height: int) -> FloatArray:
     """Corners of a ``width`` × ``height`` image, clockwise from the top left, shape (4, 2)."""
     return np.array([[0.0, 0.0], [width - 1.0, 0.0], [width - 1.0, height - 1.0],

@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.covariance_calibration import (
+    AlgorithmCalibration,
     CovarianceCalibration,
     packaged_covariance_calibration,
 )
@@ -156,6 +157,41 @@ class FeatureMatch:
     estimate: HomographyEstimate
 
 
+@dataclass(frozen=True)
+class MatchSpace:
+    """Where a frame's features were matched, and how those pixels relate to frame and map.
+
+    Frame mode matches the frame itself against the whole map (`MatchSpace.identity`); flight
+    mode matches a normalized view of the frame against one level of the map pyramid.
+    """
+
+    #: The frame (undistorted, grayscale uint8), as it came.
+    frame_gray: NDArray[np.uint8]
+    #: (width, height) of the image the matcher detected the frame's features in.
+    view_size: tuple[int, int]
+    #: The map image the matcher's map pixels belong to (the map, or a level of it).
+    map_image: NDArray[np.uint8]
+    #: Homography from the matcher's frame pixels to the frame's pixels.
+    frame_from_view: FloatArray
+    #: Homography from the matcher's map pixels to the map's pixels.
+    map_from_level: FloatArray
+
+    @classmethod
+    def identity(cls, frame: ImageArray, map_gray: NDArray[np.uint8]) -> MatchSpace:
+        """Frame against map, pixels as they are."""
+        gray = to_gray_uint8(frame)
+        return cls(gray, (gray.shape[1], gray.shape[0]), map_gray, np.eye(3), np.eye(3))
+
+    def to_frame_map(self, H_view_level: FloatArray) -> FloatArray:
+        """Turn a homography view → level into frame → map (normalized to ``H[2, 2] = 1``)."""
+        H: FloatArray = self.map_from_level @ H_view_level @ np.linalg.inv(self.frame_from_view)
+        return np.asarray(H / H[2, 2], np.float64)
+
+    def frame_to_level(self, H_frame_map: FloatArray) -> FloatArray:
+        """Turn a homography frame → map into frame → the matcher's map pixels."""
+        return np.linalg.inv(self.map_from_level) @ H_frame_map
+
+
 def match_and_fit(features: Features, map_features: Features, matcher: DescriptorMatcher,
                   frame_size: tuple[int, int], map_size: tuple[int, int],
                   config: HomographyConfig, timer: StageTimer) -> FeatureMatch:
@@ -217,6 +253,8 @@ class Localizer:
                                        if covariance_calibration is None
                                        else covariance_calibration)
         self._previous_R: FloatArray | None = None
+        self._map_features: Features | None = None
+        self._matcher: DescriptorMatcher | None = None
         self.set_algorithm(algorithm, **(algorithm_params or {}))
 
     @property
@@ -226,8 +264,27 @@ class Localizer:
 
     @property
     def map_features(self) -> Features:
-        """The map's features for the current algorithm (computed once per algorithm)."""
+        """The whole map's features for the current algorithm.
+
+        Computed once, when first needed: flight mode, which matches against
+        `map_index.MapIndex` levels, never pays for a whole-map detection.
+        """
+        if self._map_features is None:
+            features = self._algorithm.detect_and_compute(self.map_view.image)
+            matcher = DescriptorMatcher(self._algorithm.norm, self.matcher_config)
+            matcher.set_map(features.descriptors)
+            self._map_features, self._matcher = features, matcher
         return self._map_features
+
+    @property
+    def map_gray(self) -> NDArray[np.uint8]:
+        """The map image in grayscale."""
+        return self._map_gray
+
+    @property
+    def calibration_fit(self) -> AlgorithmCalibration:
+        """The covariance calibration of the current algorithm."""
+        return self._calibration_fit
 
     def set_algorithm(self, name: str, **params: Any) -> None:
         """Switch the feature algorithm; the map's features are computed again, once.
@@ -239,10 +296,9 @@ class Localizer:
 
         """
         algorithm = create_feature_algorithm(name, **params)
-        map_features = algorithm.detect_and_compute(self.map_view.image)
-        matcher = DescriptorMatcher(algorithm.norm, self.matcher_config)
-        matcher.set_map(map_features.descriptors)
-        self._algorithm, self._map_features, self._matcher = algorithm, map_features, matcher
+        self._algorithm = algorithm
+        self._map_features = None
+        self._matcher = None
         self._calibration_fit = self.covariance_calibration.of(algorithm.name)
         self._previous_R = None
 
@@ -260,26 +316,44 @@ class Localizer:
         if (width, height) != self.frame_camera.size:
             raise ValueError(f'frame is {width}×{height}, the camera model is '
                              f'{self.frame_camera.width}×{self.frame_camera.height}')
+        map_features = self.map_features
+        assert self._matcher is not None
         timer = StageTimer()
         timings = timer.ms
-        counts: dict[str, Any] = {'features_map': len(self._map_features)}
+        counts: dict[str, Any] = {'features_map': len(map_features)}
         features = self._algorithm.detect_and_compute(frame)
         timer.lap('detect')
         counts['features_frame'] = len(features)
         if len(features) == 0:
             return LocalizationResult(**counts, timings_ms=timings, check='features',
                                       failure='no features in the frame (no texture?)')
-        found = match_and_fit(features, self._map_features, self._matcher,
+        found = match_and_fit(features, map_features, self._matcher,
                               self.frame_camera.size, self.map_view.camera.size,
                               self.homography_config, timer)
-        frame_xy, map_xy, estimate = found.frame_xy, found.map_xy, found.estimate
-        counts.update(matches_ratio=len(frame_xy), matched_frame_xy=frame_xy,
+        return self.pose_from_match(MatchSpace.identity(frame, self._map_gray), found,
+                                    counts, timer)
+
+    def pose_from_match(self, space: MatchSpace, found: FeatureMatch, counts: dict[str, Any],
+                        timer: StageTimer) -> LocalizationResult:
+        """Run the stages after matching, shared by frame mode and flight mode.
+
+        ``found`` holds matches and their homography in ``space`` (the images that were
+        matched: the frame and the map here, a normalized view and a map level in flight
+        mode); they are taken back to frame and map pixels, then decomposed, refined on the
+        ground plane, given a covariance and checked (in ``space``, where the matcher's
+        pixels are).
+        """
+        frame_xy = apply_homography(space.frame_from_view, found.frame_xy)
+        map_xy = apply_homography(space.map_from_level, found.map_xy)
+        estimate = found.estimate
+        counts = dict(counts, matches_ratio=len(frame_xy), matched_frame_xy=frame_xy,
                       matched_map_xy=map_xy, inliers=estimate.inliers,
                       inlier_mask=estimate.inlier_mask)
+        timings = timer.ms
         if estimate.H is None:
             return LocalizationResult(**counts, timings_ms=timings, check='homography',
                                       failure=estimate.failure)
-        H = estimate.H
+        H = space.to_frame_map(estimate.H)
         footprint = apply_homography(H, five_points(*self.frame_camera.size))
         choice = self._decompose(H, map_xy[estimate.inlier_mask])
         timer.lap('decompose')
@@ -302,7 +376,7 @@ class Localizer:
                                          self._calibration_fit.factor(scale))
         spread = inlier_spread(frame_points, H, self.frame_camera.size,
                                self.map_view.camera.size)
-        rejected = self._integrity_failure(frame, found, T_world_cam, covariance, spread)
+        rejected = self._integrity_failure(space, found, H, T_world_cam, covariance, spread)
         timer.lap('refine')  # refinement, covariance and the integrity checks
         if rejected is not None:
             return LocalizationResult(**counts, H=H, decomposition=choice,
@@ -315,17 +389,21 @@ class Localizer:
                                   footprint_xy=footprint, covariance=covariance,
                                   timings_ms=timings, spread=spread)
 
-    def _integrity_failure(self, frame: ImageArray, found: FeatureMatch,
+    def _integrity_failure(self, space: MatchSpace, found: FeatureMatch, H: FloatArray,
                            T_world_cam: RigidTransform, covariance: PoseCovariance,
                            spread: float) -> IntegrityFailure | None:
-        """Run the integrity checks on a refined pose (`integrity`); None if it passes."""
+        """Run the integrity checks on a refined pose (`integrity`); None if it passes.
+
+        The rival placement is sought among the matcher's own pixels; blur compares the frame
+        with the map image of ``space`` warped into it by ``H`` (frame → map).
+        """
         if not self.integrity.enabled:
             return None
         estimate = found.estimate
         assert estimate.H is not None
         rival = rival_placement(found.frame_xy, found.map_xy, estimate.inlier_mask, estimate.H,
-                                self.frame_camera.size, self.homography_config)
-        blur = blur_ratio(to_gray_uint8(frame), self._map_gray, estimate.H)
+                                space.view_size, self.homography_config)
+        blur = blur_ratio(space.frame_gray, space.map_image, space.frame_to_level(H))
         evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
                                 estimate.inliers, len(found.frame_xy), rival, blur)
         return check_pose(evidence, self.integrity, self.homography_config.min_inliers)

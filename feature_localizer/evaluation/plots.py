@@ -24,12 +24,14 @@ from matplotlib.figure import Figure  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from feature_localizer.core.footprint import apply_homography  # noqa: E402
+from feature_localizer.core.footprint import (
+    apply_homography,  # noqa: E402
+    plane_to_image,  # noqa: E402
+)
 from feature_localizer.core.map_view import MapView  # noqa: E402
 from feature_localizer.core.meters_per_pixel import NadirCamera  # noqa: E402
 from feature_localizer.evaluation.experiments import REQUIRED_RATE, SweepPoint  # noqa: E402
 from feature_localizer.evaluation.run import AlgorithmReport  # noqa: E402
-from feature_localizer.sim.plane_view import plane_to_image  # noqa: E402
 
 
 def write_plots(folder: Path, reports: Sequence[AlgorithmReport], map_view: MapView,

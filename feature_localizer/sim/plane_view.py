@@ -11,17 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
+from feature_localizer.core.rigid_transform import FloatArray
 
 SUPERSAMPLING = 2
-
-
-def plane_to_image(K: FloatArray, T_world_cam: RigidTransform) -> FloatArray:
-    """Homography from ground-plane coordinates ``(X, Y, 1)`` (metres, z = 0) to pixels."""
-    T_cam_world = T_world_cam.inverse()
-    columns = np.column_stack([T_cam_world.R[:, 0], T_cam_world.R[:, 1], T_cam_world.t])
-    H: FloatArray = K @ columns
-    return H
 
 
 @dataclass(frozen=True)

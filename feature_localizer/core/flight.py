@@ -1,0 +1,499 @@
+"""Flight mode: localize each frame with what the MAV already knows about it.
+
+`FlightLocalizer` drives the same stages as frame mode (`Localizer.pose_from_match`: the
+decomposition, the plane refinement, the covariance and the integrity checks) with two stages of
+its own in front, in the manner of the Mars 2020 Lander Vision System (Johnson et al. 2017,
+"The Lander Vision System for Mars 2020 entry descent and landing", AAS 17-038), which warps
+each descent image onto the map with its state estimate and searches only the predicted window:
+
+normalize
+    The frame is warped by the homography its prior predicts onto the map's image plane: at the
+    map's heading, without tilt, and at the coarser of the two ground sampling distances (a
+    frame finer than the map is Gaussian-filtered and shrunk; a coarser one is matched against
+    the pyramid level no finer than itself, `map_index.MapIndex.level_for`). The matcher sees
+    about 1× scale, 0° rotation and no perspective whatever the MAV does.
+window
+    Only the level's features inside the predicted footprint, grown by a margin of
+    ``window_sigmas`` of the prior's uncertainty, take part; their number does not grow with
+    the map.
+
+The result is then **gated**: the innovation (measured minus prior position and yaw, against
+the sum of both covariances) must pass a χ² test, else the frame fails with check ``gate``.
+Without a prior, or after ``lost_after`` failures in a row, a **global search** matches the
+frame against whole levels of the pyramid, so a first fix works at any height the pyramid
+spans. Every frame reports the mode it ran in: ``prior`` (windowed), ``global`` (no prior had
+been given or found yet) or ``lost`` (the track was lost; searching again).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+import math
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from feature_localizer.core.features import Features, to_gray_uint8
+from feature_localizer.core.footprint import apply_homography, frame_corners, plane_to_image
+from feature_localizer.core.homography import estimate_homography
+from feature_localizer.core.image_array import ImageArray
+from feature_localizer.core.localizer import (
+    FeatureMatch,
+    LocalizationResult,
+    Localizer,
+    MatchSpace,
+    StageTimer,
+)
+from feature_localizer.core.map_index import level_scale_matrix, MapIndex, MapLevel
+from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
+from feature_localizer.core.prior import innovation, MotionModel, Prior, PriorError, TrackPredictor
+from feature_localizer.core.rigid_transform import FloatArray
+
+#: The modes a frame can be localized in (`FlightResult.mode`).
+FLIGHT_MODES = ('prior', 'global', 'lost')
+#: The localizing nodes' and commands' modes: the thesis's stateless one, and this one.
+LOCALIZER_MODES = ('frame', 'flight')
+#: Checks flight mode adds to the stages' and integrity's (`LocalizationResult.check`).
+FLIGHT_CHECKS = ('prior', 'window', 'gate')
+#: χ² with 4 degrees of freedom (x, y, z, yaw) at 99.9 %.
+CHI2_4DOF_999 = 18.467
+#: A normalized view larger than this many frames' pixels is refused (a prior far off nadir).
+MAX_VIEW_AREA_FRAMES = 6.0
+#: A level with more features than this is searched with FLANN, not brute force.
+FLANN_ABOVE = 60000
+
+
+def check_mode(mode: str) -> str:
+    """Return ``mode`` if it is one of `LOCALIZER_MODES`, else raise ValueError saying so."""
+    if mode not in LOCALIZER_MODES:
+        raise ValueError(f"unknown mode '{mode}'; known: {', '.join(LOCALIZER_MODES)}")
+    return mode
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Settings of flight mode.
+
+    Attributes
+    ----------
+    window_sigmas : float
+        The window's margin around the predicted footprint, in σ of the prior.
+    gate_chi2 : float
+        Largest accepted squared Mahalanobis innovation (x, y, z, yaw).
+    lost_after : int
+        Consecutive failed prior-aided frames after which the track is dropped.
+    global_scales : tuple of float
+        Frame/map GSD ratios the global search tries (levels of the pyramid), without a
+        height to tell it which.
+    motion : MotionModel
+        How the track's prediction loses certainty.
+
+    """
+
+    window_sigmas: float = 3.0
+    gate_chi2: float = CHI2_4DOF_999
+    lost_after: int = 3
+    global_scales: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
+    motion: MotionModel = field(default_factory=MotionModel)
+
+    def __post_init__(self) -> None:
+        """Refuse settings outside their ranges."""
+        if self.window_sigmas <= 0 or self.gate_chi2 <= 0:
+            raise ValueError('window_sigmas and gate_chi2 must be positive')
+        if self.lost_after < 1:
+            raise ValueError('lost_after must be ≥ 1')
+        if not self.global_scales or min(self.global_scales) <= 0:
+            raise ValueError('global_scales must be positive ratios')
+
+
+@dataclass(frozen=True)
+class Hints:
+    """What sensors say about a frame: attitude (an IMU's) and height (a rangefinder's)."""
+
+    R_world_cam: FloatArray | None = None
+    sigma_tilt_deg: float = 2.0
+    height_m: float | None = None
+    sigma_height_m: float = 0.05
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """One frame of flight mode."""
+
+    result: LocalizationResult
+    mode: str
+    #: The prior the frame was matched with (None in a global search).
+    prior: Prior | None = None
+    #: The pyramid level matched against.
+    level: int | None = None
+    #: Squared Mahalanobis innovation of a pose against the prior (None without either).
+    innovation: float | None = None
+
+    @property
+    def localized(self) -> bool:
+        """Whether the frame gave a fix."""
+        return self.result.localized
+
+
+@dataclass
+class FlightCounts:
+    """What flight mode did, frame by frame, since it was made or reset."""
+
+    modes: dict[str, int] = field(default_factory=lambda: {m: 0 for m in FLIGHT_MODES})
+    #: Fixes the gate rejected.
+    gated: int = 0
+    #: Priors and hints refused (outside the map, not usable), and why.
+    refused: dict[str, int] = field(default_factory=dict)
+
+    def refuse(self, reason: str) -> None:
+        """Count a refused prior or hint."""
+        self.refused[reason] = self.refused.get(reason, 0) + 1
+
+
+class FlightLocalizer:
+    """Stateful, prior-aided localization over a `Localizer`'s map, camera and stages.
+
+    Parameters
+    ----------
+    localizer : Localizer
+        Its map, frame camera, algorithm, homography and integrity settings are used; its
+        stages after matching run every frame.
+    config : FlightConfig, optional
+    cache_dir : path, optional
+        Where the map index is cached (`map_index.MapIndex.build`).
+
+    """
+
+    def __init__(self, localizer: Localizer, config: FlightConfig | None = None,
+                 cache_dir: Any = None) -> None:
+        self.localizer = localizer
+        self.config = config or FlightConfig()
+        self._cache_dir = cache_dir
+        self.track = TrackPredictor(self.config.motion)
+        self.counts = FlightCounts()
+        self._initial: Prior | None = None
+        self._failures = 0
+        self._lost = False
+        self._global_matchers: dict[int, DescriptorMatcher] = {}
+        self.index = self._build_index()
+
+    def _build_index(self) -> MapIndex:
+        algorithm = self.localizer.algorithm
+        camera = self.localizer.frame_camera
+        return MapIndex.build(self.localizer.map_view.image, algorithm.name,
+                              dict(algorithm.params), camera.width * camera.height,
+                              cache_dir=self._cache_dir)
+
+    def set_algorithm(self, name: str, **params: Any) -> None:
+        """Switch the algorithm (ValueError leaves the previous one); the index is rebuilt."""
+        self.localizer.set_algorithm(name, **params)
+        self.index = self._build_index()
+        self._global_matchers.clear()
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track (the next frame searches globally unless given a pose)."""
+        self.track.reset()
+        self._failures = 0
+        self._lost = False
+
+    def set_initial_pose(self, prior: Prior) -> None:
+        """Use ``prior`` for the next frame (and forget the track), if it sees the map.
+
+        Raises
+        ------
+        PriorError
+            If the prior's view would not overlap the map; nothing changes then.
+
+        """
+        if self._footprint_in_map(prior) is None:
+            self.counts.refuse('prior outside the map')
+            raise PriorError(f'the pose {prior.describe()} does not see the map')
+        self.reset()
+        self._initial = prior
+
+    def localize(self, frame: ImageArray, stamp: float, hints: Hints | None = None,
+                 prior: Prior | None = None) -> FlightResult:
+        """Localize one undistorted frame taken at ``stamp`` (seconds).
+
+        ``prior`` overrides what the localizer would predict (the experiments give each view
+        one); ``hints`` sharpen the prior and steer the global search.
+        """
+        height, width = frame.shape[:2]
+        camera = self.localizer.frame_camera
+        if (width, height) != camera.size:
+            raise ValueError(f'frame is {width}×{height}, the camera model is '
+                             f'{camera.width}×{camera.height}')
+        used = prior or self._prior(stamp, hints)
+        outcome = (self._with_prior(frame, used) if used is not None
+                   else self._global(frame, hints))
+        self._account(outcome, stamp)
+        return outcome
+
+    def _account(self, outcome: FlightResult, stamp: float) -> None:
+        self.counts.modes[outcome.mode] += 1
+        if outcome.result.check == 'gate':
+            self.counts.gated += 1
+        result = outcome.result
+        if result.localized:
+            assert result.T_world_cam is not None and result.covariance is not None
+            self.track.update(stamp, result.T_world_cam, result.covariance.covariance)
+            self._failures = 0
+            self._lost = False
+        elif outcome.mode == 'prior':
+            self._failures += 1
+            if self._failures >= self.config.lost_after:
+                self.track.reset()
+                self._lost = True
+
+    def _prior(self, stamp: float, hints: Hints | None) -> Prior | None:
+        prior = self.track.predict(stamp)
+        if prior is None and self._initial is not None:
+            prior, self._initial = self._initial, None
+        elif prior is None and self.track.last_stamp is not None:
+            self.track.reset()  # the last fix is too old to predict from
+            self._lost = True
+        if prior is None:
+            return None
+        if hints is not None:
+            prior = self._sharpened(prior, hints)
+        return prior
+
+    def _sharpened(self, prior: Prior, hints: Hints) -> Prior:
+        try:
+            if hints.R_world_cam is not None:
+                prior = prior.with_attitude(hints.R_world_cam, hints.sigma_tilt_deg)
+            if hints.height_m is not None:
+                prior = prior.with_height(hints.height_m, hints.sigma_height_m)
+        except PriorError:
+            self.counts.refuse('hint makes the prior unusable')
+        return prior
+
+    # ---- prior-aided matching -------------------------------------------------------------
+
+    def _footprint_in_map(self, prior: Prior) -> FloatArray | None:
+        """Return the prior's predicted frame outline in map pixels, if it overlaps the map."""
+        H = self._predicted_homography(prior)
+        camera = self.localizer.frame_camera
+        corners_h = np.column_stack([frame_corners(*camera.size), np.ones(4)]) @ H.T
+        if np.any(corners_h[:, 2] <= 0):
+            return None
+        outline = corners_h[:, :2] / corners_h[:, 2:]
+        map_w, map_h = self.localizer.map_view.camera.size
+        (x0, y0), (x1, y1) = outline.min(axis=0), outline.max(axis=0)
+        if x1 < 0 or y1 < 0 or x0 > map_w - 1 or y0 > map_h - 1:
+            return None
+        return outline
+
+    def _predicted_homography(self, prior: Prior) -> FloatArray:
+        """Frame pixels → map pixels, if the camera were where the prior says."""
+        map_view = self.localizer.map_view
+        H: FloatArray = (plane_to_image(map_view.camera.K, map_view.T_world_cam)
+                         @ np.linalg.inv(plane_to_image(self.localizer.frame_camera.K,
+                                                        prior.T_world_cam)))
+        return np.asarray(H / H[2, 2], np.float64)
+
+    def _margin_map_px(self, prior: Prior) -> float:
+        """Return the window's margin: ``window_sigmas`` of the prior's uncertainty, map px."""
+        map_view = self.localizer.map_view
+        map_gsd = map_view.plane_distance / float(np.mean(np.diag(map_view.camera.K)[:2]))
+        camera = self.localizer.frame_camera
+        half_fov = math.atan(math.hypot(camera.width, camera.height) / 2
+                             / float(np.mean(np.diag(camera.K)[:2])))
+        reach = prior.height_m * math.tan(min(half_fov + math.radians(prior.tilt_deg), 1.4))
+        sigma_m = math.sqrt(prior.sigma_xy_m ** 2 + (reach * math.radians(prior.sigma_yaw_deg))
+                            ** 2 + (reach * prior.sigma_z_m / prior.height_m) ** 2
+                            + (prior.height_m * math.radians(prior.sigma_tilt_deg)) ** 2)
+        return self.config.window_sigmas * sigma_m / map_gsd
+
+    def _with_prior(self, frame: ImageArray, prior: Prior) -> FlightResult:
+        localizer = self.localizer
+        timer = StageTimer()
+        mode = 'prior'
+        outline = self._footprint_in_map(prior)
+        if outline is None:
+            self.counts.refuse('prior outside the map')
+            return FlightResult(LocalizationResult(0, timings_ms=timer.ms, check='prior',
+                                                   failure="the prior's view does not see the "
+                                                           'map'), mode, prior)
+        scale = localizer.map_view.scale_change(prior.T_world_cam, localizer.frame_camera.K)
+        level = self.index.level_for(scale)
+        view_gsd = max(1.0, scale)  # map pixels per view pixel: never finer than the map
+        to_view = level_scale_matrix(view_gsd) @ self._predicted_homography(prior)
+        margin = self._margin_map_px(prior)
+        map_w, map_h = localizer.map_view.camera.size
+        low = np.maximum(outline.min(axis=0) - margin, [0.0, 0.0])
+        high = np.minimum(outline.max(axis=0) + margin, [map_w - 1.0, map_h - 1.0])
+        view_low = apply_homography(level_scale_matrix(view_gsd), low[None])[0]
+        view_high = apply_homography(level_scale_matrix(view_gsd), high[None])[0]
+        x0, y0 = np.floor(view_low).astype(int)
+        x1, y1 = np.ceil(view_high).astype(int)
+        camera = localizer.frame_camera
+        if (x1 - x0 + 1) * (y1 - y0 + 1) > MAX_VIEW_AREA_FRAMES * camera.width * camera.height:
+            return FlightResult(LocalizationResult(0, timings_ms=timer.ms, check='prior',
+                                                   failure="the prior's view of the map is "
+                                                           'too large (far from nadir?)'),
+                                mode, prior, level.index)
+        crop = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]])
+        to_view = crop @ to_view
+        view = _warped(to_gray_uint8(frame), to_view, (x1 - x0 + 1, y1 - y0 + 1))
+        from_map = level.from_map
+        window = level.features_in(*apply_homography(from_map, low[None])[0],
+                                   *apply_homography(from_map, high[None])[0])
+        min_inliers = localizer.homography_config.min_inliers
+        if len(window) < min_inliers:
+            return FlightResult(LocalizationResult(len(window), timings_ms=timer.ms,
+                                                   check='window',
+                                                   failure=f"the prior's window holds "
+                                                           f'{len(window)} map features'),
+                                mode, prior, level.index)
+        features = localizer.algorithm.detect_and_compute(view)
+        timer.lap('detect')
+        space = MatchSpace(to_gray_uint8(frame), (view.shape[1], view.shape[0]), level.image,
+                           _inverse(to_view), _inverse(from_map))
+        window_features = _subset(level.features, window)
+        matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
+        matcher.set_map(window_features.descriptors)
+        found = self._match(features, window_features, level, space, timer, matcher)
+        outcome = self._solved(features, len(window), found, space, timer, mode, level, prior)
+        return self._gated(outcome)
+
+    def _gated(self, outcome: FlightResult) -> FlightResult:
+        result, prior = outcome.result, outcome.prior
+        if not result.localized or prior is None:
+            return outcome
+        assert result.T_world_cam is not None and result.covariance is not None
+        distance = innovation(prior, result.T_world_cam, result.covariance.covariance)
+        if distance <= self.config.gate_chi2:
+            return replace(outcome, innovation=distance)
+        failed = replace(result, T_world_cam=None, T_map_cam=None, covariance=None,
+                         check='gate', failure=f'the fix is {math.sqrt(distance):.1f} σ from '
+                                               f'the prior (gate '
+                                               f'{math.sqrt(self.config.gate_chi2):.1f} σ)')
+        return replace(outcome, result=failed, innovation=distance)
+
+    # ---- global search --------------------------------------------------------------------
+
+    def _global(self, frame: ImageArray, hints: Hints | None) -> FlightResult:
+        """Match the frame against whole pyramid levels; the best candidate that passes."""
+        mode = 'lost' if self._lost else 'global'
+        localizer = self.localizer
+        scales = self._global_scales(hints)
+        gray = to_gray_uint8(frame)
+        native: Features | None = None
+        best: FlightResult | None = None
+        for scale in scales:
+            timer = StageTimer()
+            if scale < 1.0:
+                view = _shrunk(gray, 1.0 / scale)
+                features = localizer.algorithm.detect_and_compute(view)
+            else:
+                view = gray
+                native = native or localizer.algorithm.detect_and_compute(gray)
+                features = native
+            timer.lap('detect')
+            level = self.index.level_for(scale)
+            frame_from_view = (_inverse(level_scale_matrix(1.0 / scale)) if scale < 1.0
+                               else np.eye(3))
+            space = MatchSpace(gray, (view.shape[1], view.shape[0]), level.image,
+                               frame_from_view, _inverse(level.from_map))
+            found = self._match(features, level.features, level, space, timer,
+                                self._global_matcher(level))
+            outcome = self._solved(features, len(level.features), found, space, timer, mode,
+                                   level, None)
+            if best is None or _better(outcome, best):
+                best = outcome
+        assert best is not None
+        return best
+
+    def _global_scales(self, hints: Hints | None) -> list[float]:
+        if hints is None or hints.height_m is None or not hints.height_m > 0:
+            return list(self.config.global_scales)
+        map_view = self.localizer.map_view
+        tilt = 0.0
+        if hints.R_world_cam is not None:
+            tilt = math.acos(float(np.clip(-hints.R_world_cam[2, 2], -1.0, 1.0)))
+        frame_gsd = (hints.height_m / max(math.cos(tilt), 0.2)
+                     / float(np.mean(np.diag(self.localizer.frame_camera.K)[:2])))
+        map_gsd = map_view.plane_distance / float(np.mean(np.diag(map_view.camera.K)[:2]))
+        return [frame_gsd / map_gsd]
+
+    def _global_matcher(self, level: MapLevel) -> DescriptorMatcher:
+        matcher = self._global_matchers.get(level.index)
+        if matcher is None:
+            config = self.localizer.matcher_config
+            if len(level.features) > FLANN_ABOVE:
+                config = MatcherConfig(config.ratio, config.mutual, 'flann')
+            matcher = DescriptorMatcher(self.localizer.algorithm.norm, config)
+            matcher.set_map(level.features.descriptors)
+            self._global_matchers[level.index] = matcher
+        return matcher
+
+    # ---- shared ---------------------------------------------------------------------------
+
+    def _match(self, features: Features, map_features: Features, level: MapLevel,
+               space: MatchSpace, timer: StageTimer, matcher: DescriptorMatcher) -> FeatureMatch:
+        matches = matcher.match(features.descriptors)
+        timer.lap('match')
+        view_xy = features.points_xy[matches.frame_idx]
+        level_xy = map_features.points_xy[matches.map_idx]
+        estimate = estimate_homography(view_xy, level_xy, space.view_size, level.size,
+                                       self.localizer.homography_config)
+        timer.lap('homography')
+        return FeatureMatch(view_xy, level_xy, estimate)
+
+    def _solved(self, features: Features, map_count: int, found: FeatureMatch,
+                space: MatchSpace, timer: StageTimer, mode: str, level: MapLevel,
+                prior: Prior | None) -> FlightResult:
+        counts: dict[str, Any] = {'features_map': map_count, 'features_frame': len(features)}
+        if len(features) == 0:
+            return FlightResult(LocalizationResult(**counts, timings_ms=timer.ms,
+                                                   check='features',
+                                                   failure='no features in the frame (no '
+                                                           'texture?)'),
+                                mode, prior, level.index)
+        result = self.localizer.pose_from_match(space, found, counts, timer)
+        return FlightResult(result, mode, prior, level.index)
+
+
+def _better(candidate: FlightResult, best: FlightResult) -> bool:
+    """Whether ``candidate`` beats ``best``: a fix beats a failure, then more inliers win."""
+    if candidate.localized != best.localized:
+        return candidate.localized
+    return candidate.result.inliers > best.result.inliers
+
+
+def _inverse(H: FloatArray) -> FloatArray:
+    return np.asarray(np.linalg.inv(H), np.float64)
+
+
+def _subset(features: Features, rows: NDArray[np.int64]) -> Features:
+    return Features(tuple(features.keypoints[i] for i in rows), features.descriptors[rows])
+
+
+def _shrunk(gray: NDArray[np.uint8], factor: float) -> NDArray[np.uint8]:
+    size = (max(1, round(gray.shape[1] / factor)), max(1, round(gray.shape[0] / factor)))
+    return np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), np.uint8)
+
+
+def _warped(gray: NDArray[np.uint8], to_view: FloatArray, size: tuple[int, int]
+            ) -> NDArray[np.uint8]:
+    """Warp the frame into the view, low-pass filtered first where the warp shrinks it.
+
+    The shrink factor is the warp's at the frame centre (frame pixels per view pixel); a
+    Gaussian of σ = 0.6·√(d² − 1) frame pixels takes out what the view cannot hold.
+    """
+    centre = np.array([(gray.shape[1] - 1) / 2, (gray.shape[0] - 1) / 2])
+    step = apply_homography(to_view, np.array([centre, centre + [1.0, 0.0],
+                                               centre + [0.0, 1.0]]))
+    jacobian = np.column_stack([step[1] - step[0], step[2] - step[0]])
+    shrink = 1.0 / math.sqrt(max(abs(float(np.linalg.det(jacobian))), 1e-12))
+    source = gray
+    if shrink > 1.05:
+        sigma = 0.6 * math.sqrt(shrink ** 2 - 1)
+        source = np.asarray(cv2.GaussianBlur(gray, (0, 0), sigma), np.uint8)
+    return np.asarray(cv2.warpPerspective(source, to_view, size, flags=cv2.INTER_LINEAR,
+                                          borderMode=cv2.BORDER_CONSTANT, borderValue=0),
+                      np.uint8)

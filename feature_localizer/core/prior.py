@@ -1,0 +1,249 @@
+"""What flight mode knows about a frame before it looks: a prior pose with its uncertainty.
+
+A `Prior` is a predicted camera pose with standard deviations for horizontal position, height,
+heading (yaw, the image x axis on the ground) and tilt (the optical axis from nadir). It comes
+from the localizer's own past fixes (`TrackPredictor`: constant velocity in position and yaw),
+from an initial pose someone gave, and is sharpened by sensors: an IMU's attitude replaces its
+tilt, a rangefinder's height its height (`Prior.with_attitude`, `Prior.with_height`). A prior
+only steers matching (where to look, how to warp) and gates the result; the published pose is
+the measurement's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+import math
+
+import numpy as np
+
+from feature_localizer.core.ground_truth import heading_deg, wrap_deg
+from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
+
+#: Largest tilt of a usable prior, degrees (beyond it the view reaches the horizon).
+MAX_PRIOR_TILT_DEG = 60.0
+
+
+class PriorError(ValueError):
+    """A prior that cannot be used, and why."""
+
+
+def tilt_deg(T_world_cam: RigidTransform) -> float:
+    """Angle between a camera's optical axis and straight down, degrees."""
+    return math.degrees(math.acos(float(np.clip(-T_world_cam.R[2, 2], -1.0, 1.0))))
+
+
+def rotation_about_z(angle_deg: float) -> FloatArray:
+    """Rotation about the world's z axis (up) by ``angle_deg``."""
+    c, s = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class Prior:
+    """A predicted camera pose (world frame) and its standard deviations.
+
+    Raises
+    ------
+    PriorError
+        If a value is not finite, a deviation not positive, the camera not above the ground
+        or looking more than `MAX_PRIOR_TILT_DEG` away from nadir.
+
+    """
+
+    T_world_cam: RigidTransform
+    sigma_xy_m: float
+    sigma_z_m: float
+    sigma_yaw_deg: float
+    sigma_tilt_deg: float
+    #: Where it came from: ``track``, ``initial_pose``, ``truth+error`` (experiments), with
+    #: ``+imu`` / ``+range`` when a sensor refined it.
+    source: str = 'track'
+
+    def __post_init__(self) -> None:
+        """Refuse a prior nobody can use."""
+        values = np.concatenate([self.T_world_cam.t, self.T_world_cam.R.ravel(),
+                                 [self.sigma_xy_m, self.sigma_z_m, self.sigma_yaw_deg,
+                                  self.sigma_tilt_deg]])
+        if not np.all(np.isfinite(values)):
+            raise PriorError('the prior has a value that is not finite')
+        if min(self.sigma_xy_m, self.sigma_z_m, self.sigma_yaw_deg, self.sigma_tilt_deg) <= 0:
+            raise PriorError("the prior's standard deviations must be positive")
+        if self.height_m <= 0:
+            raise PriorError(f'the prior puts the camera at height {self.height_m:.3g} m: '
+                             'not above the ground')
+        if self.tilt_deg > MAX_PRIOR_TILT_DEG:
+            raise PriorError(f"the prior's camera is tilted {self.tilt_deg:.0f}° from nadir "
+                             f'(at most {MAX_PRIOR_TILT_DEG:.0f}°)')
+
+    @property
+    def height_m(self) -> float:
+        """Predicted height above the ground, m."""
+        return float(self.T_world_cam.t[2])
+
+    @property
+    def yaw_deg(self) -> float:
+        """Predicted heading (`ground_truth.heading_deg`)."""
+        return heading_deg(self.T_world_cam)
+
+    @property
+    def tilt_deg(self) -> float:
+        """Predicted tilt from nadir, degrees."""
+        return tilt_deg(self.T_world_cam)
+
+    @property
+    def covariance_xyz_yaw(self) -> FloatArray:
+        """Diagonal covariance of x, y, z (m²) and yaw (rad²)."""
+        return np.diag([self.sigma_xy_m ** 2, self.sigma_xy_m ** 2, self.sigma_z_m ** 2,
+                        math.radians(self.sigma_yaw_deg) ** 2])
+
+    def with_attitude(self, R_world_cam: FloatArray, sigma_tilt_deg: float) -> Prior:
+        """Return the same prior with its tilt (roll and pitch) from an attitude sensor.
+
+        The prior keeps its heading: an IMU's yaw drifts and is not referenced to the map.
+        """
+        R = np.asarray(R_world_cam, np.float64)
+        turned = rotation_about_z(wrap_deg(self.yaw_deg - heading_deg(
+            RigidTransform.from_rotation_translation(R, np.zeros(3))))) @ R
+        return replace(self, T_world_cam=RigidTransform.from_rotation_translation(
+            turned, self.T_world_cam.t), sigma_tilt_deg=sigma_tilt_deg,
+            source=self._with_source('imu'))
+
+    def with_height(self, height_m: float, sigma_m: float) -> Prior:
+        """Return the same prior at a measured height (a rangefinder's), if that is sharper."""
+        if sigma_m >= self.sigma_z_m:
+            return self
+        t = self.T_world_cam.t.copy()
+        t[2] = height_m
+        return replace(self, T_world_cam=RigidTransform.from_rotation_translation(
+            self.T_world_cam.R, t), sigma_z_m=sigma_m, source=self._with_source('range'))
+
+    def _with_source(self, sensor: str) -> str:
+        return self.source if sensor in self.source.split('+') else f'{self.source}+{sensor}'
+
+    def describe(self) -> str:
+        """One line: where the prior puts the camera and how sure it is."""
+        x, y, z = self.T_world_cam.t
+        return (f'{self.source}: ({x:.3f}, {y:.3f}, {z:.3f}) m ± {self.sigma_xy_m:.3f}/'
+                f'{self.sigma_z_m:.3f} m, yaw {self.yaw_deg:.1f}° ± {self.sigma_yaw_deg:.1f}°, '
+                f'tilt {self.tilt_deg:.1f}° ± {self.sigma_tilt_deg:.1f}°')
+
+
+def innovation(prior: Prior, T_world_cam: RigidTransform, covariance: FloatArray) -> float:
+    """Squared Mahalanobis distance of a measured pose from the prior (x, y, z, yaw).
+
+    ``covariance`` is the measurement's 6×6 (`pose_refinement`); its x, y, z and rotation
+    about world z are compared with the prior's, their covariances summed.
+    """
+    difference = np.concatenate([T_world_cam.t - prior.T_world_cam.t,
+                                 [math.radians(wrap_deg(heading_deg(T_world_cam)
+                                                        - prior.yaw_deg))]])
+    measured = np.asarray(covariance, np.float64)[np.ix_([0, 1, 2, 5], [0, 1, 2, 5])]
+    total = prior.covariance_xyz_yaw + measured
+    return float(difference @ np.linalg.solve(total, difference))
+
+
+@dataclass(frozen=True)
+class MotionModel:
+    """How fast a prediction from past fixes loses its certainty.
+
+    Attributes
+    ----------
+    accel_sigma_m_s2 : float
+        Unmodelled acceleration (the prediction keeps the last velocity), m/s².
+    yaw_accel_sigma_deg_s2 : float
+        Unmodelled yaw acceleration, deg/s².
+    tilt_rate_sigma_deg_s : float
+        How fast the tilt may change (the prediction keeps the last tilt), deg/s.
+    floor_rel_height : float
+        Smallest horizontal and vertical σ, as a share of height (fixes' covariances are
+        calibrated, but a window needs room).
+    floor_yaw_deg, floor_tilt_deg : float
+        Smallest σ of yaw and tilt.
+    max_gap_s : float
+        Fixes further apart than this give no velocity.
+
+    """
+
+    accel_sigma_m_s2: float = 3.0
+    yaw_accel_sigma_deg_s2: float = 180.0
+    tilt_rate_sigma_deg_s: float = 60.0
+    floor_rel_height: float = 0.01
+    floor_yaw_deg: float = 1.0
+    floor_tilt_deg: float = 2.0
+    max_gap_s: float = 0.5
+
+
+@dataclass(frozen=True)
+class _Fix:
+    stamp: float
+    T_world_cam: RigidTransform
+    sigma_xy_m: float
+    sigma_z_m: float
+    sigma_yaw_deg: float
+
+
+class TrackPredictor:
+    """Constant-velocity prediction (position and yaw) from the last two fixes."""
+
+    def __init__(self, model: MotionModel | None = None) -> None:
+        self.model = model or MotionModel()
+        self._fixes: list[_Fix] = []
+
+    def reset(self) -> None:
+        """Forget the track."""
+        self._fixes.clear()
+
+    @property
+    def last_stamp(self) -> float | None:
+        """Stamp of the last fix, or None."""
+        return self._fixes[-1].stamp if self._fixes else None
+
+    def update(self, stamp: float, T_world_cam: RigidTransform, covariance: FloatArray) -> None:
+        """Add a fix (its 6×6 covariance, `pose_refinement`)."""
+        C = np.asarray(covariance, np.float64)
+        fix = _Fix(stamp, T_world_cam, float(np.sqrt(max(C[0, 0], C[1, 1]))),
+                   float(np.sqrt(C[2, 2])), math.degrees(float(np.sqrt(C[5, 5]))))
+        if self._fixes and stamp <= self._fixes[-1].stamp:
+            self._fixes.clear()  # time went back: a new track
+        self._fixes = (self._fixes + [fix])[-2:]
+
+    def predict(self, stamp: float) -> Prior | None:
+        """Predict the prior at ``stamp``; None without a fix or when the last is too old."""
+        if not self._fixes:
+            return None
+        model = self.model
+        last = self._fixes[-1]
+        dt = stamp - last.stamp
+        if dt < 0 or dt > model.max_gap_s:
+            return None
+        velocity, yaw_rate = np.zeros(3), 0.0
+        sigma_v, sigma_yaw_rate = 0.0, 0.0
+        if len(self._fixes) == 2 and last.stamp - self._fixes[0].stamp <= model.max_gap_s:
+            first = self._fixes[0]
+            span = last.stamp - first.stamp
+            velocity = (last.T_world_cam.t - first.T_world_cam.t) / span
+            yaw_rate = wrap_deg(heading_deg(last.T_world_cam)
+                                - heading_deg(first.T_world_cam)) / span
+            sigma_v = math.hypot(last.sigma_xy_m, first.sigma_xy_m) / span
+            sigma_yaw_rate = math.hypot(last.sigma_yaw_deg, first.sigma_yaw_deg) / span
+        else:  # one fix: no velocity known, allow for a brisk one
+            sigma_v = 0.5 * float(last.T_world_cam.t[2])
+            sigma_yaw_rate = 45.0
+        position = last.T_world_cam.t + velocity * dt
+        rotation = rotation_about_z(yaw_rate * dt) @ last.T_world_cam.R
+        height = max(float(position[2]), 1e-3)
+        floor = model.floor_rel_height * height
+        drift = 0.5 * model.accel_sigma_m_s2 * dt ** 2
+        sigma_xy = max(floor, math.sqrt(last.sigma_xy_m ** 2 + (sigma_v * dt) ** 2
+                                        + drift ** 2))
+        sigma_z = max(floor, math.sqrt(last.sigma_z_m ** 2 + (sigma_v * dt) ** 2
+                                       + drift ** 2))
+        sigma_yaw = max(model.floor_yaw_deg, math.sqrt(
+            last.sigma_yaw_deg ** 2 + (sigma_yaw_rate * dt) ** 2
+            + (0.5 * model.yaw_accel_sigma_deg_s2 * dt ** 2) ** 2))
+        sigma_tilt = model.floor_tilt_deg + model.tilt_rate_sigma_deg_s * dt
+        try:
+            return Prior(RigidTransform.from_rotation_translation(rotation, position),
+                         sigma_xy, sigma_z, sigma_yaw, sigma_tilt, 'track')
+        except PriorError:
+            return None

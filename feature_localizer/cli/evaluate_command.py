@@ -8,19 +8,24 @@ from pathlib import Path
 from feature_localizer.cli.common import (
     add_dataset_run_options,
     chosen_algorithms,
+    CommandError,
+    number,
     output_file,
     output_folder,
     print_warnings,
     progress_bar,
 )
 from feature_localizer.core.covariance_calibration import load_covariance_calibration
+from feature_localizer.core.flight import LOCALIZER_MODES
 from feature_localizer.core.integrity import IntegrityConfig
+from feature_localizer.core.prior import Prior, PriorError
 from feature_localizer.evaluation.dataset_evaluation import (
     evaluate_dataset,
     OutputPaths,
     write_outputs,
 )
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
+from feature_localizer.sim.trajectories import nadir_camera_pose
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -45,18 +50,43 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
     parser.add_argument('--covariance-calibration', type=Path, metavar='FILE.yaml',
                         help='variance factors of the pose covariance (from calibrate; '
                              'default: the packaged config/covariance_calibration.yaml)')
+    parser.add_argument('--mode', choices=LOCALIZER_MODES, default='frame',
+                        help='frame: every frame against the whole map, as the thesis; '
+                             "flight: in order, prior-aided by the localizer's own fixes, "
+                             "the bag's IMU and Range topics and --initial-pose (never the "
+                             'ground truth)')
+    parser.add_argument('--no-sensors', action='store_true',
+                        help="flight mode: ignore the bag's IMU and Range topics")
+    parser.add_argument('--initial-pose', type=number(), nargs=4,
+                        metavar=('X', 'Y', 'Z', 'YAW'),
+                        help="flight mode: the first frame's prior, a nadir camera at X Y Z "
+                             '(m, world) with its image x axis YAW degrees from world x; '
+                             'σ 10 %% of Z in position, 15° in yaw, 10° in tilt')
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
+    if args.mode == 'frame' and (args.no_sensors or args.initial_pose):
+        raise CommandError('--no-sensors and --initial-pose belong to --mode flight')
+    initial = None
+    if args.initial_pose:
+        x, y, z, yaw = args.initial_pose
+        try:
+            initial = Prior(nadir_camera_pose(x, y, z, yaw), 0.1 * abs(z), 0.1 * abs(z),
+                            15.0, 10.0, 'initial_pose')
+        except PriorError as err:
+            raise CommandError(f'--initial-pose: {err}') from None
     evaluation = evaluate_dataset(args.dataset, algorithms, args.every,
                                   lambda name: progress_bar(f'{name:>8}'),
                                   IntegrityConfig(enabled=not args.no_integrity),
                                   load_covariance_calibration(args.covariance_calibration)
-                                  if args.covariance_calibration else None)
+                                  if args.covariance_calibration else None,
+                                  args.mode, not args.no_sensors, initial)
     print(evaluation.table())
+    for line in evaluation.flight_lines():
+        print(f'flight mode, {line}')
     print_warnings(evaluation.warnings())
     figures = write_outputs(evaluation, OutputPaths(args.json, args.csv, args.tum, args.plots))
     if args.plots:

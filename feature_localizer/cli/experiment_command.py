@@ -15,9 +15,16 @@ from feature_localizer.cli.common import (
     output_file,
     progress_bar,
 )
+from feature_localizer.core.flight import LOCALIZER_MODES
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.evaluation.adversarial import build_cases, outcome_table, run_cases
-from feature_localizer.evaluation.experiments import breakdown, MAP_HEIGHT_M, sweep
+from feature_localizer.evaluation.experiments import (
+    breakdown,
+    KINDS,
+    MAP_HEIGHT_M,
+    PriorOffset,
+    sweep,
+)
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
 from feature_localizer.io.json_file import write_json
 
@@ -25,14 +32,15 @@ from feature_localizer.io.json_file import write_json
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Register the subcommand."""
     parser = subcommands.add_parser(
-        'experiment', help='scale (0.5–6×) or rotation (0–180°) sweep on a rendered orthophoto, '
-                           'or the adversarial set of the integrity checks',
+        'experiment', help='scale (0.5–6×, flight mode 0.25–6×), rotation (0–180°) or tilt '
+                           '(0–45°) sweep on a rendered orthophoto, or the adversarial set '
+                           'of the integrity checks',
         description='Renders nadir views of the NEON orthophoto at each scale change (frame '
                     f"height over the map's {MAP_HEIGHT_M} m) or yaw difference, localizes "
                     'them with each algorithm and reports the breakdown point: the largest '
                     'value up to which at least 90 %% of the trials were correct (pose within '
                     '2 %% of the height and 2°).')
-    parser.add_argument('kind', choices=('scale', 'rotation', 'adversarial'),
+    parser.add_argument('kind', choices=(*KINDS, 'adversarial'),
                         help='adversarial: views a wrong pose is easy to get from (another '
                              'scene, blank, low texture, a half-covered map, repeated texture, '
                              'motion blur), with the integrity checks and without')
@@ -41,6 +49,11 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help='scales or angles to test (default 0.5–6 by 0.25, or 0–180 by 15)')
     parser.add_argument('--trials', type=at_least_one, default=4,
                         help='views per value, or per adversarial case (default 4)')
+    parser.add_argument('--mode', choices=LOCALIZER_MODES, default='frame',
+                        help='frame: against a camera-sized map, as the thesis; flight: '
+                             'against the whole orthophoto, each view with a prior off its '
+                             'true pose (5 %% of height sideways and in height, 10° yaw, '
+                             '5° tilt)')
     parser.add_argument('--json', type=output_file, metavar='OUT')
     parser.add_argument('--plot', type=output_figure, metavar='OUT.png')
     parser.set_defaults(run=run)
@@ -52,9 +65,14 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f'--values: scale changes must be > 0, got {min(args.values):g}')
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     if args.kind == 'adversarial':
+        if args.mode != 'frame':
+            raise CommandError('--mode: the adversarial set runs in frame mode')
         return _adversarial(args, algorithms)
+    offset = PriorOffset()
+    if args.mode == 'flight':
+        print(f'flight mode: {offset.describe()}')
     results = sweep(args.kind, algorithms, args.values, args.trials,
-                    progress=progress_bar(args.kind))
+                    progress=progress_bar(args.kind), mode=args.mode, offset=offset)
     start = 1.0 if args.kind == 'scale' else 0.0
     unit = '×' if args.kind == 'scale' else '°'
     values = [p.value for p in next(iter(results.values()))]
@@ -66,6 +84,9 @@ def run(args: argparse.Namespace) -> int:
         cells = [f'{100 * p.correct_rate:.0f} % / {p.median_matches:.0f}' for p in points]
         print(f"| {name} | {'—' if point is None else f'{point:g}{unit}'} | "
               f'{sum(p.false_fixes for p in points)} | ' + ' | '.join(cells) + ' |')
+    print('| map covers (median share of the view) | | | '
+          + ' | '.join(f'{100 * p.coverage:.0f} %' for p in next(iter(results.values())))
+          + ' |')
     print('(cells: correct trials / median ratio-test matches; false fixes: trials localized '
           'more than 5 % of the height or 5° off, over all values)')
     if args.json:

@@ -61,6 +61,11 @@ FLIGHT_CHECKS = ('prior', 'window', 'gate')
 CHI2_4DOF_999 = 18.467
 #: A normalized view larger than this many frames' pixels is refused (a prior far off nadir).
 MAX_VIEW_AREA_FRAMES = 6.0
+#: Border around the warped frame in its view, pixels (detectors skip an image's edge).
+VIEW_PAD = 32
+#: At most this many map features take part in a window (the strongest): a weak prior's
+#: window over a dense level would otherwise cost more than it can gain.
+MAX_WINDOW_FEATURES = 20000
 #: A level with more features than this is searched with FLANN, not brute force.
 FLANN_ABOVE = 60000
 
@@ -324,12 +329,17 @@ class FlightLocalizer:
         to_view = level_scale_matrix(view_gsd) @ self._predicted_homography(prior)
         margin = self._margin_map_px(prior)
         map_w, map_h = localizer.map_view.camera.size
+        # the window: the predicted footprint grown by the margin, within the map
         low = np.maximum(outline.min(axis=0) - margin, [0.0, 0.0])
         high = np.minimum(outline.max(axis=0) + margin, [map_w - 1.0, map_h - 1.0])
-        view_low = apply_homography(level_scale_matrix(view_gsd), low[None])[0]
-        view_high = apply_homography(level_scale_matrix(view_gsd), high[None])[0]
-        x0, y0 = np.floor(view_low).astype(int)
-        x1, y1 = np.ceil(view_high).astype(int)
+        # the view: the warped frame, where it can meet the window
+        to_level_gsd = level_scale_matrix(view_gsd)
+        frame_in_view = apply_homography(to_level_gsd, outline)
+        window_in_view = apply_homography(to_level_gsd, np.array([low, high]))
+        x0, y0 = np.floor(np.maximum(frame_in_view.min(axis=0) - VIEW_PAD,
+                                     window_in_view[0])).astype(int)
+        x1, y1 = np.ceil(np.minimum(frame_in_view.max(axis=0) + VIEW_PAD,
+                                    window_in_view[1])).astype(int)
         camera = localizer.frame_camera
         if (x1 - x0 + 1) * (y1 - y0 + 1) > MAX_VIEW_AREA_FRAMES * camera.width * camera.height:
             return FlightResult(LocalizationResult(0, timings_ms=timer.ms, check='prior',
@@ -353,7 +363,7 @@ class FlightLocalizer:
         timer.lap('detect')
         space = MatchSpace(to_gray_uint8(frame), (view.shape[1], view.shape[0]), level.image,
                            _inverse(to_view), _inverse(from_map))
-        window_features = _subset(level.features, window)
+        window_features = _subset(level.features, _strongest(level.features, window))
         matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
         matcher.set_map(window_features.descriptors)
         found = self._match(features, window_features, level, space, timer, matcher)
@@ -467,6 +477,14 @@ def _better(candidate: FlightResult, best: FlightResult) -> bool:
 
 def _inverse(H: FloatArray) -> FloatArray:
     return np.asarray(np.linalg.inv(H), np.float64)
+
+
+def _strongest(features: Features, rows: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Keep the `MAX_WINDOW_FEATURES` strongest of ``rows`` (all if fewer), by response."""
+    if len(rows) <= MAX_WINDOW_FEATURES:
+        return rows
+    response = np.array([features.keypoints[i].response for i in rows])
+    return rows[np.argsort(-response, kind='stable')[:MAX_WINDOW_FEATURES]]
 
 
 def _subset(features: Features, rows: NDArray[np.int64]) -> Features:

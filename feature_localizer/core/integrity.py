@@ -145,16 +145,26 @@ def inlier_spread(frame_inliers_xy: FloatArray, H: FloatArray,
     if len(frame_inliers_xy) < 3:
         return 0.0
     hull = cv2.convexHull(np.asarray(frame_inliers_xy, np.float32))
+    area = map_area_in_frame(H, frame_size, map_size)
+    if area <= 0.0:
+        return 0.0
+    return min(1.0, float(cv2.contourArea(hull)) / float(area))
+
+
+def map_area_in_frame(H: FloatArray, frame_size: tuple[int, int],
+                      map_size: tuple[int, int]) -> float:
+    """Area (frame pixels²) of the part of the frame that sees the map, ``H`` frame → map.
+
+    The map's outline goes into the frame through ``H⁻¹`` and is clipped to the frame; where
+    part of the map lies behind the frame camera the outline is unbounded: the whole frame.
+    """
     frame = frame_corners(*frame_size).astype(np.float32)
     corners = np.column_stack([frame_corners(*map_size), np.ones(4)]) @ np.linalg.inv(H).T
     if np.all(corners[:, 2] > 0):
         outline = (corners[:, :2] / corners[:, 2:]).astype(np.float32)
         area, _ = cv2.intersectConvexConvex(cv2.convexHull(outline), frame)
-    else:  # part of the map behind the frame camera: its outline is unbounded, take the frame
-        area = float(cv2.contourArea(frame))
-    if area <= 0.0:
-        return 0.0
-    return min(1.0, float(cv2.contourArea(hull)) / float(area))
+        return max(0.0, float(area))
+    return float(cv2.contourArea(frame))
 
 
 @dataclass(frozen=True)

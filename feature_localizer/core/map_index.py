@@ -44,8 +44,12 @@ TILE_SIDE = 1024
 TILE_OVERLAP = 96
 #: Side of a spatial-index cell, level pixels.
 CELL_SIDE = 64
+#: Keypoint density of the full-resolution level, in units of a frame's: a frame finer than
+#: the map is shrunk to the map's GSD and then covers few map pixels, all of whose features
+#: it needs.
+FINEST_DENSITY = 4.0
 #: Format of the cached levels; part of the cache key.
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 def level_factor(level: int) -> float:
@@ -221,29 +225,33 @@ def _shrink(gray: NDArray[np.uint8], factor: float) -> NDArray[np.uint8]:
     return np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), np.uint8)
 
 
-def _tile_budget(algorithm_params: dict[str, Any], reference_pixels: int) -> int:
+def _tile_budget(algorithm_params: dict[str, Any], reference_pixels: int, density: float) -> int:
     budget = int(algorithm_params.get('max_features', 0) or 0)
     if not budget:
         return 0
-    return max(1, round(budget * TILE_SIDE * TILE_SIDE / reference_pixels))
+    return max(1, round(density * budget * TILE_SIDE * TILE_SIDE / reference_pixels))
 
 
 def _detect_levels(images: list[NDArray[np.uint8]], name: str, params: dict[str, Any],
                    reference_pixels: int,
                    progress: Callable[[int, int], None] | None) -> list[Features]:
-    tile_params = dict(params)
-    if 'max_features' in params:
-        tile_params['max_features'] = min(100000, _tile_budget(params, reference_pixels))
-    algorithm = create_feature_algorithm(name, **tile_params)
+    algorithms = []
+    for level in range(len(images)):
+        tile_params = dict(params)
+        if 'max_features' in params:
+            density = FINEST_DENSITY if level == 0 else 1.0
+            tile_params['max_features'] = min(100000, _tile_budget(params, reference_pixels,
+                                                                   density))
+        algorithms.append(create_feature_algorithm(name, **tile_params))
     tiles = [(level, x0, y0) for level, image in enumerate(images)
              for y0 in range(0, image.shape[0], TILE_SIDE)
              for x0 in range(0, image.shape[1], TILE_SIDE)]
     found: list[list[tuple[Any, NDArray[Any]]]] = [[] for _ in images]
     for done, (level, x0, y0) in enumerate(tiles, 1):
-        found[level].append(_detect_tile(algorithm, images[level], x0, y0))
+        found[level].append(_detect_tile(algorithms[level], images[level], x0, y0))
         if progress is not None:
             progress(done, len(tiles))
-    return [_joined(parts, algorithm.binary) for parts in found]
+    return [_joined(parts, algorithms[0].binary) for parts in found]
 
 
 def _detect_tile(algorithm: Any, image: NDArray[np.uint8], x0: int,

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
 from feature_localizer.core.integrity import IntegrityConfig
+from feature_localizer.core.prior import Prior
 from feature_localizer.evaluation.report import (
     markdown_table,
     write_csv,
@@ -46,6 +47,21 @@ class DatasetEvaluation:
         """Return the results table (Markdown)."""
         return markdown_table(self.reports)
 
+    def flight_lines(self) -> list[str]:
+        """Return, in flight mode, a line per algorithm: prior inputs, modes, gate, refusals."""
+        lines = []
+        for report in self.reports:
+            if report.mode != 'flight':
+                continue
+            counts = report.flight_counts
+            modes = ', '.join(f'{name} {n}' for name, n in counts.get('modes', {}).items())
+            refused = counts.get('refused', {})
+            lines.append(f"{report.algorithm}: priors from {', '.join(report.prior_inputs)}; "
+                         f"frames by mode: {modes}; gated {counts.get('gated', 0)}"
+                         + (f"; refused: {', '.join(f'{k} ×{v}' for k, v in refused.items())}"
+                            if refused else ''))
+        return lines
+
     def warnings(self) -> list[str]:
         """Return what the reader must know beside the table (`evaluation_warnings`)."""
         return evaluation_warnings(self.inputs, self.reports[0]) if self.reports else []
@@ -64,11 +80,14 @@ class OutputPaths:
 def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], every: int = 1,
                      progress: Callable[[str], Progress | None] | None = None,
                      integrity: IntegrityConfig | None = None,
-                     calibration: CovarianceCalibration | None = None) -> DatasetEvaluation:
+                     calibration: CovarianceCalibration | None = None, mode: str = 'frame',
+                     sensors: bool = True,
+                     initial_pose: Prior | None = None) -> DatasetEvaluation:
     """Evaluate each of ``algorithms`` on every ``every``-th frame of the dataset ``folder``.
 
     ``progress(algorithm)`` gives the progress callback of one algorithm's run; ``integrity``
-    and ``calibration`` configure the checks and the covariance (`evaluate`).
+    and ``calibration`` configure the checks and the covariance, ``mode``, ``sensors`` and
+    ``initial_pose`` flight mode (`evaluate`).
 
     Raises
     ------
@@ -80,7 +99,8 @@ def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], 
     """
     inputs = EvaluationInputs.of(load_dataset(folder))
     reports = tuple(evaluate(inputs, name, every, progress(name) if progress else None,
-                             integrity, calibration) for name in algorithms)
+                             integrity, calibration, mode, sensors, initial_pose)
+                    for name in algorithms)
     return DatasetEvaluation(inputs, reports)
 
 

@@ -17,12 +17,15 @@ from typing import Any
 import numpy as np
 
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
+from feature_localizer.core.flight import check_mode, FlightLocalizer, FlightResult
 from feature_localizer.core.ground_truth import heading_deg, pose_error, rmse, wrap_deg
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import LocalizationResult, Localizer
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.pose_refinement import xyz_yaw_sigmas
+from feature_localizer.core.prior import Prior
 from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.core.sensor_priors import SensorBuffer
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.evaluation.criteria import CHI2_3DOF_95, is_correct, is_false_fix
 from feature_localizer.io.bag_reader import BagReader
@@ -77,6 +80,10 @@ class FrameRecord:
     check: str | None = None
     #: `integrity.inlier_spread` of the inliers (None before there was a pose).
     inlier_spread: float | None = None
+    #: Flight mode's mode for the frame (`flight.FLIGHT_MODES`); None in frame mode.
+    mode: str | None = None
+    #: Where the frame's prior came from (`prior.Prior.source`), None without one.
+    prior_source: str | None = None
     T_world_est: RigidTransform | None = field(default=None, repr=False)
     T_world_true: RigidTransform | None = field(default=None, repr=False)
 
@@ -86,7 +93,8 @@ class FrameRecord:
                 'features_map', 'features_frame', 'matches_ratio', 'inliers', 'inlier_ratio',
                 'localized', 'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
                 'tilt_error_deg', 'rotation_error_deg', 'position_error_xyz_m', 'covariance',
-                'position_nees', 'ms', 'stage_ms', 'failure', 'check', 'inlier_spread')
+                'position_nees', 'ms', 'stage_ms', 'failure', 'check', 'inlier_spread',
+                'mode', 'prior_source')
         document = {key: getattr(self, key) for key in keys}
         if self.position_error_xyz_m is not None:
             document['position_error_xyz_m'] = list(self.position_error_xyz_m)
@@ -115,6 +123,12 @@ class AlgorithmReport:
     frames: tuple[FrameRecord, ...]
     #: Where the bag is damaged, if it is: the frames are those before the damage.
     damage: str | None = None
+    #: ``frame`` or ``flight`` (`flight.LOCALIZER_MODES`).
+    mode: str = 'frame'
+    #: Flight mode: what its priors could come from (``own fixes``, ``imu``, ``range``,
+    #: ``initial_pose``), and its `flight.FlightCounts`.
+    prior_inputs: tuple[str, ...] = ()
+    flight_counts: dict[str, Any] = field(default_factory=dict)
 
     @property
     def localized(self) -> int:
@@ -173,7 +187,9 @@ class AlgorithmReport:
             'mean_inlier_ratio': float(np.mean(ratios)) if ratios else 0.0,
             'frames_with_ground_truth': self.with_truth,
             'undecodable_frames': len(self.undecodable), 'bag_damage': self.damage,
-            **self._calibration(),
+            **self._calibration(), 'mode': self.mode,
+            **({'prior_inputs': list(self.prior_inputs), **self.flight_counts}
+               if self.mode == 'flight' else {}),
         }
 
     def _calibration(self) -> dict[str, float | int]:
@@ -220,21 +236,31 @@ class EvaluationInputs:
 
 def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
              progress: Progress | None = None, integrity: IntegrityConfig | None = None,
-             calibration: CovarianceCalibration | None = None) -> AlgorithmReport:
+             calibration: CovarianceCalibration | None = None, mode: str = 'frame',
+             sensors: bool = True, initial_pose: Prior | None = None) -> AlgorithmReport:
     """Localize every ``every``-th frame of the dataset with ``algorithm``.
 
     ``integrity`` configures the checks a pose must pass (default: on, `IntegrityConfig`),
-    ``calibration`` the covariance's (default: the packaged one; `Localizer`).
+    ``calibration`` the covariance's (default: the packaged one; `Localizer`). ``mode``
+    ``'flight'`` runs the frames in order through a `flight.FlightLocalizer` whose priors come
+    only from its own fixes, the bag's IMU and rangefinder (unless ``sensors`` is False) and
+    ``initial_pose`` for the first frame: never from the ground truth.
 
     Raises
     ------
     ValueError
-        For an unknown algorithm (before any frame is read).
+        For an unknown algorithm or mode (before any frame is read).
 
     """
+    check_mode(mode)
     dataset, undistorter = inputs.dataset, inputs.undistorter
     localizer = Localizer(inputs.map_view, undistorter.output, algorithm,
                           integrity=integrity, covariance_calibration=calibration)
+    flight = FlightLocalizer(localizer) if mode == 'flight' else None
+    hints = (read_sensors(dataset) if flight is not None and sensors
+             else SensorBuffer(dataset.mocap.T_body_cam))
+    if flight is not None and initial_pose is not None:
+        flight.set_initial_pose(initial_pose)
     total = (inputs.frame_count + every - 1) // every
     records = []
     with BagReader(dataset.bag) as bag:
@@ -242,18 +268,60 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
             if index % every:
                 continue
             stamp = stamp_seconds(item.message.header)
+            outcome: FlightResult | None = None
             try:
                 frame = undistorter.undistort_image(to_opencv(item.message))
             except ImageEncodingError as err:
                 result = LocalizationResult(features_map=0, failure=f'{UNDECODABLE}: {err}',
                                             check='decode')
             else:
-                result = localizer.localize(frame)
-            records.append(_record(index, stamp, result, inputs))
+                if flight is not None:
+                    outcome = flight.localize(frame, stamp, hints.hints(stamp))
+                    result = outcome.result
+                else:
+                    result = localizer.localize(frame)
+            records.append(_record(index, stamp, result, inputs, outcome))
             if progress is not None:
                 progress(len(records), total)
         damage = None if bag.damage is None else str(bag.damage)
-    return AlgorithmReport(localizer.algorithm.name, tuple(records), damage)
+    if flight is None:
+        return AlgorithmReport(localizer.algorithm.name, tuple(records), damage)
+    inputs_used = ('own fixes', *hints.kinds,
+                   *(('initial_pose',) if initial_pose is not None else ()))
+    counts = flight.counts
+    return AlgorithmReport(localizer.algorithm.name, tuple(records), damage, 'flight',
+                           inputs_used, {'modes': dict(counts.modes), 'gated': counts.gated,
+                                         'refused': dict(counts.refused | hints.refused)})
+
+
+#: Message types flight mode takes hints from.
+IMU_TYPE, RANGE_TYPE = 'sensor_msgs/msg/Imu', 'sensor_msgs/msg/Range'
+
+
+def read_sensors(dataset: Dataset) -> SensorBuffer:
+    """Read the bag's IMU attitudes and ranges (its first topic of each type), bad ones counted.
+
+    Stamps are the messages' header stamps (the camera's clock, as the frames'); absent topics
+    give no hints.
+    """
+    buffer = SensorBuffer(dataset.mocap.T_body_cam)
+    with BagReader(dataset.bag) as bag:
+        kinds: dict[str, str] = {}
+        for name, info in sorted(bag.topics.items()):
+            if info.msgtype in (IMU_TYPE, RANGE_TYPE):
+                kinds.setdefault(info.msgtype, name)
+        topics = list(kinds.values())
+        if not topics:
+            return buffer
+        for item in bag.messages(topics, strict=False):
+            message, stamp = item.message, stamp_seconds(item.message.header)
+            if item.topic == kinds.get(IMU_TYPE):
+                q = message.orientation
+                buffer.add_imu(stamp, [q.x, q.y, q.z, q.w])
+            else:
+                buffer.add_range(stamp, float(message.range), float(message.min_range),
+                                 float(message.max_range))
+    return buffer
 
 
 def evaluation_warnings(inputs: EvaluationInputs, report: AlgorithmReport) -> list[str]:
@@ -284,7 +352,7 @@ def evaluation_warnings(inputs: EvaluationInputs, report: AlgorithmReport) -> li
 
 
 def _record(index: int, stamp: float, result: LocalizationResult,
-            inputs: EvaluationInputs) -> FrameRecord:
+            inputs: EvaluationInputs, outcome: FlightResult | None = None) -> FrameRecord:
     map_view = inputs.map_view
     T_true = inputs.ground_truth.track.interpolate(stamp)
     height = float(T_true.t[2]) if T_true is not None else math.nan
@@ -317,6 +385,8 @@ def _record(index: int, stamp: float, result: LocalizationResult,
         ms=float(result.timings_ms.get('total', math.nan)),
         stage_ms={k: float(v) for k, v in result.timings_ms.items()},
         failure=result.failure, check=result.check, inlier_spread=result.spread,
+        mode=None if outcome is None else outcome.mode,
+        prior_source=None if outcome is None or outcome.prior is None else outcome.prior.source,
         T_world_est=result.T_world_cam, T_world_true=T_true)
 
 

@@ -28,6 +28,7 @@ class MessageBuilder:
         self._has_seq = 'seq' in _field_names(typestore, 'std_msgs/msg/Header')
         self._upper_case_info = 'K' in _field_names(typestore, 'sensor_msgs/msg/CameraInfo')
         self._seq = 0
+        self._range_has_variance = 'variance' in _field_names(typestore, 'sensor_msgs/msg/Range')
 
     def header(self, stamp_ns: int, frame_id: str) -> Any:
         """``std_msgs/Header`` (ROS 1 headers count ``seq`` up from 0 per builder)."""
@@ -82,6 +83,33 @@ class MessageBuilder:
             transform=self.types['geometry_msgs/msg/Transform'](
                 translation=self.types['geometry_msgs/msg/Vector3'](x=x, y=y, z=z),
                 rotation=self._quaternion(T)))
+
+    def imu(self, stamp_ns: int, frame_id: str, quat_xyzw: Any,
+            orientation_variance: float) -> Any:
+        """``sensor_msgs/Imu`` with an orientation only (rates and acceleration unknown).
+
+        As REP 145 says: ``-1`` in the first element of a covariance marks what is not given.
+        """
+        qx, qy, qz, qw = (float(v) for v in quat_xyzw)
+        unknown = np.zeros(9)
+        unknown[0] = -1.0
+        vector = self.types['geometry_msgs/msg/Vector3']
+        return self.types['sensor_msgs/msg/Imu'](
+            header=self.header(stamp_ns, frame_id),
+            orientation=self.types['geometry_msgs/msg/Quaternion'](x=qx, y=qy, z=qz, w=qw),
+            orientation_covariance=np.diag([orientation_variance] * 3).ravel(),
+            angular_velocity=vector(x=0.0, y=0.0, z=0.0), angular_velocity_covariance=unknown,
+            linear_acceleration=vector(x=0.0, y=0.0, z=0.0),
+            linear_acceleration_covariance=unknown.copy())
+
+    def range(self, stamp_ns: int, frame_id: str, distance_m: float, min_range_m: float,
+              max_range_m: float, field_of_view_rad: float = 0.05) -> Any:
+        """``sensor_msgs/Range`` of an infrared / laser rangefinder."""
+        extra = {'variance': 0.0} if self._range_has_variance else {}
+        return self.types['sensor_msgs/msg/Range'](
+            header=self.header(stamp_ns, frame_id), radiation_type=1,
+            field_of_view=float(field_of_view_rad), min_range=float(min_range_m),
+            max_range=float(max_range_m), range=float(distance_m), **extra)
 
     def _quaternion(self, T: RigidTransform) -> Any:
         qx, qy, qz, qw = (float(v) for v in T.quat_xyzw)

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.rigid_transform import RigidTransform
-from feature_localizer.sim.plane_view import GroundTexture, pyramid_level, SUPERSAMPLING
+from feature_localizer.sim.plane_view import BORDERS, GroundTexture, pyramid_level, SUPERSAMPLING
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -47,7 +47,7 @@ class CameraRenderer:
     def render(self, T_world_cam: RigidTransform) -> NDArray[np.uint8]:
         """Return the view from ``T_world_cam``: the camera's size, the texture's channels.
 
-        Ground outside the texture is black.
+        Ground outside the texture is black, or the texture mirrored (`GroundTexture.border`).
 
         Raises
         ------
@@ -64,7 +64,7 @@ class CameraRenderer:
         to_level = np.diag([0.5 ** level, 0.5 ** level, 1.0]) @ ray_to_texture
         lookup = cv2.perspectiveTransform(self.rays, to_level)
         fine = cv2.remap(self._pyramid[level], lookup, None, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT)
+                         borderMode=BORDERS[self.texture.border])
         return np.asarray(cv2.resize(fine, self.camera.size, interpolation=cv2.INTER_AREA),
                           np.uint8)
 

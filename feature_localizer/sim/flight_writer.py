@@ -49,6 +49,10 @@ class FlightReport:
         return self.frames / self.seconds if self.seconds > 0 else math.inf
 
 
+#: Topics of the simulated IMU and rangefinder.
+IMU_TOPIC, RANGE_TOPIC = '/imu', '/range'
+
+
 def load_texture(scenario: Scenario) -> GroundTexture:
     """Load the scenario's ground texture (a sample-data name or an image path)."""
     spec = scenario.texture
@@ -56,7 +60,7 @@ def load_texture(scenario: Scenario) -> GroundTexture:
     image = cv2.imread(str(path), cv2.IMREAD_COLOR if spec.color else cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise ValueError(f'{path}: missing or not an image (scenario texture.image)')
-    return GroundTexture(np.asarray(image, np.uint8), spec.gsd_m)
+    return GroundTexture(np.asarray(image, np.uint8), spec.gsd_m, border=spec.border)
 
 
 def map_pose(scenario: Scenario) -> RigidTransform:
@@ -108,7 +112,62 @@ def render_map(scenario: Scenario, texture: GroundTexture) -> MapView:
     """Render the map image by cam1 from the map pose (no noise: a map is a clean reference)."""
     T_world_map = map_pose(scenario)
     image = CameraRenderer(texture, scenario.map_camera).render(T_world_map)
-    return MapView(image, scenario.map_camera, T_world_map)
+    return MapView(another_day(image, scenario), scenario.map_camera, T_world_map)
+
+
+def another_day(image: NDArray[np.uint8], scenario: Scenario) -> NDArray[np.uint8]:
+    """Relight the map as on another day: gain, gamma, a west–east shading ramp (`MapSpec`)."""
+    spec = scenario.map
+    if spec.gain == 1.0 and spec.gamma == 1.0 and spec.shading == 0.0:
+        return image
+    light = spec.gain * (image.astype(np.float32) / 255.0) ** spec.gamma * 255.0
+    ramp = np.linspace(1.0 - spec.shading, 1.0 + spec.shading, image.shape[1], dtype=np.float32)
+    light *= ramp.reshape((1, -1) + (1,) * (image.ndim - 2))
+    return np.asarray(np.clip(np.rint(light), 0, 255), np.uint8)
+
+
+@dataclass(frozen=True)
+class InertialSamples:
+    """What the scenario's IMU and rangefinder measure (`SensorSpec`), seeded."""
+
+    scenario: Scenario
+
+    def imu(self) -> list[tuple[float, RigidTransform]]:
+        """(flight time, measured body attitude) at the IMU's rate: bias and noise on tilt."""
+        sensor = self.scenario.sensor
+        if sensor.imu_rate_hz <= 0:
+            return []
+        rng = np.random.default_rng(self.scenario.seed + 101)
+        axis = rng.uniform(0, 2 * math.pi)
+        bias = _tilt_rotation(axis, sensor.imu_bias_deg)
+        out = []
+        for t in np.arange(0.0, self.scenario.duration_s + 1e-9, 1.0 / sensor.imu_rate_hz):
+            T = self.scenario.trajectory.pose(float(t))
+            noise = _tilt_rotation(rng.uniform(0, 2 * math.pi),
+                                   abs(rng.normal(0.0, sensor.imu_noise_deg)) * math.sqrt(2))
+            out.append((float(t), RigidTransform.from_rotation_translation(
+                noise @ bias @ T.R, T.t)))
+        return out
+
+    def ranges(self) -> list[tuple[float, float]]:
+        """(flight time, measured distance along the body's −z axis to the ground)."""
+        sensor = self.scenario.sensor
+        if sensor.range_rate_hz <= 0:
+            return []
+        rng = np.random.default_rng(self.scenario.seed + 202)
+        out = []
+        for t in np.arange(0.0, self.scenario.duration_s + 1e-9, 1.0 / sensor.range_rate_hz):
+            T = self.scenario.trajectory.pose(float(t))
+            true = float(T.t[2]) / float(T.R[2, 2])
+            sigma = sensor.range_noise_m + sensor.range_noise_rel * true
+            out.append((float(t), true + float(rng.normal(0.0, sigma))))
+        return out
+
+
+def _tilt_rotation(axis_angle: float, angle_deg: float) -> NDArray[np.float64]:
+    axis = np.array([math.cos(axis_angle), math.sin(axis_angle), 0.0]) * math.radians(angle_deg)
+    R, _ = cv2.Rodrigues(axis)
+    return np.asarray(R, np.float64)
 
 
 def write_flight(scenario: Scenario, out: Path, bag_format: str = 'mcap',
@@ -141,6 +200,27 @@ def write_flight(scenario: Scenario, out: Path, bag_format: str = 'mcap',
                 bag.write(mocap_topic, stamp, bag.build.pose_stamped(stamp, 'mocap',
                                                                      T_mocap_body))
 
+            sensor = scenario.sensor
+            inertial = sorted(
+                [(start_ns + round(t * 1e9), 'imu', T) for t, T in InertialSamples(
+                    scenario).imu()]
+                + [(start_ns + round(t * 1e9), 'range', d) for t, d in InertialSamples(
+                    scenario).ranges()], key=lambda event: event[0])
+            next_inertial = 0
+
+            def write_inertial(event: tuple[int, str, object]) -> None:
+                stamp, kind, value = event
+                if kind == 'imu':
+                    assert isinstance(value, RigidTransform)
+                    variance = math.radians(math.hypot(sensor.imu_noise_deg,
+                                                       sensor.imu_bias_deg)) ** 2
+                    bag.write(IMU_TOPIC, stamp, bag.build.imu(stamp, 'base_link', value.quat_xyzw,
+                                                              variance))
+                else:
+                    assert isinstance(value, float)
+                    bag.write(RANGE_TOPIC, stamp, bag.build.range(stamp, 'base_link', value,
+                                                                  0.1, sensor.range_max_m))
+
             next_pose = 0
             for index, t in enumerate(times):
                 stamp = start_ns + round(t * 1e9)
@@ -149,6 +229,9 @@ def write_flight(scenario: Scenario, out: Path, bag_format: str = 'mcap',
                        and start_ns + round(poses[next_pose] * 1e9) + offset_ns <= stamp):
                     write_mocap(next_pose)
                     next_pose += 1
+                while next_inertial < len(inertial) and inertial[next_inertial][0] <= stamp:
+                    write_inertial(inertial[next_inertial])
+                    next_inertial += 1
                 image = frames.frame(float(t))
                 if encoding == 'rgb8':
                     image = np.asarray(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), np.uint8)
@@ -159,6 +242,8 @@ def write_flight(scenario: Scenario, out: Path, bag_format: str = 'mcap',
                     progress(index + 1, len(times))
             for j in range(next_pose, len(poses)):
                 write_mocap(j)
+            for event in inertial[next_inertial:]:
+                write_inertial(event)
     except BaseException:
         remove_bag(bag_path)
         raise

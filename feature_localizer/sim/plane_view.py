@@ -14,6 +14,8 @@ from numpy.typing import NDArray
 from feature_localizer.core.rigid_transform import FloatArray
 
 SUPERSAMPLING = 2
+#: What lies beyond a texture's image, as OpenCV border modes.
+BORDERS = {'black': 0, 'mirror': 4}  # cv2.BORDER_CONSTANT, cv2.BORDER_REFLECT_101
 
 
 @dataclass(frozen=True)
@@ -35,6 +37,14 @@ class GroundTexture:
     image: NDArray[np.uint8]
     gsd: float
     centre_xy: tuple[float, float] = (0.0, 0.0)
+    #: Beyond the image: ``black``, or ``mirror`` (the image reflected at its edges).
+    border: str = 'black'
+
+    def __post_init__(self) -> None:
+        """Refuse an unknown border."""
+        if self.border not in BORDERS:
+            raise ValueError(f"texture border must be one of {', '.join(BORDERS)}, got "
+                             f"'{self.border}'")
 
     def plane_to_texture(self) -> FloatArray:
         """Homography from ground-plane coordinates to texture pixels."""

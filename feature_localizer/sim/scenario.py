@@ -46,6 +46,8 @@ class TextureSpec:
     image: str = 'yellowstone_forest.png'
     gsd_m: float = 0.00175
     color: bool = False
+    #: Beyond the image: ``black``, or ``mirror`` (the world goes on, mirrored at the edges).
+    border: str = 'black'
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,11 @@ class MapSpec:
     yaw_deg: float = 0.0
     intrinsics: tuple[float, float, float, float] | None = None
     resolution: tuple[int, int] | None = None
+    #: Another day's light on the map: ``255 · gain · (I / 255) ** gamma`` times a shading
+    #: ramp from ``1 - shading`` (west) to ``1 + shading`` (east).
+    gain: float = 1.0
+    gamma: float = 1.0
+    shading: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -75,6 +82,17 @@ class SensorSpec:
     gain_period_s: float = 12.0
     exposure_s: float = 0.0
     blur_samples: int = 1
+    #: ``sensor_msgs/Imu`` on /imu (0: none): the body's attitude with a fixed tilt bias of
+    #: ``imu_bias_deg`` and white noise of ``imu_noise_deg`` per axis.
+    imu_rate_hz: float = 0.0
+    imu_noise_deg: float = 0.3
+    imu_bias_deg: float = 1.0
+    #: ``sensor_msgs/Range`` on /range (0: none): distance along the body's −z axis to the
+    #: ground, noise ``range_noise_m + range_noise_rel · distance``, up to ``range_max_m``.
+    range_rate_hz: float = 0.0
+    range_noise_m: float = 0.02
+    range_noise_rel: float = 0.01
+    range_max_m: float = 1000.0
 
 
 @dataclass(frozen=True)

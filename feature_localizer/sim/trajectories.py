@@ -124,6 +124,35 @@ def survey(duration: float, height: float = 1.0, width: float = 1.2, length: flo
     return Trajectory('survey', duration, pose)
 
 
+def envelope(duration: float, z_start: float = 416.0, z_end: float = 52.0, turns: float = 2.25,
+             radius: float = 30.0, max_tilt_deg: float = 20.0, high_tilt_deg: float = 8.0,
+             centre: tuple[float, float] = (0.0, 0.0)) -> Trajectory:
+    """Descend from ``z_start`` to ``z_end`` at a constant rate of log-height, yawing ``turns``.
+
+    The scale change therefore sweeps evenly in log. The MAV circles ``radius`` metres around
+    ``centre`` once; its tilt swings with a 10 s period in a direction that turns every 7 s, up
+    to ``high_tilt_deg`` at the start and ``max_tilt_deg`` from half-way down (up high a tilt
+    looks far off the map).
+    """
+    if z_start <= 0 or z_end <= 0:
+        raise ValueError('envelope: heights must be positive')
+
+    def pose(t: float) -> RigidTransform:
+        u = t / duration
+        z = z_start * (z_end / z_start) ** u
+        angle = 2 * math.pi * u
+        x, y = centre[0] + radius * math.sin(angle), centre[1] + radius * (1 - math.cos(angle))
+        amplitude = math.radians(high_tilt_deg + (max_tilt_deg - high_tilt_deg)
+                                 * min(1.0, 2 * u))
+        tilt = amplitude * abs(math.sin(2 * math.pi * t / 10.0))
+        direction = 2 * math.pi * t / 7.0
+        R = attitude(tilt * math.cos(direction), tilt * math.sin(direction),
+                     math.pi / 2 + 2 * math.pi * turns * _smooth(u))
+        return RigidTransform.from_rotation_translation(R, [x, y, z])
+
+    return Trajectory('envelope', duration, pose)
+
+
 #: Share of each survey lane's time spent on the pass itself (the rest is the side-step).
 SURVEY_PASS_FRACTION = 0.8
 
@@ -134,7 +163,7 @@ def _smooth(u: float) -> float:
 
 
 TRAJECTORIES: dict[str, Callable[..., Trajectory]] = {
-    'hover_rotate': hover_rotate, 'z_sweep': z_sweep, 'survey': survey}
+    'hover_rotate': hover_rotate, 'z_sweep': z_sweep, 'survey': survey, 'envelope': envelope}
 
 
 def make_trajectory(kind: str, duration: float, params: Mapping[str, Any]) -> Trajectory:

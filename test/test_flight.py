@@ -1,0 +1,235 @@
+"""Flight mode's core: the map index, priors, the flight localizer, sensor hints.
+
+Views are rendered from the NEON orthophoto with exact poses (`experiments.Scene.wide`: the
+whole photo as the map), so every pose is checked against known ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from feature_localizer.core.flight import FlightLocalizer, Hints
+from feature_localizer.core.ground_truth import pose_error
+from feature_localizer.core.localizer import Localizer
+from feature_localizer.core.map_index import level_scale_matrix, MapIndex
+from feature_localizer.core.prior import (
+    innovation,
+    Prior,
+    PriorError,
+    rotation_about_z,
+    TrackPredictor,
+)
+from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.core.sensor_priors import camera_height, SensorBuffer
+from feature_localizer.evaluation.criteria import is_correct, is_false_fix
+from feature_localizer.evaluation.experiments import PriorOffset, sample_image, Scene
+from feature_localizer.sim.trajectories import attitude, nadir_camera_pose
+
+
+@pytest.fixture(scope='module')
+def scene() -> Scene:
+    """The wide scene: the whole orthophoto as a 2299 × 2472 map, one pixel per texel."""
+    return Scene.wide(sample_image('yellowstone_forest.png'))
+
+
+@pytest.fixture(scope='module')
+def orb_flight(scene: Scene, tmp_path_factory: pytest.TempPathFactory) -> FlightLocalizer:
+    """ORB (fast) flight mode over the wide scene, its index cached in a test folder."""
+    cache = tmp_path_factory.mktemp('map_index')
+    return FlightLocalizer(Localizer(scene.map_view, scene.camera, 'ORB'), cache_dir=cache)
+
+
+def test_level_pixels_are_area_centres():
+    """Level pixel (0, 0) of a 2× level is the centre of map pixels 0 and 1: (0.5, 0.5)."""
+    centre = level_scale_matrix(2.0) @ np.array([0.5, 0.5, 1.0])
+    assert centre[:2] == pytest.approx([0.0, 0.0])
+    image = np.zeros((8, 8), np.uint8)
+    image[2:4, 4:6] = 255  # one bright 2×2 block: level pixel (2, 1)
+    level = cv2.resize(image, (4, 4), interpolation=cv2.INTER_AREA)
+    bright = np.argwhere(level == 255)
+    assert bright.tolist() == [[1, 2]]
+    assert (level_scale_matrix(2.0) @ [4.5, 2.5, 1.0])[:2] == pytest.approx([2.0, 1.0])
+
+
+def test_map_index_lookup_finds_exactly_the_features_in_a_rectangle(tmp_path):
+    image = sample_image('yellowstone_forest.png')[:1500, :2100]  # three tiles wide
+    index = MapIndex.build(image, 'ORB', cache_dir=tmp_path)
+    level = index.levels[0]
+    xy = level.points_xy
+    assert xy[:, 0].max() > 1100  # features beyond the first tile
+    for x0, y0, x1, y1 in ((0, 0, 100, 100), (1000, 200, 1100, 900), (1900, 1400, 2500, 2000)):
+        expected = np.flatnonzero((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0)
+                                  & (xy[:, 1] <= y1))
+        assert sorted(level.features_in(x0, y0, x1, y1)) == expected.tolist()
+    rounded = {(round(x, 2), round(y, 2)) for x, y in xy}
+    assert len(rounded) > 0.97 * len(xy)  # overlapping tiles keep each keypoint once
+
+
+def test_map_index_is_cached_by_content_and_parameters(tmp_path):
+    image = sample_image('yellowstone_forest.png')[:600, :700]
+    first = MapIndex.build(image, 'ORB', cache_dir=tmp_path)
+    again = MapIndex.build(image, 'ORB', cache_dir=tmp_path)
+    assert not first.report.from_cache and again.report.from_cache
+    for a, b in zip(first.levels, again.levels, strict=True):
+        assert np.array_equal(a.features.descriptors, b.features.descriptors)
+        assert np.allclose(a.points_xy, b.points_xy)
+    other = MapIndex.build(image, 'ORB', {'fast_threshold': 30}, cache_dir=tmp_path)
+    assert not other.report.from_cache
+    changed = image.copy()
+    changed[0, 0] ^= 1
+    assert not MapIndex.build(changed, 'ORB', cache_dir=tmp_path).report.from_cache
+    (tmp_path / 'x').write_text('')
+    for cached in tmp_path.glob('*.npz'):
+        cached.write_bytes(b'broken')  # a damaged cache is detected again, not trusted
+    assert not MapIndex.build(image, 'ORB', cache_dir=tmp_path).report.from_cache
+
+
+def test_track_predicts_constant_velocity_exactly():
+    track = TrackPredictor()
+    covariance = np.diag([1e-6] * 3 + [1e-6] * 3)
+    for k in range(2):
+        T = RigidTransform.from_rotation_translation(
+            attitude(0, 0, math.radians(10 * k)) @ np.diag([1.0, -1.0, -1.0]),
+            [0.1 * k, -0.05 * k, 1.0 + 0.02 * k])
+        track.update(0.1 * k, T, covariance)
+    prior = track.predict(0.3)
+    assert prior is not None
+    assert prior.T_world_cam.t == pytest.approx([0.3, -0.15, 1.06])
+    assert prior.yaw_deg == pytest.approx(30.0)
+    assert prior.sigma_xy_m >= 0.01 * 1.06  # the floor
+    assert track.predict(5.0) is None  # too old to predict from
+
+
+def test_priors_nobody_can_use_are_refused():
+    nadir = nadir_camera_pose(0, 0, 1.0)
+    with pytest.raises(PriorError, match='not above the ground'):
+        Prior(nadir_camera_pose(0, 0, -1.0), 0.1, 0.1, 5, 5)
+    with pytest.raises(PriorError, match='positive'):
+        Prior(nadir, 0.0, 0.1, 5, 5)
+    with pytest.raises(PriorError, match='not finite'):
+        Prior(nadir, math.nan, 0.1, 5, 5)
+    sideways = RigidTransform.from_rotation_translation(attitude(math.radians(80), 0, 0)
+                                                        @ nadir.R, nadir.t)
+    with pytest.raises(PriorError, match='tilted'):
+        Prior(sideways, 0.1, 0.1, 5, 5)
+
+
+def test_innovation_is_the_mahalanobis_distance():
+    prior = Prior(nadir_camera_pose(0, 0, 1.0), 0.1, 0.1, 10.0, 5.0)
+    moved = nadir_camera_pose(0.2, 0, 1.0)  # 2 σ east
+    assert innovation(prior, moved, np.zeros((6, 6))) == pytest.approx(4.0)
+    turned = nadir_camera_pose(0, 0, 1.0, 30.0)  # 3 σ of yaw
+    assert innovation(prior, turned, np.zeros((6, 6))) == pytest.approx(9.0)
+
+
+def test_imu_and_range_hints_and_their_refusals():
+    buffer = SensorBuffer()
+    assert not buffer.add_imu(0.0, [0, 0, 0, 0])
+    assert not buffer.add_imu(0.0, [math.nan, 0, 0, 1])
+    assert not buffer.add_range(0.0, -1.0)
+    assert not buffer.add_range(0.0, math.nan)
+    assert not buffer.add_range(0.0, 50.0, 0.1, 40.0)
+    assert sum(buffer.refused.values()) == 5 and buffer.hints(0.0) is None
+    roll = math.radians(20)
+    body = RigidTransform.from_rotation_translation(attitude(roll, 0, 0), [0, 0, 2.0])
+    assert buffer.add_imu(1.0, body.quat_xyzw)
+    assert buffer.add_range(1.0, 2.0 / math.cos(roll))  # along the tilted body's −z
+    hints = buffer.hints(1.02)
+    assert hints is not None and hints.height_m == pytest.approx(2.0)
+    assert np.allclose(hints.R_world_cam, body.R)
+    assert buffer.hints(1.5) is None  # nothing near enough in time
+    T_body_cam = RigidTransform.from_rotation_translation(np.eye(3), [0, 0, -0.05])
+    assert camera_height(1.0, np.eye(3), T_body_cam) == pytest.approx(0.95)
+
+
+def _view(scene, x, y, scale, yaw):
+    truth = nadir_camera_pose(x, y, scene.height_at_scale(scale), yaw)
+    return truth, scene.renderer.render(truth)
+
+
+@pytest.mark.parametrize('scale', [0.5, 3.0, 5.0])
+def test_a_prior_aided_view_is_correct_where_frame_mode_breaks(scene, orb_flight, scale):
+    """ORB in frame mode breaks down at 2.25×; with a prior the view is normalized."""
+    truth, frame = _view(scene, 0.1, -0.2, scale, 70.0)
+    prior = PriorOffset().prior(truth, np.random.default_rng(1))
+    outcome = orb_flight.localize(frame, 0.0, prior=prior)
+    assert outcome.mode == 'prior' and outcome.localized, outcome.result.failure
+    error = pose_error(outcome.result.T_world_cam, truth)
+    assert is_correct(error.position_rel_height, error.rotation_deg)
+    assert outcome.innovation is not None and outcome.innovation < 18.5
+
+
+def test_a_fix_that_disagrees_with_a_confident_prior_is_gated(scene, orb_flight):
+    truth, frame = _view(scene, -0.3, 0.2, 1.0, 0.0)
+    wrong_yaw = RigidTransform.from_rotation_translation(rotation_about_z(25.0) @ truth.R,
+                                                         truth.t)
+    gated_before = orb_flight.counts.gated
+    outcome = orb_flight.localize(frame, 0.0, prior=Prior(wrong_yaw, 0.01, 0.01, 1.0, 1.0))
+    assert outcome.result.check == 'gate' and not outcome.localized
+    assert outcome.result.T_world_cam is None and 'σ from the prior' in outcome.result.failure
+    assert orb_flight.counts.gated == gated_before + 1
+
+
+def test_an_initial_pose_off_the_map_is_refused(orb_flight):
+    far = Prior(nadir_camera_pose(50.0, 50.0, 1.0), 0.05, 0.05, 5.0, 5.0, 'initial_pose')
+    with pytest.raises(PriorError, match='does not see the map'):
+        orb_flight.set_initial_pose(far)
+    assert orb_flight.counts.refused['prior outside the map'] >= 1
+
+
+def test_first_fix_from_no_prior_and_relocalization_after_a_kidnap(scene, orb_flight):
+    """Global search gives the first fix; after a jump the track is lost, found again, and
+    nothing in between is reported more than 5 % of the height off.
+    """
+    orb_flight.reset()
+    height = scene.height_at_scale(1.5)
+    first_fix = kidnap_fix = None
+    modes = []
+    for k in range(30):
+        if k < 12:
+            x, y, yaw = -0.9 + 0.01 * k, -0.6, 20.0 + k
+        else:  # kidnapped: 1.9 m away, turned
+            x, y, yaw = 0.8 + 0.01 * k, 0.7, 150.0 + k
+        truth = nadir_camera_pose(x, y, height, yaw)
+        outcome = orb_flight.localize(scene.renderer.render(truth), 0.05 * k,
+                                      Hints(truth.R, 2.0, height, 0.02 * height))
+        modes.append(outcome.mode)
+        if outcome.localized:
+            error = pose_error(outcome.result.T_world_cam, truth)
+            assert not is_false_fix(error.position_rel_height, error.rotation_deg), k
+            correct = is_correct(error.position_rel_height, error.rotation_deg)
+            if correct and first_fix is None:
+                first_fix = k
+            if correct and k >= 12 and kidnap_fix is None:
+                kidnap_fix = k
+    assert modes[0] == 'global' and first_fix is not None and first_fix < 10
+    assert 'lost' in modes[12:]
+    assert kidnap_fix is not None and kidnap_fix < 12 + 10
+
+
+@pytest.mark.slow
+def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_flight):
+    """The envelope's bag holds Imu and Range; flight mode fixes its first frames and never
+    reports a pose more than 5 % of the height off, with the sensors and without.
+    """
+    from feature_localizer.evaluation.run import evaluate, EvaluationInputs, read_sensors
+    from feature_localizer.io.dataset import load_dataset
+
+    dataset = load_dataset(rendered_flight('envelope', 2.0))
+    sensors = read_sensors(dataset)
+    assert sensors.kinds == ('imu', 'range') and not sensors.refused
+    inputs = EvaluationInputs.of(dataset)
+    for use_sensors in (True, False):
+        report = evaluate(inputs, 'ORB', mode='flight', sensors=use_sensors)
+        assert report.mode == 'flight' and report.false_fixes == 0
+        assert report.prior_inputs == (('own fixes', 'imu', 'range') if use_sensors
+                                       else ('own fixes',))
+        first = next(f.index for f in report.frames if f.localized)
+        assert first < 10
+        assert report.correct >= 0.9 * len(report.frames)
+        assert {f.mode for f in report.frames} <= {'prior', 'global', 'lost'}
+        assert report.frames[first + 1].mode == 'prior'

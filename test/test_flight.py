@@ -182,8 +182,9 @@ def test_an_initial_pose_off_the_map_is_refused(orb_flight):
 
 
 def test_first_fix_from_no_prior_and_relocalization_after_a_kidnap(scene, orb_flight):
-    """Global search gives the first fix; after a jump the track is lost, found again, and
-    nothing in between is reported more than 5 % of the height off.
+    """Global search gives the first fix; after a jump the track is lost and found again.
+
+    Nothing in between is reported more than 5 % of the height off.
     """
     orb_flight.reset()
     height = scene.height_at_scale(1.5)
@@ -213,8 +214,9 @@ def test_first_fix_from_no_prior_and_relocalization_after_a_kidnap(scene, orb_fl
 
 @pytest.mark.slow
 def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_flight):
-    """The envelope's bag holds Imu and Range; flight mode fixes its first frames and never
-    reports a pose more than 5 % of the height off, with the sensors and without.
+    """The envelope's bag holds Imu and Range; flight mode fixes it, with them and without.
+
+    The first fix comes within 10 frames and no pose is more than 5 % of the height off.
     """
     from feature_localizer.evaluation.run import evaluate, EvaluationInputs, read_sensors
     from feature_localizer.io.dataset import load_dataset

@@ -4,8 +4,8 @@ For each scenario of `FLIGHTS` the dataset folder ``BAGS/NAME/`` is rendered unl
 bag already, then it is evaluated as ``feature-localizer evaluate`` evaluates a dataset
 (`dataset_evaluation`), every `DEFAULT_ALGORITHMS` algorithm on every n-th frame (about 75
 frames a flight, so the whole job stays within minutes); ``z_sweep`` once more without the
-integrity checks, to show what they cost, and the adversarial set (`adversarial`) with and
-without them. Writes ``RESULTS/NAME/`` (JSON, plots,
+integrity checks, to show what they cost, the ``envelope`` flight in frame mode and in flight
+mode, and the adversarial set (`adversarial`) with and without the checks. Writes ``RESULTS/NAME/`` (JSON, plots,
 TUM trajectories) and ``RESULTS/results.md``. ``feature-localizer main`` (``make main``) runs it.
 """
 
@@ -31,6 +31,8 @@ from feature_localizer.sim.scenario import load_scenario
 
 #: Scenario → evaluate every n-th frame (about 75 frames each at the manifests' lengths).
 FLIGHTS = {'hover_rotate': 10, 'z_sweep': 8, 'survey': 16}
+#: Flight mode's envelope: every n-th frame (100 of 801), in frame mode and flight mode.
+ENVELOPE_EVERY = 8
 #: Views of each adversarial case.
 ADVERSARIAL_VIEWS = 4
 
@@ -54,17 +56,41 @@ def _adversarial_section() -> str:
             f'{outcome_table(with_checks, without)}\n')
 
 
+def _render_if_missing(name: str, folder: Path, say: Callable[[str], None]) -> None:
+    if not (folder / 'bag' / 'metadata.yaml').is_file():
+        say(f'rendering {name} into {folder} ...')
+        remove_bag(folder / 'bag')  # a half-written bag of an interrupted run
+        rendered = write_flight(load_scenario(name), folder)
+        say(f'  {rendered.frames} frames in {rendered.seconds:.0f} s')
+
+
+def _envelope_section(folder: Path, out: Path, say: Callable[[str], None]) -> str:
+    """Evaluate the envelope flight in frame mode and in flight mode (IMU and range on)."""
+    _render_if_missing('envelope', folder, say)
+    section = ('### envelope (descent 416 → 52 m: frame/map GSD 4.5 → 0.57, 2.25 yaw turns, '
+               f'tilt to 20°; every {ENVELOPE_EVERY}th frame)\n\n')
+    for mode in ('frame', 'flight'):
+        def progress(algorithm: str, mode: str = mode) -> None:
+            say(f'evaluating {algorithm} on envelope in {mode} mode ...')
+
+        evaluation = evaluate_dataset(folder, DEFAULT_ALGORITHMS, ENVELOPE_EVERY, progress,
+                                      mode=mode)
+        (out / mode).mkdir(parents=True, exist_ok=True)
+        write_outputs(evaluation, OutputPaths(json=out / mode / 'evaluation.json'))
+        section += f'{mode} mode:\n\n{evaluation.table()}\n'
+        for line in evaluation.flight_lines():
+            section += f'\n- {line}\n'
+        section += '\n'
+    return section
+
+
 def run_main_job(results: Path, bags: Path, say: Callable[[str], None] = print) -> str:
     """Run the job, telling its progress through ``say``; return the results (Markdown)."""
     started = time.perf_counter()
     sections = []
     for name, every in FLIGHTS.items():
         folder = bags / name
-        if not (folder / 'bag' / 'metadata.yaml').is_file():
-            say(f'rendering {name} into {folder} ...')
-            remove_bag(folder / 'bag')  # a half-written bag of an interrupted run
-            rendered = write_flight(load_scenario(name), folder)
-            say(f'  {rendered.frames} frames in {rendered.seconds:.0f} s')
+        _render_if_missing(name, folder, say)
 
         def progress(algorithm: str, name: str = name, every: int = every) -> None:
             say(f'evaluating {algorithm} on {name} (every {every}th frame) ...')
@@ -84,6 +110,7 @@ def run_main_job(results: Path, bags: Path, say: Callable[[str], None] = print) 
             say(f'evaluating {name} again without the integrity checks ...')
             section += f'\n{_integrity_cost_section(folder, every, evaluation)}\n'
         sections.append(section)
+    sections.append(_envelope_section(bags / 'envelope', results / 'envelope', say))
     say('localizing the adversarial set with and without the integrity checks ...')
     sections.append(_adversarial_section())
     elapsed = time.perf_counter() - started

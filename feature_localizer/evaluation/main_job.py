@@ -6,7 +6,8 @@ bag already, then it is evaluated as ``feature-localizer evaluate`` evaluates a 
 frames a flight, so the whole job stays within minutes); ``z_sweep`` once more without the
 integrity checks, to show what they cost, the ``envelope`` flight in frame mode and in flight
 mode, and the adversarial set (`adversarial`) with and without the checks. Writes
-``RESULTS/NAME/`` (JSON, plots, TUM trajectories) and ``RESULTS/results.md``. ``feature-localizer main`` (``make main``) runs it.
+``RESULTS/NAME/`` (JSON, plots, TUM trajectories) and ``RESULTS/results.md``.
+``feature-localizer main`` (``make main``) runs it.
 """
 
 from __future__ import annotations

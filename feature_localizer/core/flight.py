@@ -46,7 +46,7 @@ from feature_localizer.core.localizer import (
     MatchSpace,
     StageTimer,
 )
-from feature_localizer.core.map_index import level_scale_matrix, MapIndex, MapLevel
+from feature_localizer.core.map_index import level_scale_matrix, MapIndex, MapLevel, shrink
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
 from feature_localizer.core.prior import innovation, MotionModel, Prior, PriorError, TrackPredictor
 from feature_localizer.core.rigid_transform import FloatArray
@@ -397,7 +397,7 @@ class FlightLocalizer:
         for scale in scales:
             timer = StageTimer()
             if scale < 1.0:
-                view = _shrunk(gray, 1.0 / scale)
+                view = shrink(gray, 1.0 / scale)
                 features = localizer.algorithm.detect_and_compute(view)
             else:
                 view = gray
@@ -489,11 +489,6 @@ def _strongest(features: Features, rows: NDArray[np.int64]) -> NDArray[np.int64]
 
 def _subset(features: Features, rows: NDArray[np.int64]) -> Features:
     return Features(tuple(features.keypoints[i] for i in rows), features.descriptors[rows])
-
-
-def _shrunk(gray: NDArray[np.uint8], factor: float) -> NDArray[np.uint8]:
-    size = (max(1, round(gray.shape[1] / factor)), max(1, round(gray.shape[0] / factor)))
-    return np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), np.uint8)
 
 
 def _warped(gray: NDArray[np.uint8], to_view: FloatArray, size: tuple[int, int]

@@ -176,7 +176,7 @@ class MapIndex:
         key = _cache_key(gray, probe.name, probe.params, reference_pixels, count)
         directory = default_cache_dir() if cache_dir is None else cache_dir
         cached = _read_cache(Path(directory) / f'{key}.npz', count) if directory else None
-        images = [gray] + [_shrink(gray, level_factor(level)) for level in range(1, count)]
+        images = [gray] + [shrink(gray, level_factor(level)) for level in range(1, count)]
         if cached is not None:
             features = cached
         else:
@@ -220,7 +220,8 @@ def _level_count(width: int, height: int, max_factor: float) -> int:
     return count
 
 
-def _shrink(gray: NDArray[np.uint8], factor: float) -> NDArray[np.uint8]:
+def shrink(gray: NDArray[np.uint8], factor: float) -> NDArray[np.uint8]:
+    """Shrink an image ``factor`` times by area averaging (no aliasing)."""
     size = (max(1, round(gray.shape[1] / factor)), max(1, round(gray.shape[0] / factor)))
     return np.asarray(cv2.resize(gray, size, interpolation=cv2.INTER_AREA), np.uint8)
 

@@ -113,8 +113,9 @@ def test_the_wheel_holds_the_package_its_data_and_nothing_else(built_wheel):
         ['share/feature_localizer/package.xml', 'share/feature_localizer/bags/README.md']
         + [f'share/feature_localizer/{p}' for p in (
             'msg/DecomposedHomography.msg', 'msg/FrameStatistics.msg',
-            'msg/LocalizationError.msg', 'bags/hover_rotate.yaml', 'bags/survey.yaml',
-            'bags/z_sweep.yaml')]
+            'msg/LocalizationError.msg')]
+        + [f'share/feature_localizer/bags/{p.name}'
+           for p in (Path(__file__).parents[1] / 'bags').glob('*.yaml')]
         + [f'share/feature_localizer/config/{p.name}'
            for p in (Path(__file__).parents[1] / 'config').glob('*.yaml')]
         + [f'share/feature_localizer/launch/{p.name}'

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.features import Features, to_gray_uint8
-from feature_localizer.core.footprint import apply_homography, frame_corners, plane_to_image
+from feature_localizer.core.footprint import apply_homography, frame_corners
 from feature_localizer.core.homography import estimate_homography
 from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.localizer import (
@@ -226,11 +226,7 @@ class FlightLocalizer:
         ``prior`` overrides what the localizer would predict (the experiments give each view
         one); ``hints`` sharpen the prior and steer the global search.
         """
-        height, width = frame.shape[:2]
-        camera = self.localizer.frame_camera
-        if (width, height) != camera.size:
-            raise ValueError(f'frame is {width}×{height}, the camera model is '
-                             f'{camera.width}×{camera.height}')
+        self.localizer.check_frame_size(frame)
         used = prior or self._prior(stamp, hints)
         outcome = (self._with_prior(frame, used) if used is not None
                    else self._global(frame, hints))
@@ -294,16 +290,11 @@ class FlightLocalizer:
 
     def _predicted_homography(self, prior: Prior) -> FloatArray:
         """Frame pixels → map pixels, if the camera were where the prior says."""
-        map_view = self.localizer.map_view
-        H: FloatArray = (plane_to_image(map_view.camera.K, map_view.T_world_cam)
-                         @ np.linalg.inv(plane_to_image(self.localizer.frame_camera.K,
-                                                        prior.T_world_cam)))
-        return np.asarray(H / H[2, 2], np.float64)
+        return self.localizer.map_view.homography_from(prior.T_world_cam,
+                                                       self.localizer.frame_camera.K)
 
     def _margin_map_px(self, prior: Prior) -> float:
         """Return the window's margin: ``window_sigmas`` of the prior's uncertainty, map px."""
-        map_view = self.localizer.map_view
-        map_gsd = map_view.plane_distance / float(np.mean(np.diag(map_view.camera.K)[:2]))
         camera = self.localizer.frame_camera
         half_fov = math.atan(math.hypot(camera.width, camera.height) / 2
                              / float(np.mean(np.diag(camera.K)[:2])))
@@ -311,7 +302,7 @@ class FlightLocalizer:
         sigma_m = math.sqrt(prior.sigma_xy_m ** 2 + (reach * math.radians(prior.sigma_yaw_deg))
                             ** 2 + (reach * prior.sigma_z_m / prior.height_m) ** 2
                             + (prior.height_m * math.radians(prior.sigma_tilt_deg)) ** 2)
-        return self.config.window_sigmas * sigma_m / map_gsd
+        return self.config.window_sigmas * sigma_m / self.localizer.map_view.gsd_m
 
     def _with_prior(self, frame: ImageArray, prior: Prior) -> FlightResult:
         localizer = self.localizer
@@ -421,14 +412,12 @@ class FlightLocalizer:
     def _global_scales(self, hints: Hints | None) -> list[float]:
         if hints is None or hints.height_m is None or not hints.height_m > 0:
             return list(self.config.global_scales)
-        map_view = self.localizer.map_view
         tilt = 0.0
         if hints.R_world_cam is not None:
             tilt = math.acos(float(np.clip(-hints.R_world_cam[2, 2], -1.0, 1.0)))
         frame_gsd = (hints.height_m / max(math.cos(tilt), 0.2)
                      / float(np.mean(np.diag(self.localizer.frame_camera.K)[:2])))
-        map_gsd = map_view.plane_distance / float(np.mean(np.diag(map_view.camera.K)[:2]))
-        return [frame_gsd / map_gsd]
+        return [frame_gsd / self.localizer.map_view.gsd_m]
 
     def _global_matcher(self, level: MapLevel) -> DescriptorMatcher:
         matcher = self._global_matchers.get(level.index)

@@ -302,6 +302,13 @@ class Localizer:
         self._calibration_fit = self.covariance_calibration.of(algorithm.name)
         self._previous_R = None
 
+    def check_frame_size(self, frame: ImageArray) -> None:
+        """Raise ValueError unless ``frame`` has the frame camera's size."""
+        height, width = frame.shape[:2]
+        if (width, height) != self.frame_camera.size:
+            raise ValueError(f'frame is {width}×{height}, the camera model is '
+                             f'{self.frame_camera.width}×{self.frame_camera.height}')
+
     def localize(self, frame: ImageArray) -> LocalizationResult:
         """Localize one undistorted frame (grayscale or BGR, of the frame camera's size).
 
@@ -312,10 +319,7 @@ class Localizer:
             (no texture, too few matches, a degenerate homography, ...) is a failed result.
 
         """
-        height, width = frame.shape[:2]
-        if (width, height) != self.frame_camera.size:
-            raise ValueError(f'frame is {width}×{height}, the camera model is '
-                             f'{self.frame_camera.width}×{self.frame_camera.height}')
+        self.check_frame_size(frame)
         map_features = self.map_features
         assert self._matcher is not None
         timer = StageTimer()

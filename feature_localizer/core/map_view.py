@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.footprint import plane_to_image
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 from feature_localizer.core.yaml_config import load_yaml_mapping, read_matrix
 from feature_localizer.errors import ConfigError
@@ -77,14 +78,27 @@ class MapView:
         normal: FloatArray = self.T_world_cam.R.T @ -UP
         return normal
 
+    @property
+    def gsd_m(self) -> float:
+        """The map's ground metres per pixel along its optical axis."""
+        return _axis_gsd(self.T_world_cam, self.camera.K)
+
+    def homography_from(self, T_world_frame: RigidTransform, K_frame: FloatArray) -> FloatArray:
+        """Frame pixels → map pixels for a camera ``K_frame`` at ``T_world_frame``.
+
+        Normalized to ``H[2, 2] = 1``.
+        """
+        H = (plane_to_image(self.camera.K, self.T_world_cam)
+             @ np.linalg.inv(plane_to_image(K_frame, T_world_frame)))
+        return np.asarray(H / H[2, 2], np.float64)
+
     def scale_change(self, T_world_frame: RigidTransform, K_frame: FloatArray) -> float:
         """Frame GSD over map GSD for a frame camera at ``T_world_frame`` (above 1: coarser).
 
         Each camera's ground metres per pixel along its optical axis: its distance to the
         ground along the axis over its mean focal length; inf where the axis misses the ground.
         """
-        return (_axis_gsd(T_world_frame, K_frame)
-                / _axis_gsd(self.T_world_cam, self.camera.K))
+        return _axis_gsd(T_world_frame, K_frame) / self.gsd_m
 
 
 def _axis_gsd(T_world_cam: RigidTransform, K: FloatArray) -> float:

@@ -24,7 +24,6 @@ from numpy.typing import NDArray
 from feature_localizer.core.calibration_files import load_camchain
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.flight import check_mode, FlightLocalizer
-from feature_localizer.core.footprint import plane_to_image
 from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.integrity import map_area_in_frame
 from feature_localizer.core.localizer import LocalizationResult, Localizer
@@ -85,21 +84,13 @@ class Scene:
         """The undistorted camera of the views."""
         return self.renderer.camera
 
-    @property
-    def map_gsd_m(self) -> float:
-        """The map's metres per pixel."""
-        K = self.map_view.camera.K
-        return self.map_view.plane_distance / float(np.mean(np.diag(K)[:2]))
-
     def height_at_scale(self, scale: float) -> float:
         """Height of a nadir view whose GSD is ``scale`` times the map's."""
-        return scale * self.map_gsd_m * float(np.mean(np.diag(self.camera.K)[:2]))
+        return scale * self.map_view.gsd_m * float(np.mean(np.diag(self.camera.K)[:2]))
 
     def coverage(self, T_world_cam: RigidTransform) -> float:
         """Share of a view's pixels that see the map."""
-        K_map, K = self.map_view.camera.K, self.camera.K
-        H = plane_to_image(K_map, self.map_view.T_world_cam) @ np.linalg.inv(
-            plane_to_image(K, T_world_cam))
+        H = self.map_view.homography_from(T_world_cam, self.camera.K)
         width, height = self.camera.size
         return map_area_in_frame(H, self.camera.size, self.map_view.camera.size) / (
             (width - 1) * (height - 1))

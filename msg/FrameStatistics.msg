@@ -19,6 +19,13 @@ string failure             # why not, if not localized; empty otherwise
 # uniqueness, uncertainty (feature_localizer.core.integrity).
 string check
 
+# How the frame was localized: frame (against the whole map), or flight mode's prior (windowed
+# by a prior), global (no prior yet: the whole map pyramid) or lost (searching again after
+# failures); and where the prior came from (track, initial_pose, initialpose, with +imu or
+# +range when a sensor sharpened it; empty without a prior).
+string mode
+string prior_source
+
 # Milliseconds per pipeline stage (0 for a stage that did not run).
 float32 detect_ms
 float32 match_ms

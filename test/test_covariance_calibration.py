@@ -89,7 +89,7 @@ def test_a_broken_calibration_file_names_the_file_and_the_key(tmp_path, text, ke
 def test_the_scale_change_is_the_frame_gsd_over_the_map_gsd():
     from feature_localizer.core.camera_model import CameraModel
     from feature_localizer.core.map_view import MapView
-    from feature_localizer.sim.trajectories import nadir_camera_pose
+    from feature_localizer.core.prior import nadir_camera_pose
 
     K = np.array([[400.0, 0.0, 319.5], [0.0, 400.0, 239.5], [0.0, 0.0, 1.0]])
     camera = CameraModel(width=640, height=480, K=K)

@@ -18,6 +18,7 @@ from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_index import level_scale_matrix, MapIndex
 from feature_localizer.core.prior import (
     innovation,
+    nadir_camera_pose,
     Prior,
     PriorError,
     rotation_about_z,
@@ -27,7 +28,7 @@ from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.sensor_priors import camera_height, SensorBuffer
 from feature_localizer.evaluation.criteria import is_correct, is_false_fix
 from feature_localizer.evaluation.experiments import PriorOffset, sample_image, Scene
-from feature_localizer.sim.trajectories import attitude, nadir_camera_pose
+from feature_localizer.sim.trajectories import attitude
 
 
 @pytest.fixture(scope='module')

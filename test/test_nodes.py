@@ -224,6 +224,11 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     (['-p', 'covariance_calibration:=/nonexistent/calibration.yaml'],
      "parameter 'covariance_calibration': /nonexistent/calibration.yaml: cannot read"),
     (['-p', 'integrity_checks:=3'], "parameter 'integrity_checks': must be a boolean"),
+    (['-p', 'mode:=orbit'], "parameter 'mode': unknown mode 'orbit'; known: frame, flight"),
+    (['-p', 'initial_pose:=[1.0, 2.0]'],
+     "parameter 'initial_pose': must be [] or [x, y, z, yaw], got 2 numbers"),
+    (['-p', 'initial_pose:=[1.0, 2.0, -5.0, 0.0]'],
+     "parameter 'initial_pose': the prior puts the camera at height -5 m"),
 ])
 def test_picture_align_node_refuses_bad_start_up_input_with_one_clear_line(
         small_dataset, start_process, arguments, complaint):

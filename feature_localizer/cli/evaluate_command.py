@@ -18,14 +18,13 @@ from feature_localizer.cli.common import (
 from feature_localizer.core.covariance_calibration import load_covariance_calibration
 from feature_localizer.core.flight import LOCALIZER_MODES
 from feature_localizer.core.integrity import IntegrityConfig
-from feature_localizer.core.prior import Prior, PriorError
+from feature_localizer.core.prior import given_prior, nadir_camera_pose, PriorError
 from feature_localizer.evaluation.dataset_evaluation import (
     evaluate_dataset,
     OutputPaths,
     write_outputs,
 )
 from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
-from feature_localizer.sim.trajectories import nadir_camera_pose
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -74,8 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if args.initial_pose:
         x, y, z, yaw = args.initial_pose
         try:
-            initial = Prior(nadir_camera_pose(x, y, z, yaw), 0.1 * abs(z), 0.1 * abs(z),
-                            15.0, 10.0, 'initial_pose')
+            initial = given_prior(nadir_camera_pose(x, y, z, yaw))
         except PriorError as err:
             raise CommandError(f'--initial-pose: {err}') from None
     evaluation = evaluate_dataset(args.dataset, algorithms, args.every,

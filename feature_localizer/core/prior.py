@@ -38,6 +38,16 @@ def rotation_about_z(angle_deg: float) -> FloatArray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+#: Optical frame of a nadir camera whose image top points along world +y (north up).
+NADIR = np.diag([1.0, -1.0, -1.0])
+
+
+def nadir_camera_pose(x: float, y: float, height: float, yaw_deg: float = 0.0) -> RigidTransform:
+    """``T_world_cam`` of a camera looking straight down, image top ``yaw_deg`` from north."""
+    return RigidTransform.from_rotation_translation(rotation_about_z(yaw_deg) @ NADIR,
+                                                    [x, y, height])
+
+
 @dataclass(frozen=True)
 class Prior:
     """A predicted camera pose (world frame) and its standard deviations.
@@ -126,6 +136,44 @@ class Prior:
         return (f'{self.source}: ({x:.3f}, {y:.3f}, {z:.3f}) m ± {self.sigma_xy_m:.3f}/'
                 f'{self.sigma_z_m:.3f} m, yaw {self.yaw_deg:.1f}° ± {self.sigma_yaw_deg:.1f}°, '
                 f'tilt {self.tilt_deg:.1f}° ± {self.sigma_tilt_deg:.1f}°')
+
+
+#: A given pose's uncertainty where its giver states none: share of its height in position and
+#: height, and degrees of yaw and tilt.
+GIVEN_SIGMA_REL_HEIGHT, GIVEN_SIGMA_YAW_DEG, GIVEN_SIGMA_TILT_DEG = 0.1, 15.0, 10.0
+
+
+def given_prior(T_world_cam: RigidTransform, covariance: FloatArray | None = None,
+                source: str = 'initial_pose') -> Prior:
+    """Return the prior of a pose someone gave (a command's option, a node's parameter or topic).
+
+    ``covariance`` is a 6×6 in ROS's layout (x, y, z, then rotation about the world x, y, z
+    axes, as ``geometry_msgs/PoseWithCovariance``): σ xy from the larger of x and y, σ z, σ yaw
+    from the rotation about z, σ tilt from the larger of the rotations about x and y. A
+    variance that is not positive and finite (RViz's "2D Pose Estimate" leaves z, roll and
+    pitch at 0) takes the default: `GIVEN_SIGMA_REL_HEIGHT` of the height, `GIVEN_SIGMA_YAW_DEG`,
+    `GIVEN_SIGMA_TILT_DEG`.
+
+    Raises
+    ------
+    PriorError
+        As `Prior` does (not above the ground, too tilted, not finite).
+
+    """
+    height = abs(float(T_world_cam.t[2]))
+    sigmas = [GIVEN_SIGMA_REL_HEIGHT * height, GIVEN_SIGMA_REL_HEIGHT * height,
+              GIVEN_SIGMA_YAW_DEG, GIVEN_SIGMA_TILT_DEG]
+    if covariance is not None:
+        variances = np.diag(np.asarray(covariance, np.float64).reshape(6, 6))
+        stated = [max(variances[0], variances[1]), variances[2],
+                  math.degrees(1.0) ** 2 * variances[5],
+                  math.degrees(1.0) ** 2 * max(variances[3], variances[4])]
+        sigmas = [math.sqrt(v) if math.isfinite(v) and v > 0 else default
+                  for v, default in zip(stated, sigmas, strict=True)]
+    if height == 0:
+        sigmas = [max(sigma, 1e-3) for sigma in sigmas]  # refused below for its height
+    sigma_xy, sigma_z, sigma_yaw, sigma_tilt = sigmas
+    return Prior(T_world_cam, sigma_xy, sigma_z, sigma_yaw, sigma_tilt, source)
 
 
 def innovation(prior: Prior, T_world_cam: RigidTransform, covariance: FloatArray) -> float:

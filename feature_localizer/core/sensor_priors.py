@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from bisect import bisect_left
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -68,6 +69,9 @@ class SensorBuffer:
         Standard deviation of a range: ``range_sigma_m + range_sigma_rel · distance``.
     max_age_s : float
         A sample further than this from a frame's stamp is not used for it.
+    horizon_s : float, optional
+        Keep only the samples at most this far behind the newest (a node's bounded memory;
+        None keeps all, as an evaluation that reads a whole bag first needs).
 
     """
 
@@ -76,6 +80,7 @@ class SensorBuffer:
     range_sigma_m: float = 0.02
     range_sigma_rel: float = 0.02
     max_age_s: float = 0.1
+    horizon_s: float | None = None
     refused: dict[str, int] = field(default_factory=dict)
     _imu_stamps: list[float] = field(default_factory=list)
     _imu: list[FloatArray] = field(default_factory=list)
@@ -94,9 +99,7 @@ class SensorBuffer:
         except PriorError as err:
             self._refuse(f'imu: {err}')
             return False
-        at = bisect_left(self._imu_stamps, stamp)
-        self._imu_stamps.insert(at, stamp)
-        self._imu.insert(at, R)
+        self._insert(self._imu_stamps, self._imu, stamp, R)
         return True
 
     def add_range(self, stamp: float, distance_m: float, min_range_m: float = 0.0,
@@ -108,10 +111,24 @@ class SensorBuffer:
         if not min_range_m <= distance_m <= max_range_m:
             self._refuse("range: outside the sensor's limits")
             return False
-        at = bisect_left(self._range_stamps, stamp)
-        self._range_stamps.insert(at, stamp)
-        self._range.insert(at, float(distance_m))
+        self._insert(self._range_stamps, self._range, stamp, float(distance_m))
         return True
+
+    def _insert(self, stamps: list[float], values: list[Any], stamp: float, value: Any) -> None:
+        """Insert a sample in stamp order; drop what falls behind the horizon.
+
+        With a horizon, a sample that is itself behind it means the stream went back in time
+        (a looping replay, a clock reset): the older timeline is dropped.
+        """
+        if self.horizon_s is not None and stamps and stamp < stamps[-1] - self.horizon_s:
+            stamps.clear()
+            values.clear()
+        at = bisect_left(stamps, stamp)
+        stamps.insert(at, stamp)
+        values.insert(at, value)
+        if self.horizon_s is not None:
+            old = bisect_left(stamps, stamps[-1] - self.horizon_s)
+            del stamps[:old], values[:old]
 
     def hints(self, stamp: float) -> Hints | None:
         """Return the hints for a frame at ``stamp``, or None when no sample is near it."""

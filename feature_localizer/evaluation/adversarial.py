@@ -35,11 +35,11 @@ from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_view import MapView
+from feature_localizer.core.prior import nadir_camera_pose
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.evaluation.criteria import is_correct, is_false_fix
 from feature_localizer.evaluation.experiments import MAP_HEIGHT_M, sample_image, Scene
 from feature_localizer.sim.camera_renderer import CameraRenderer
-from feature_localizer.sim.trajectories import nadir_camera_pose
 
 CASES = ('other_scene', 'blank', 'low_texture', 'half_covered_map', 'repeated_texture',
          'motion_blur')

@@ -28,14 +28,13 @@ from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.integrity import map_area_in_frame
 from feature_localizer.core.localizer import LocalizationResult, Localizer
 from feature_localizer.core.map_view import MapView
-from feature_localizer.core.prior import Prior, rotation_about_z
+from feature_localizer.core.prior import nadir_camera_pose, Prior, rotation_about_z
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.evaluation.criteria import is_correct, is_false_fix
 from feature_localizer.package_files import package_file
 from feature_localizer.sample_data import sample_path
 from feature_localizer.sim.camera_renderer import CameraRenderer
 from feature_localizer.sim.plane_view import GroundTexture
-from feature_localizer.sim.trajectories import nadir_camera_pose
 
 MAP_HEIGHT_M = 0.4
 TEXTURE_GSD_M = 0.00175

@@ -29,6 +29,19 @@ def rigid_to_pose(T: RigidTransform) -> Pose:
     return pose
 
 
+def pose_to_rigid(pose: Pose) -> RigidTransform:
+    """Transform of a pose message, refusing a broken one (`RigidTransform.from_measured_pose`).
+
+    Raises
+    ------
+    ValueError
+        For a non-finite number or a quaternion not of unit length.
+
+    """
+    p, q = pose.position, pose.orientation
+    return RigidTransform.from_measured_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+
+
 def pose_with_covariance(T: RigidTransform, covariance: NDArray[np.float64],
                          header: Header) -> PoseWithCovarianceStamped:
     """``PoseWithCovarianceStamped`` of ``T`` and its 6×6 covariance.

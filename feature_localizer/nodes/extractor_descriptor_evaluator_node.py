@@ -48,7 +48,6 @@ from typing import Any, TextIO
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Header
 
@@ -59,7 +58,7 @@ from feature_localizer.core.pose_refinement import attached_frame_covariance
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.pose_cdr import parse_pose_stamped
 from feature_localizer.io.pose_messages import stamp_seconds
-from feature_localizer.msg import DecomposedHomography, LocalizationError
+from feature_localizer.msg import DecomposedHomography, FrameStatistics, LocalizationError
 from feature_localizer.nodes.conversions import (
     odometry_message,
     pose_with_covariance,
@@ -82,25 +81,13 @@ MAX_AWAITING = 600
 TRUTH_SILENT_AFTER_S = 3.0
 BROKEN_TRUTH = 'broken ground-truth pose'
 CSV_COLUMNS = (['stamp', 'algorithm', 'features_map', 'features_frame', 'matches', 'inliers',
-                'localized', 'failure', 'check']
+                'localized', 'failure', 'check', 'mode', 'prior_source']
                + [f'{stage}_ms' for stage in STAGES]
                + ['x', 'y', 'z', 'qx', 'qy', 'qz', 'qw',
                   'true_x', 'true_y', 'true_z', 'true_qx', 'true_qy', 'true_qz', 'true_qw',
                   'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
                   'tilt_error_deg', 'rotation_error_deg',
                   'sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg'])
-
-def _mount(value: Any) -> str | None:
-    if not value:  # [] (None while declared without a value): the dataset's
-        return None
-    if len(value) != 7:
-        return f'must be [] or [x, y, z, qx, qy, qz, qw], got {len(value)} numbers'
-    try:
-        RigidTransform.from_measured_pose(value[:3], value[3:])
-    except ValueError as err:
-        return str(err)
-    return None
-
 
 PARAMETERS = (
     ParameterSpec('world_frame', 'map', 'frame_id of the poses and errors (REP 105: map)',
@@ -109,9 +96,6 @@ PARAMETERS = (
                   "camera's optical frame)", read_only=True, check=non_empty),
     ParameterSpec('body_frame', 'base_link', 'child_frame_id of ~/body_odometry (REP 105: '
                   'base_link)', read_only=True, check=non_empty),
-    ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "
-                  "qz, qw] (m; [] for the dataset mocap.yaml's T_body_cam)", read_only=True,
-                  check=_mount, kind=Parameter.Type.DOUBLE_ARRAY),
     ParameterSpec('velocity_gap', 0.5, 'longest time, in seconds, between two fixes that '
                   'still gives a velocity on the odometry topics', read_only=True, low=0.0,
                   high=3600.0, check=positive),
@@ -134,6 +118,9 @@ class _Awaiting:
     algorithm: str
     result: LocalizationResult
     deadline: float
+    #: ``frame``, or flight mode's ``prior``/``global``/``lost``; and the prior's source.
+    mode: str
+    prior_source: str
 
 
 class ExtractorDescriptorEvaluatorNode(LocalizationNode):
@@ -158,7 +145,7 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                                                '~/pose_with_covariance', reliable)
         self._body_pose_cov = self.create_publisher(PoseWithCovarianceStamped,
                                                     '~/body_pose_with_covariance', reliable)
-        self._T_cam_body = self._body_mount().inverse()
+        self._T_cam_body = self.T_body_cam.inverse()
         self._odometry = self.create_publisher(Odometry, '~/odometry', reliable)
         self._body_odometry = self.create_publisher(Odometry, '~/body_odometry', reliable)
         self._camera_velocity = FixVelocity(self.parameters['velocity_gap'])
@@ -222,8 +209,8 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
 
     # --- results ----------------------------------------------------------------------------
 
-    def publish_result(self, header: Header, algorithm: str,
-                       result: LocalizationResult) -> None:
+    def publish_result(self, header: Header, algorithm: str, result: LocalizationResult,
+                       stats: FrameStatistics) -> None:
         """Publish decomposition and pose now; error and CSV row once the truth is there."""
         if result.localized:
             assert result.T_world_cam is not None and result.decomposition is not None
@@ -236,16 +223,8 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         deadline = time.monotonic() + self.parameters['truth_wait']
         with self._truth_lock:
             self._awaiting.append(_Awaiting(stamp_seconds(header), header, algorithm, result,
-                                            deadline))
+                                            deadline, stats.mode, stats.prior_source))
             self._settle()
-
-    def _body_mount(self) -> RigidTransform:
-        """T_body_cam: the parameter, else the dataset's mocap.yaml, else identity."""
-        mount = self.parameters['T_body_cam']
-        if mount:
-            return RigidTransform.from_measured_pose(mount[:3], mount[3:])
-        return (self.dataset.mocap.T_body_cam if self.dataset is not None
-                else RigidTransform.identity())
 
     def _publish_with_covariance(self, header: Header, result: LocalizationResult) -> None:
         assert result.T_world_cam is not None
@@ -316,7 +295,8 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
                   else [math.nan] * 4)
         return ([f'{item.stamp:.9f}', item.algorithm, result.features_map,
                  result.features_frame, result.matches_ratio, result.inliers,
-                 int(result.localized), result.failure or '', result.check or '']
+                 int(result.localized), result.failure or '', result.check or '', item.mode,
+                 item.prior_source]
                 + [f'{result.timings_ms.get(stage, 0.0):.3f}' for stage in STAGES]
                 + estimate + true + errors + sigmas)
 

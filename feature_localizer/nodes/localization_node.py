@@ -15,6 +15,20 @@ no decoding. ``algorithm`` (and ``max_features``,
 ones and the old one stays in use. A frame that cannot be used (undecodable, of another size
 than its camera model, before any camera model) is skipped and counted by reason on
 ``/diagnostics``, which also says when frames or camera models stop coming.
+
+``mode`` (live, like ``algorithm``) is ``frame`` (every frame against the whole map: the
+thesis's experiments) or ``flight`` (`flight.FlightLocalizer`: prior-aided, windowed, gated,
+global search when lost). In flight mode the prior comes from the node's own fixes, from
+``initial_pose`` (``[x, y, z, yaw]`` of a nadir camera, world frame, m and degrees; given again,
+it is used again) and from ``initialpose`` (``PoseWithCovarianceStamped`` of the body, as RViz
+and AMCL send it, brought to the camera by ``T_body_cam``; its covariance sets the prior's
+uncertainty where it states one), sharpened by ``imu`` (``sensor_msgs/Imu``: roll and pitch)
+and ``range`` (``sensor_msgs/Range``: height) unless ``sensors`` is false. A prior the node
+cannot use (off the map, below the ground, a broken quaternion) and a bad IMU or range sample
+are counted skips: the node falls back to a global search. The published pose stays the
+measurement's; the prior only chooses where to look and gates the result. A stream that goes
+back in time (a looping replay) drops the track. Loading the map (and, in flight mode, its
+feature pyramid, cached on disk) is logged with its time and the process's resident memory.
 """
 
 from __future__ import annotations
@@ -22,13 +36,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 import threading
+import time
 from typing import Any
 
-from geometry_msgs.msg import Point32, PolygonStamped
+from geometry_msgs.msg import Point32, PolygonStamped, PoseWithCovarianceStamped
+import numpy as np
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, Imu, Range
 from std_msgs.msg import Header
 
 from feature_localizer.core.camera_model import CameraModel
@@ -38,17 +55,27 @@ from feature_localizer.core.covariance_calibration import (
 )
 from feature_localizer.core.drawing import annotate_localization
 from feature_localizer.core.features import create_feature_algorithm, known_algorithms
+from feature_localizer.core.flight import check_mode, FlightLocalizer, FlightResult
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import LocalizationResult, Localizer, STAGES
 from feature_localizer.core.map_view import MapView
 from feature_localizer.core.matching import MatcherConfig
+from feature_localizer.core.prior import given_prior, nadir_camera_pose, Prior, PriorError
+from feature_localizer.core.rigid_transform import RigidTransform
+from feature_localizer.core.sensor_priors import SensorBuffer
 from feature_localizer.errors import ConfigError, FeatureLocalizerError
 from feature_localizer.io.dataset import load_dataset, load_map_files
 from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import FrameStatistics
-from feature_localizer.nodes.conversions import camera_info_to_model, image_message
+from feature_localizer.nodes.conversions import (
+    camera_info_to_model,
+    image_message,
+    pose_to_rigid,
+)
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.parameters import NodeParameters, ParameterError, ParameterSpec
+from feature_localizer.resources import resident_mib
 
 #: Seconds without a frame (or a camera model) before the node reports the input silent.
 SILENT_AFTER_S = 3.0
@@ -64,6 +91,51 @@ def _known_algorithm(name: Any) -> str | None:
 
 def _ratio(value: Any) -> str | None:
     return None if 0 < value <= 1 else f'must be in (0, 1], got {value}'
+
+
+def _known_mode(value: Any) -> str | None:
+    try:
+        check_mode(value)
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def _mount(value: Any) -> str | None:
+    if not value:  # [] (None while declared without a value): the dataset's
+        return None
+    if len(value) != 7:
+        return f'must be [] or [x, y, z, qx, qy, qz, qw], got {len(value)} numbers'
+    try:
+        RigidTransform.from_measured_pose(value[:3], value[3:])
+    except ValueError as err:
+        return str(err)
+    return None
+
+
+def initial_pose_prior(value: Any) -> Prior | None:
+    """Return the prior of an ``initial_pose`` parameter value (None for []).
+
+    Raises
+    ------
+    PriorError
+        If it is not four numbers or is no usable pose.
+
+    """
+    if not value:
+        return None
+    if len(value) != 4:
+        raise PriorError(f'must be [] or [x, y, z, yaw], got {len(value)} numbers')
+    x, y, z, yaw = (float(v) for v in value)
+    return given_prior(nadir_camera_pose(x, y, z, yaw))
+
+
+def _initial_pose(value: Any) -> str | None:
+    try:
+        initial_pose_prior(value)
+    except PriorError as err:
+        return str(err)
+    return None
 
 
 PARAMETERS = (
@@ -85,7 +157,21 @@ PARAMETERS = (
                   'found)'),
     ParameterSpec('covariance_calibration', '', 'yaml of variance factors per algorithm '
                   "(feature-localizer calibrate; '' for the packaged one)", read_only=True),
+    ParameterSpec('mode', 'frame', 'frame: every frame against the whole map; flight: '
+                  'prior-aided, windowed and gated, with a global search when lost',
+                  check=_known_mode),
+    ParameterSpec('initial_pose', [], "flight mode: the next frame's prior, [x, y, z, yaw] of "
+                  'a nadir camera (world frame, m; yaw in degrees of the image x axis from '
+                  'world x; σ 10 % of z in position, 15° yaw, 10° tilt); [] for none',
+                  check=_initial_pose, kind=Parameter.Type.DOUBLE_ARRAY),
+    ParameterSpec('sensors', True, 'flight mode: sharpen the prior with imu (attitude) and '
+                  'range (height) when they come'),
+    ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "
+                  "qz, qw] (m; [] for the dataset mocap.yaml's T_body_cam, else identity)",
+                  read_only=True, check=_mount, kind=Parameter.Type.DOUBLE_ARRAY),
 )
+#: Seconds of IMU and range samples kept for the frames' hints.
+SENSOR_HORIZON_S = 2.0
 
 
 class LocalizationNode(Node):
@@ -100,19 +186,28 @@ class LocalizationNode(Node):
         super().__init__(name)
         self.parameters = NodeParameters(self, (*PARAMETERS, *parameters), self._apply)
         p = self.parameters
+        started = time.perf_counter()
         #: The dataset folder, if the map came from one (None for separate map files).
         self.dataset = load_dataset(p['dataset']) if p['dataset'] else None
         self.map_view = (self.dataset.map_view() if self.dataset is not None
                          else _load_map_files(p['map_image'], p['map_camchain'], p['map_pose']))
+        map_seconds = time.perf_counter() - started
         self.covariance_calibration = _load_calibration(p['covariance_calibration'])
+        self.T_body_cam = self._body_mount()
         self.health = NodeHealth(self)
         self.health.expect('frames', SILENT_AFTER_S, 'frame on image_rect')
         self.health.expect('camera_info', SILENT_AFTER_S, 'camera model on camera_info_rect')
         self.health.show('algorithm', p['algorithm'])
+        self.health.show('mode', p['mode'])
 
         self.frame_model: CameraModel | None = None
         self.localizer: Localizer | None = None
-        self._lock = threading.Lock()           # guards the localizer and its settings
+        self.flight: FlightLocalizer | None = None
+        self._initial: Prior | None = initial_pose_prior(p['initial_pose'])
+        self._lock = threading.Lock()           # guards the localizers and their settings
+        self._sensors = SensorBuffer(self.T_body_cam, horizon_s=SENSOR_HORIZON_S)
+        self._sensor_lock = threading.Lock()    # guards the sensor buffer
+        self._last_stamp: float | None = None
         self._mailbox: bytes | None = None
         self._mail = threading.Condition()
         self._stopping = False
@@ -126,10 +221,16 @@ class LocalizationNode(Node):
         # raw: a frame is deserialized only if the worker takes it, not when it is dropped
         self.create_subscription(Image, 'image_rect', self._on_image, qos_profile_sensor_data,
                                  raw=True)
+        self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initial_pose,
+                                 10)
+        self.create_subscription(Imu, 'imu', self._on_imu, qos_profile_sensor_data)
+        self.create_subscription(Range, 'range', self._on_range, qos_profile_sensor_data)
         self._worker = threading.Thread(target=self._work, name='localizer', daemon=True)
         self._worker.start()
         self.get_logger().info(f'localizing against a {self.map_view.camera.width}×'
-                               f"{self.map_view.camera.height} map with {p['algorithm']}")
+                               f"{self.map_view.camera.height} map with {p['algorithm']} in "
+                               f"{p['mode']} mode; map loaded in {map_seconds:.2f} s, resident "
+                               f'memory {resident_mib():.0f} MiB')
 
     @property
     def frames_processed(self) -> int:
@@ -138,9 +239,12 @@ class LocalizationNode(Node):
 
     # --- subclass interface ---------------------------------------------------------------
 
-    def publish_result(self, header: Header, algorithm: str,
-                       result: LocalizationResult) -> None:
-        """Publish what this node adds for a frame ``algorithm`` processed (nothing here)."""
+    def publish_result(self, header: Header, algorithm: str, result: LocalizationResult,
+                       stats: FrameStatistics) -> None:
+        """Publish what this node adds for a frame ``algorithm`` processed (nothing here).
+
+        ``stats`` is what went out on ``~/stats`` for it (its mode and prior among them).
+        """
 
     # --- input ------------------------------------------------------------------------------
 
@@ -158,6 +262,34 @@ class LocalizationNode(Node):
         with self._lock:
             if self.frame_model is None or not model.same_as(self.frame_model):
                 self.frame_model, self.localizer = model, None
+
+    def _on_initial_pose(self, msg: PoseWithCovarianceStamped) -> None:
+        try:
+            T_world_body = pose_to_rigid(msg.pose.pose)
+            prior = given_prior(T_world_body @ self.T_body_cam,
+                                np.array(msg.pose.covariance, np.float64), 'initialpose')
+        except (ValueError, PriorError) as err:
+            self.health.skip('unusable initialpose', str(err))
+            return
+        self.get_logger().info(f'initial pose {prior.describe()}')
+        with self._lock:
+            self._initial = prior
+
+    def _on_imu(self, msg: Imu) -> None:
+        q = msg.orientation
+        with self._sensor_lock:
+            accepted = self._sensors.add_imu(stamp_seconds(msg.header), [q.x, q.y, q.z, q.w])
+        if not accepted:
+            self.health.skip('unusable imu', 'its orientation is no rotation (zero or not '
+                             'finite quaternion)')
+
+    def _on_range(self, msg: Range) -> None:
+        with self._sensor_lock:
+            accepted = self._sensors.add_range(stamp_seconds(msg.header), float(msg.range),
+                                               float(msg.min_range), float(msg.max_range))
+        if not accepted:
+            self.health.skip('unusable range', f'{msg.range} m is not a distance within '
+                             f'[{msg.min_range}, {msg.max_range}] m')
 
     def _on_image(self, msg: bytes) -> None:
         self.health.heard('frames')
@@ -207,14 +339,22 @@ class LocalizationNode(Node):
             localizer = self._localizer_for(frame)
             if localizer is None:
                 return
-            result = localizer.localize(frame)
+            if self.flight is None:
+                outcome = None
+                result = localizer.localize(frame)
+            else:
+                outcome = self._localize_in_flight(frame, stamp_seconds(msg.header))
+                result = outcome.result
             algorithm = localizer.algorithm.name
         self.health.count('frames processed')
+        if outcome is not None:
+            self.health.count(f'frames in flight mode {outcome.mode}')
         if result.localized:
             self.health.count('frames localized')
         else:
             self.health.count('frames not localized')
-        self._stats.publish(self._statistics(msg.header, algorithm, result))
+        stats = self._statistics(msg.header, algorithm, result, outcome)
+        self._stats.publish(stats)
         if result.footprint_xy is not None:
             polygon = PolygonStamped()
             polygon.header = msg.header
@@ -223,7 +363,35 @@ class LocalizationNode(Node):
             self._footprint.publish(polygon)
         if self._matches.get_subscription_count() > 0:
             self._matches.publish(self._annotated(msg.header, frame, algorithm, result))
-        self.publish_result(msg.header, algorithm, result)
+        self.publish_result(msg.header, algorithm, result, stats)
+
+    def _localize_in_flight(self, frame: Any, stamp: float) -> FlightResult:
+        """Localize in flight mode (the caller holds the lock)."""
+        assert self.flight is not None
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            self.health.count('frame time jumps back')
+            self.get_logger().warning(f'frame stamp {stamp:.3f} s is before the last '
+                                      f'({self._last_stamp:.3f} s): track dropped')
+            self.flight.reset()
+        self._last_stamp = stamp
+        if self._initial is not None:
+            prior, self._initial = self._initial, None
+            try:
+                self.flight.set_initial_pose(prior)
+            except PriorError as err:
+                self.health.skip('unusable initial pose', str(err))
+        hints = None
+        if self.parameters['sensors']:
+            with self._sensor_lock:
+                hints = self._sensors.hints(stamp)
+        refused = sum(self.flight.counts.refused.values())
+        gated = self.flight.counts.gated
+        outcome = self.flight.localize(frame, stamp, hints)
+        if sum(self.flight.counts.refused.values()) > refused:
+            self.health.skip('prior refused', outcome.result.failure or 'prior not usable')
+        if self.flight.counts.gated > gated:
+            self.health.count('fixes gated')
+        return outcome
 
     def _localizer_for(self, frame: Any) -> Localizer | None:
         """Return the localizer for the frame model (built on first use); None to skip."""
@@ -242,13 +410,22 @@ class LocalizationNode(Node):
                 {'max_features': p['max_features']}, MatcherConfig(ratio=p['ratio']),
                 integrity=IntegrityConfig(enabled=p['integrity_checks']),
                 covariance_calibration=self.covariance_calibration)
+            self.flight = None
+        if self.parameters['mode'] == 'flight' and self.flight is None:
+            self.flight = FlightLocalizer(self.localizer)
+            self._last_stamp = None
+            self.get_logger().info(f'{self.flight.index.report.summary()}; resident memory '
+                                   f'{resident_mib():.0f} MiB')
         return self.localizer
 
-    def _statistics(self, header: Header, algorithm: str,
-                    result: LocalizationResult) -> FrameStatistics:
+    def _statistics(self, header: Header, algorithm: str, result: LocalizationResult,
+                    outcome: FlightResult | None) -> FrameStatistics:
         stats = FrameStatistics()
         stats.header = header
         stats.algorithm = algorithm
+        stats.mode = 'frame' if outcome is None else outcome.mode
+        if outcome is not None and outcome.prior is not None:
+            stats.prior_source = outcome.prior.source
         stats.features_map, stats.features_frame = result.features_map, result.features_frame
         stats.matches, stats.inliers = result.matches_ratio, result.inliers
         stats.inlier_ratio = float(result.inlier_ratio)
@@ -280,6 +457,15 @@ class LocalizationNode(Node):
                 if self.localizer is not None:
                     self.localizer.integrity = checks
             self.get_logger().info(f"integrity checks {'on' if checks.enabled else 'off'}")
+        if 'initial_pose' in changed:
+            prior = initial_pose_prior(changed['initial_pose'])  # checked before it was set
+            with self._lock:
+                self._initial = prior
+        if 'mode' in changed:
+            with self._lock:
+                self.flight = None  # built before the next frame in flight mode
+            self.health.show('mode', changed['mode'])
+            self.get_logger().info(f"mode {changed['mode']}")
         if not {'algorithm', 'max_features', 'ratio'} & set(changed):
             return
         with self._lock:
@@ -288,6 +474,14 @@ class LocalizationNode(Node):
         self.health.show('algorithm', p['algorithm'])
         self.get_logger().info(f"algorithm {p['algorithm']} (max_features "
                                f"{p['max_features']}, ratio {p['ratio']})")
+
+    def _body_mount(self) -> RigidTransform:
+        """T_body_cam: the parameter, else the dataset's mocap.yaml, else identity."""
+        mount = self.parameters['T_body_cam']
+        if mount:
+            return RigidTransform.from_measured_pose(mount[:3], mount[3:])
+        return (self.dataset.mocap.T_body_cam if self.dataset is not None
+                else RigidTransform.identity())
 
 
 def _load_calibration(path: str) -> CovarianceCalibration | None:

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.map_view import MapView
+from feature_localizer.core.prior import nadir_camera_pose
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.bag_writer import BagWriter
 from feature_localizer.io.dataset import (
@@ -32,7 +33,6 @@ from feature_localizer.sample_data import FILES, sample_path
 from feature_localizer.sim.camera_renderer import CameraRenderer
 from feature_localizer.sim.plane_view import GroundTexture
 from feature_localizer.sim.scenario import Scenario
-from feature_localizer.sim.trajectories import nadir_camera_pose
 
 
 @dataclass(frozen=True)

@@ -27,16 +27,6 @@ def attitude(roll: float, pitch: float, yaw: float) -> np.ndarray:
                      [-sp, cp * sr, cp * cr]])
 
 
-#: Optical frame of a nadir camera whose image top points along world +y (north up).
-NADIR = np.diag([1.0, -1.0, -1.0])
-
-
-def nadir_camera_pose(x: float, y: float, height: float, yaw_deg: float = 0.0) -> RigidTransform:
-    """``T_world_cam`` of a camera looking straight down, image top ``yaw_deg`` from north."""
-    return RigidTransform.from_rotation_translation(
-        attitude(0.0, 0.0, math.radians(yaw_deg)) @ NADIR, [x, y, height])
-
-
 @dataclass(frozen=True)
 class Trajectory:
     """A body trajectory: ``pose(t)`` for ``0 <= t <= duration`` seconds."""

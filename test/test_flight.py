@@ -17,6 +17,7 @@ from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_index import level_scale_matrix, MapIndex
 from feature_localizer.core.prior import (
+    given_prior,
     innovation,
     nadir_camera_pose,
     Prior,
@@ -145,6 +146,35 @@ def test_imu_and_range_hints_and_their_refusals():
     assert buffer.hints(1.5) is None  # nothing near enough in time
     T_body_cam = RigidTransform.from_rotation_translation(np.eye(3), [0, 0, -0.05])
     assert camera_height(1.0, np.eye(3), T_body_cam) == pytest.approx(0.95)
+
+
+def test_a_bounded_sensor_buffer_forgets_old_samples_and_a_timeline_that_went_back():
+    buffer = SensorBuffer(horizon_s=1.0)
+    level = [0.0, 0.0, 0.0, 1.0]
+    for i in range(30):  # 3 s at 10 Hz
+        assert buffer.add_imu(100.0 + 0.1 * i, level)
+    assert buffer.hints(100.0) is None and buffer.hints(102.0) is not None  # 2 s behind: gone
+    assert buffer.add_imu(50.0, level)  # the stream restarted (a looping replay)
+    assert buffer.hints(50.0) is not None and buffer.hints(102.9) is None
+    unbounded = SensorBuffer()
+    for i in range(30):
+        unbounded.add_imu(100.0 + 0.1 * i, level)
+    assert unbounded.hints(100.0) is not None
+
+
+def test_a_given_pose_takes_its_uncertainty_from_a_ros_covariance():
+    pose = nadir_camera_pose(1.0, 2.0, 100.0, 30.0)
+    covariance = np.diag([4.0, 9.0, 1.0, 0.0, math.radians(5) ** 2, math.radians(20) ** 2])
+    prior = given_prior(pose, covariance, 'initialpose')
+    assert (prior.sigma_xy_m, prior.sigma_z_m) == pytest.approx((3.0, 1.0))
+    assert (prior.sigma_yaw_deg, prior.sigma_tilt_deg) == pytest.approx((20.0, 5.0))
+    assert prior.source == 'initialpose'
+    # RViz's "2D Pose Estimate" states no z, roll and pitch: those take the defaults
+    flat = given_prior(pose, np.diag([0.25, 0.25, 0.0, 0.0, 0.0, 0.07]))
+    assert flat.sigma_z_m == pytest.approx(10.0) and flat.sigma_tilt_deg == 10.0
+    assert given_prior(pose).sigma_xy_m == pytest.approx(10.0)
+    with pytest.raises(PriorError, match='not above the ground'):
+        given_prior(nadir_camera_pose(0, 0, 0.0))
 
 
 def _view(scene, x, y, scale, yaw):

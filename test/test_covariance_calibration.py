@@ -15,6 +15,7 @@ from feature_localizer.core.covariance_calibration import (
     packaged_covariance_calibration,
 )
 from feature_localizer.errors import ConfigError
+from feature_localizer.evaluation.covariance_tuning import write_calibration
 
 
 def raw_nees(rng, variance_scale):
@@ -60,6 +61,19 @@ def test_an_algorithm_without_its_own_fit_gets_the_most_cautious_one():
     assert CovarianceCalibration().of('SIFT').factor(4.0) == 1.0
 
 
+def test_flight_mode_has_fits_of_its_own_else_frame_modes(tmp_path):
+    frame = {'SIFT': AlgorithmCalibration(2.0, 0.5)}
+    flight = {'SIFT': AlgorithmCalibration(9.0, 0.0), 'ORB': AlgorithmCalibration(3.0, 0.2)}
+    calibration = CovarianceCalibration(frame, ('a',), flight)
+    assert calibration.of('SIFT', 'flight') == flight['SIFT']
+    assert calibration.of('SIFT') == frame['SIFT']
+    assert calibration.of('AKAZE', 'flight').variance_factor == 9.0  # flight's most cautious
+    assert CovarianceCalibration(frame).of('SIFT', 'flight') == frame['SIFT']
+    path = tmp_path / 'calibration.yaml'
+    write_calibration(path, calibration, 'by hand')
+    assert load_covariance_calibration(path) == calibration
+
+
 def test_the_packaged_calibration_was_tuned_on_flights_for_every_default_algorithm():
     calibration = packaged_covariance_calibration()
     assert calibration.tuned_on == ('hover_rotate', 'z_sweep')
@@ -77,6 +91,8 @@ def test_the_packaged_calibration_was_tuned_on_flights_for_every_default_algorit
     ('algorithms: {ORB: {variance_factor: 1, scale_exponent: -1}}\n',
      'algorithms.ORB.scale_exponent'),
     ('tuned_on: 3\nalgorithms: {}\n', 'tuned_on'),
+    ('algorithms: {}\nflight_algorithms: {ORB: {variance_factor: -2}}\n',
+     'flight_algorithms.ORB.variance_factor'),
 ])
 def test_a_broken_calibration_file_names_the_file_and_the_key(tmp_path, text, key):
     path = tmp_path / 'calibration.yaml'

@@ -127,22 +127,25 @@ def test_calibrate_writes_a_fit_that_evaluate_takes(sweep, tmp_path):
     calibration = tmp_path / 'calibration.yaml'
     command = shutil.which('feature-localizer')
     run = subprocess.run([command, 'calibrate', str(sweep), '--algorithm', 'ORB', '--every',
-                          '2', '--out', str(calibration)], capture_output=True, text=True,
-                         timeout=600)
+                          '2', '--mode', 'frame', 'flight', '--out', str(calibration)],
+                         capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
     fit = load_covariance_calibration(calibration)
     assert fit.tuned_on == (sweep.name,) and set(fit.algorithms) == {'ORB'}
-    assert '| ORB |' in run.stdout and 'fitted by: feature-localizer calibrate' in (
-        calibration.read_text())
-    # evaluated with it, the frames the fit saw fall inside their ellipsoid as fitted
-    out = tmp_path / 'e.json'
-    run = subprocess.run([command, 'evaluate', str(sweep), '--algorithm', 'ORB', '--every', '2',
-                          '--covariance-calibration', str(calibration), '--json', str(out)],
-                         capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr
-    document = json.loads(out.read_text())
-    assert document['frames_with_covariance'] > 10
-    assert 0.85 <= document['inside_95_ellipsoid'] <= 1.0
+    assert set(fit.flight_algorithms) == {'ORB'}
+    assert run.stdout.count('| ORB |') == 2 and 'flight mode:' in run.stdout
+    assert 'fitted by: feature-localizer calibrate' in calibration.read_text()
+    # evaluated with it, the frames the fit saw fall inside their ellipsoid as fitted, in both
+    # modes (each with its own fit)
+    for mode in ('frame', 'flight'):
+        out = tmp_path / f'{mode}.json'
+        run = subprocess.run([command, 'evaluate', str(sweep), '--algorithm', 'ORB', '--every',
+                              '2', '--mode', mode, '--covariance-calibration', str(calibration),
+                              '--json', str(out)], capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stderr
+        document = json.loads(out.read_text())
+        assert document['frames_with_covariance'] > 10
+        assert 0.85 <= document['inside_95_ellipsoid'] <= 1.0, (mode, document)
     broken = tmp_path / 'broken.yaml'
     broken.write_text('algorithms: {ORB: {variance_factor: -1}}\n', encoding='utf-8')
     run = subprocess.run([command, 'evaluate', str(sweep), '--covariance-calibration',

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 import shlex
 
 from feature_localizer.cli.common import (
@@ -12,9 +13,16 @@ from feature_localizer.cli.common import (
     output_file,
     progress_bar,
 )
-from feature_localizer.core.covariance_calibration import CHI2_3DOF_95, NEAR_SCALE
+from feature_localizer.core.covariance_calibration import (
+    AlgorithmCalibration,
+    CHI2_3DOF_95,
+    CovarianceCalibration,
+    NEAR_SCALE,
+    packaged_covariance_calibration,
+)
+from feature_localizer.core.flight import LOCALIZER_MODES
 from feature_localizer.evaluation.covariance_tuning import tune_covariance, write_calibration
-from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS
+from feature_localizer.evaluation.run import DEFAULT_ALGORITHMS, Progress
 
 
 def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,6 +41,9 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
     add_algorithm_list_option(parser, DEFAULT_ALGORITHMS)
     parser.add_argument('--every', type=at_least_one, default=1, metavar='N',
                         help='use every N-th frame only (default 1: all)')
+    parser.add_argument('--mode', nargs='+', choices=LOCALIZER_MODES, default=['frame'],
+                        help='fit the covariance of these modes (default: frame); a mode not '
+                             "fitted keeps the packaged calibration's fits")
     parser.add_argument('--out', type=output_file, required=True, metavar='FILE.yaml')
     parser.set_defaults(run=run)
 
@@ -40,19 +51,34 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
-    calibration, evaluations = tune_covariance(args.datasets, algorithms, args.every,
-                                               lambda name: progress_bar(f'{name:>8}'))
-    command = ' '.join(['feature-localizer calibrate',
-                        *(shlex.quote(e.name) for e in evaluations),
-                        '--algorithm', *algorithms, '--every', str(args.every)])
+    packaged = packaged_covariance_calibration()
+    fitted = {'frame': dict(packaged.algorithms), 'flight': dict(packaged.flight_algorithms)}
+    names: list[str] = []
+    for mode in dict.fromkeys(args.mode):
+        fitted[mode], evaluations = tune_covariance(
+            args.datasets, algorithms, args.every, _progress(mode), mode)
+        names = [e.name for e in evaluations]
+        _print_fits(mode, fitted[mode])
+    calibration = CovarianceCalibration(fitted['frame'], tuple(names), fitted['flight'])
+    command = ' '.join(['feature-localizer calibrate', *(shlex.quote(n) for n in names),
+                        '--algorithm', *algorithms, '--every', str(args.every),
+                        '--mode', *dict.fromkeys(args.mode)])
     write_calibration(args.out, calibration, command)
-    near = f'{NEAR_SCALE:g}×'
-    print(f'| algorithm | frames ≤ {near} | frames > {near} | variance factor | '
-          'scale exponent |')
-    print('| --- | ---: | ---: | ---: | ---: |')
-    for name, fit in calibration.algorithms.items():
-        print(f'| {name} | {fit.frames} | {fit.far_frames} | {fit.variance_factor:.3f} | '
-              f'{fit.scale_exponent:.3f} |')
     print(f'(fitted so that 95 % of the raw NEES fall inside χ²₃ = {CHI2_3DOF_95}); written to '
           f'{args.out}')
     return 0
+
+
+def _progress(mode: str) -> Callable[[str], Progress | None]:
+    return lambda name: progress_bar(f'{mode} {name:>8}')
+
+
+def _print_fits(mode: str, fits: dict[str, AlgorithmCalibration]) -> None:
+    near = f'{NEAR_SCALE:g}×'
+    print(f'{mode} mode:')
+    print(f'| algorithm | frames ≤ {near} | frames > {near} | variance factor | '
+          'scale exponent |')
+    print('| --- | ---: | ---: | ---: | ---: |')
+    for name, fit in fits.items():
+        print(f'| {name} | {fit.frames} | {fit.far_frames} | {fit.variance_factor:.3f} | '
+              f'{fit.scale_exponent:.3f} |')

@@ -27,6 +27,11 @@ calibrate``)::
 
 An algorithm without an entry gets the largest factor and exponent of the file (the most
 cautious known).
+
+Flight mode (`flight`) matches a view resampled to the map's GSD, heading and nadir, so its raw
+covariance is off by other factors than frame mode's: it has fits of its own, under
+``flight_algorithms`` (the same form, fitted with ``calibrate --mode flight`` on flights run in
+flight mode). A file without them gives flight mode frame mode's fits.
 """
 
 from __future__ import annotations
@@ -75,24 +80,38 @@ class CovarianceCalibration:
 
     algorithms: Mapping[str, AlgorithmCalibration] = field(default_factory=dict)
     tuned_on: tuple[str, ...] = ()
+    #: Flight mode's fits (empty: frame mode's serve).
+    flight_algorithms: Mapping[str, AlgorithmCalibration] = field(default_factory=dict)
 
-    def of(self, algorithm: str) -> AlgorithmCalibration:
-        """Return the fit of ``algorithm``: its own, else the most cautious, else none."""
-        if algorithm in self.algorithms:
-            return self.algorithms[algorithm]
-        if not self.algorithms:
+    def of(self, algorithm: str, mode: str = 'frame') -> AlgorithmCalibration:
+        """Return the fit of ``algorithm`` in ``mode`` (``frame`` or ``flight``).
+
+        Its own, else the most cautious of the mode's, else none; flight mode without fits of
+        its own takes frame mode's.
+        """
+        fits = (self.flight_algorithms if mode == 'flight' and self.flight_algorithms
+                else self.algorithms)
+        if algorithm in fits:
+            return fits[algorithm]
+        if not fits:
             return AlgorithmCalibration()
-        fits = self.algorithms.values()
-        return AlgorithmCalibration(max(f.variance_factor for f in fits),
-                                    max(f.scale_exponent for f in fits))
+        return AlgorithmCalibration(max(f.variance_factor for f in fits.values()),
+                                    max(f.scale_exponent for f in fits.values()))
 
     def document(self) -> dict[str, object]:
         """Return the yaml document of this calibration."""
-        return {'tuned_on': list(self.tuned_on),
-                'algorithms': {name: {'variance_factor': round(fit.variance_factor, 3),
-                                      'scale_exponent': round(fit.scale_exponent, 3),
-                                      'frames': fit.frames, 'far_frames': fit.far_frames}
-                               for name, fit in self.algorithms.items()}}
+        doc: dict[str, object] = {'tuned_on': list(self.tuned_on),
+                                  'algorithms': _fits_document(self.algorithms)}
+        if self.flight_algorithms:
+            doc['flight_algorithms'] = _fits_document(self.flight_algorithms)
+        return doc
+
+
+def _fits_document(fits: Mapping[str, AlgorithmCalibration]) -> dict[str, object]:
+    return {name: {'variance_factor': round(fit.variance_factor, 3),
+                   'scale_exponent': round(fit.scale_exponent, 3),
+                   'frames': fit.frames, 'far_frames': fit.far_frames}
+            for name, fit in fits.items()}
 
 
 def _share_factor(values: Sequence[float] | np.ndarray) -> float:
@@ -143,12 +162,22 @@ def load_covariance_calibration(path: str | os.PathLike[str]) -> CovarianceCalib
 
     """
     doc = load_yaml_mapping(path)
-    algorithms = require(doc, 'algorithms', path)
+    fits = _read_fits(require(doc, 'algorithms', path), path, 'algorithms')
+    flight = (_read_fits(doc['flight_algorithms'], path, 'flight_algorithms')
+              if 'flight_algorithms' in doc else {})
+    tuned_on = doc.get('tuned_on') or []
+    if not isinstance(tuned_on, list):
+        raise ConfigError(path, 'tuned_on', 'expected a list of dataset names')
+    return CovarianceCalibration(fits, tuple(str(t) for t in tuned_on), flight)
+
+
+def _read_fits(algorithms: object, path: str | os.PathLike[str], section: str
+               ) -> dict[str, AlgorithmCalibration]:
     if not isinstance(algorithms, dict):
-        raise ConfigError(path, 'algorithms', 'expected a mapping algorithm -> fit')
+        raise ConfigError(path, section, 'expected a mapping algorithm -> fit')
     fits = {}
     for name, fit in algorithms.items():
-        key = f'algorithms.{name}'
+        key = f'{section}.{name}'
         if not isinstance(fit, dict):
             raise ConfigError(path, key, 'expected a mapping with variance_factor')
         factor = _number(fit.get('variance_factor'), path, f'{key}.variance_factor')
@@ -159,10 +188,7 @@ def load_covariance_calibration(path: str | os.PathLike[str]) -> CovarianceCalib
             raise ConfigError(path, f'{key}.scale_exponent', f'must be ≥ 0, got {exponent:g}')
         fits[str(name)] = AlgorithmCalibration(factor, exponent, int(fit.get('frames', 0)),
                                                int(fit.get('far_frames', 0)))
-    tuned_on = doc.get('tuned_on') or []
-    if not isinstance(tuned_on, list):
-        raise ConfigError(path, 'tuned_on', 'expected a list of dataset names')
-    return CovarianceCalibration(fits, tuple(str(t) for t in tuned_on))
+    return fits
 
 
 def _number(value: object, path: str | os.PathLike[str], key: str) -> float:

@@ -453,7 +453,7 @@ class FlightLocalizer:
                                                    failure='no features in the frame (no '
                                                            'texture?)'),
                                 mode, prior, level.index)
-        result = self.localizer.pose_from_match(space, found, counts, timer)
+        result = self.localizer.pose_from_match(space, found, counts, timer, 'flight')
         return FlightResult(result, mode, prior, level.index)
 
 

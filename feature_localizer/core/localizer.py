@@ -281,10 +281,9 @@ class Localizer:
         """The map image in grayscale."""
         return self._map_gray
 
-    @property
-    def calibration_fit(self) -> AlgorithmCalibration:
-        """The covariance calibration of the current algorithm."""
-        return self._calibration_fit
+    def calibration_fit(self, mode: str = 'frame') -> AlgorithmCalibration:
+        """Return the covariance calibration of the current algorithm in ``mode``."""
+        return self.covariance_calibration.of(self._algorithm.name, mode)
 
     def set_algorithm(self, name: str, **params: Any) -> None:
         """Switch the feature algorithm; the map's features are computed again, once.
@@ -299,7 +298,6 @@ class Localizer:
         self._algorithm = algorithm
         self._map_features = None
         self._matcher = None
-        self._calibration_fit = self.covariance_calibration.of(algorithm.name)
         self._previous_R = None
 
     def check_frame_size(self, frame: ImageArray) -> None:
@@ -338,14 +336,14 @@ class Localizer:
                                     counts, timer)
 
     def pose_from_match(self, space: MatchSpace, found: FeatureMatch, counts: dict[str, Any],
-                        timer: StageTimer) -> LocalizationResult:
+                        timer: StageTimer, mode: str = 'frame') -> LocalizationResult:
         """Run the stages after matching, shared by frame mode and flight mode.
 
         ``found`` holds matches and their homography in ``space`` (the images that were
         matched: the frame and the map here, a normalized view and a map level in flight
         mode); they are taken back to frame and map pixels, then decomposed, refined on the
-        ground plane, given a covariance and checked (in ``space``, where the matcher's
-        pixels are).
+        ground plane, given a covariance (calibrated for ``mode``) and checked (in ``space``,
+        where the matcher's pixels are).
         """
         frame_xy = apply_homography(space.frame_from_view, found.frame_xy)
         map_xy = apply_homography(space.map_from_level, found.map_xy)
@@ -377,7 +375,7 @@ class Localizer:
         scale = self.map_view.scale_change(T_world_cam, self.frame_camera.K)
         covariance = pose_covariance(T_world_cam, frame_points, world_points,
                                      self.frame_camera.K).scaled(
-                                         self._calibration_fit.factor(scale))
+                                         self.calibration_fit(mode).factor(scale))
         spread = inlier_spread(frame_points, H, self.frame_camera.size,
                                self.map_view.camera.size)
         rejected = self._integrity_failure(space, found, H, T_world_cam, covariance, spread)

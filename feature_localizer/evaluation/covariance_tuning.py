@@ -1,10 +1,10 @@
 """Fit the covariance calibration on flights with ground truth (``calibrate``).
 
-Each algorithm runs over the datasets with the raw covariance (`CovarianceCalibration()`) and
-the integrity checks on but the one that reads the covariance (``uncertainty``: its alert
-limit infinite), so the fit describes the poses that can be reported without depending on
-itself; the position NEES and the scale change of its localized frames, pooled over the
-datasets, give its factor and exponent (`fit_calibration`).
+Each algorithm runs over the datasets (in frame mode or flight mode) with the raw covariance
+(`CovarianceCalibration()`) and the integrity checks on but the one that reads the covariance
+(``uncertainty``: its alert limit infinite), so the fit describes the poses that can be
+reported without depending on itself; the position NEES and the scale change of its localized
+frames, pooled over the datasets, give its factor and exponent (`fit_calibration`).
 """
 
 from __future__ import annotations
@@ -28,9 +28,13 @@ from feature_localizer.evaluation.run import Progress
 
 def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Sequence[str],
                     every: int = 1,
-                    progress: Callable[[str], Progress | None] | None = None
-                    ) -> tuple[CovarianceCalibration, list[DatasetEvaluation]]:
-    """Return the calibration fitted on ``folders`` and the raw-covariance evaluations.
+                    progress: Callable[[str], Progress | None] | None = None,
+                    mode: str = 'frame'
+                    ) -> tuple[dict[str, AlgorithmCalibration], list[DatasetEvaluation]]:
+    """Return the fits per algorithm in ``mode`` on ``folders``, and the raw evaluations.
+
+    In flight mode the flights run as `evaluate --mode flight` runs them (own fixes and the
+    bags' sensors as priors, never the ground truth).
 
     Raises
     ------
@@ -40,7 +44,7 @@ def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Seque
     """
     checks = IntegrityConfig(alert_limit=math.inf)
     evaluations = [evaluate_dataset(folder, algorithms, every, progress, checks,
-                                    CovarianceCalibration())
+                                    CovarianceCalibration(), mode)
                    for folder in folders]
     fits: dict[str, AlgorithmCalibration] = {}
     for index, name in enumerate(algorithms):
@@ -52,7 +56,7 @@ def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Seque
                 [nees for nees, _ in fitted], [scale for _, scale in fitted])
         except ValueError as err:
             raise ValueError(f'{name}: {err}') from err
-    return CovarianceCalibration(fits, tuple(e.name for e in evaluations)), evaluations
+    return fits, evaluations
 
 
 def write_calibration(path: Path, calibration: CovarianceCalibration, command: str) -> None:

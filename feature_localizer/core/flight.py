@@ -354,7 +354,7 @@ class FlightLocalizer:
         timer.lap('detect')
         space = MatchSpace(to_gray_uint8(frame), (view.shape[1], view.shape[0]), level.image,
                            _inverse(to_view), _inverse(from_map))
-        window_features = _subset(level.features, _strongest(level.features, window))
+        window_features = _subset(level.features, _strongest(level, window))
         matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
         matcher.set_map(window_features.descriptors)
         found = self._match(features, window_features, level, space, timer, matcher)
@@ -468,12 +468,11 @@ def _inverse(H: FloatArray) -> FloatArray:
     return np.asarray(np.linalg.inv(H), np.float64)
 
 
-def _strongest(features: Features, rows: NDArray[np.int64]) -> NDArray[np.int64]:
+def _strongest(level: MapLevel, rows: NDArray[np.int64]) -> NDArray[np.int64]:
     """Keep the `MAX_WINDOW_FEATURES` strongest of ``rows`` (all if fewer), by response."""
     if len(rows) <= MAX_WINDOW_FEATURES:
         return rows
-    response = np.array([features.keypoints[i].response for i in rows])
-    return rows[np.argsort(-response, kind='stable')[:MAX_WINDOW_FEATURES]]
+    return rows[np.argsort(-level.responses[rows], kind='stable')[:MAX_WINDOW_FEATURES]]
 
 
 def _subset(features: Features, rows: NDArray[np.int64]) -> Features:

@@ -214,13 +214,31 @@ def blur_ratio(frame: NDArray[np.uint8], map_image: NDArray[np.uint8], H: FloatA
     height, width = frame.shape[:2]
     warped = cv2.warpPerspective(map_image, H, (width, height),
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
-    seen = cv2.warpPerspective(np.full(map_image.shape[:2], 255, np.uint8), H,
-                               (width, height), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
-    mask = cv2.erode(np.asarray(cv2.pyrDown(seen)), np.ones((5, 5), np.uint8)) == 255
+    seen = _seen_at_half(H, map_image.shape[1], map_image.shape[0], width, height)
+    # 7 × 7: the gradient's reach (5 × 5) and pyrDown's kernel at half resolution (3 × 3)
+    mask = cv2.erode(seen, np.ones((7, 7), np.uint8)) == 255
     if mask.sum() < 100:
         return 1.0
     return (anisotropy(np.asarray(cv2.pyrDown(frame), np.uint8), mask)
             / anisotropy(np.asarray(cv2.pyrDown(warped), np.uint8), mask))
+
+
+def _seen_at_half(H: FloatArray, map_width: int, map_height: int, width: int,
+                  height: int) -> NDArray[np.uint8]:
+    """255 where a pixel of the frame at half resolution (`cv2.pyrDown`'s) sees the map.
+
+    Computed from the pixels' centres through ``H``, not by warping an image of the map's
+    size: its cost does not grow with the map.
+    """
+    half_w, half_h = (width + 1) // 2, (height + 1) // 2
+    xs, ys = np.meshgrid(np.arange(half_w) * 2.0 + 0.5, np.arange(half_h) * 2.0 + 0.5)
+    mapped = np.stack([xs, ys, np.ones_like(xs)], axis=-1) @ np.asarray(H, np.float64).T
+    w = mapped[..., 2]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        mx, my = mapped[..., 0] / w, mapped[..., 1] / w
+        inside = ((w > 0) & (mx >= -0.5) & (mx <= map_width - 0.5) & (my >= -0.5)
+                  & (my <= map_height - 0.5))
+    return np.where(inside, 255, 0).astype(np.uint8)
 
 
 def protection_level(position_covariance: FloatArray, sigmas: float) -> float:

@@ -114,6 +114,15 @@ class MapLevel:
             object.__setattr__(self, '_points_xy', cached)
         return cached
 
+    @property
+    def responses(self) -> FloatArray:
+        """Keypoint detector responses (computed once)."""
+        cached = self.__dict__.get('_responses')
+        if cached is None:
+            cached = np.array([kp.response for kp in self.features.keypoints], np.float64)
+            object.__setattr__(self, '_responses', cached)
+        return cached
+
 
 @dataclass(frozen=True)
 class MapLoadReport:

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -237,14 +238,16 @@ class EvaluationInputs:
 def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
              progress: Progress | None = None, integrity: IntegrityConfig | None = None,
              calibration: CovarianceCalibration | None = None, mode: str = 'frame',
-             sensors: bool = True, initial_pose: Prior | None = None) -> AlgorithmReport:
+             sensors: bool = True, initial_pose: Prior | None = None,
+             cache_dir: Path | None = None) -> AlgorithmReport:
     """Localize every ``every``-th frame of the dataset with ``algorithm``.
 
     ``integrity`` configures the checks a pose must pass (default: on, `IntegrityConfig`),
     ``calibration`` the covariance's (default: the packaged one; `Localizer`). ``mode``
     ``'flight'`` runs the frames in order through a `flight.FlightLocalizer` whose priors come
     only from its own fixes, the bag's IMU and rangefinder (unless ``sensors`` is False) and
-    ``initial_pose`` for the first frame: never from the ground truth.
+    ``initial_pose`` for the first frame: never from the ground truth; its map index is
+    cached in ``cache_dir`` (default: `map_index.default_cache_dir`).
 
     Raises
     ------
@@ -256,7 +259,7 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
     dataset, undistorter = inputs.dataset, inputs.undistorter
     localizer = Localizer(inputs.map_view, undistorter.output, algorithm,
                           integrity=integrity, covariance_calibration=calibration)
-    flight = FlightLocalizer(localizer) if mode == 'flight' else None
+    flight = FlightLocalizer(localizer, cache_dir=cache_dir) if mode == 'flight' else None
     hints = (read_sensors(dataset) if flight is not None and sensors
              else SensorBuffer(dataset.mocap.T_body_cam))
     if flight is not None and initial_pose is not None:

@@ -39,12 +39,16 @@ def test_a_second_placement_one_period_away_is_found_and_random_outliers_give_no
     chosen = np.zeros(120, bool)
     chosen[:60] = True
     config = HomographyConfig()
-    rival = rival_placement(frame, map_xy, chosen, np.eye(3), FRAME, config)
+    rival = rival_placement(frame, map_xy, chosen, np.eye(3), FRAME, FRAME, config)
     assert rival is not None and rival.inliers >= 55
     assert rival.shift == pytest.approx(200.0 / np.sqrt(639 * 479), rel=1e-3)
     scattered = np.concatenate([frame[:60], rng.uniform([0, 0], FRAME, (60, 2))])
-    random_rival = rival_placement(frame, scattered, chosen, np.eye(3), FRAME, config)
+    random_rival = rival_placement(frame, scattered, chosen, np.eye(3), FRAME, FRAME, config)
     assert random_rival is None or random_rival.inliers < 12
+    # 60 frame features all matched to one map feature: a fit collapses them to a point, which
+    # is no placement (such hubs are common on weakly textured maps)
+    hub = np.concatenate([frame[:60], np.tile([[321.0, 123.0]], (60, 1))])
+    assert rival_placement(frame, hub, chosen, np.eye(3), FRAME, FRAME, config) is None
 
 
 def test_a_frame_smeared_along_one_direction_is_told_from_the_map_and_a_grainy_ground_is_not():

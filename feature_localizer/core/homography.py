@@ -132,7 +132,7 @@ def estimate_homography(
     H, inlier_mask = robust_fit(src, dst, config)
     if H is None:
         return HomographyEstimate(None, none, 'no homography found')
-    failure = _quality_failure(H, int(inlier_mask.sum()), frame_size, map_size, config)
+    failure = quality_failure(H, int(inlier_mask.sum()), frame_size, map_size, config)
     if failure:
         return HomographyEstimate(None, inlier_mask, failure)
     return HomographyEstimate(H / H[2, 2], inlier_mask)
@@ -157,8 +157,13 @@ def robust_fit(frame_xy: FloatArray, map_xy: FloatArray, config: HomographyConfi
     return np.asarray(found, dtype=np.float64), np.asarray(mask).reshape(-1).astype(bool)
 
 
-def _quality_failure(H: FloatArray, inliers: int, frame_size: tuple[int, int],
-                     map_size: tuple[int, int], config: HomographyConfig) -> str | None:
+def quality_failure(H: FloatArray, inliers: int, frame_size: tuple[int, int],
+                    map_size: tuple[int, int], config: HomographyConfig) -> str | None:
+    """Why ``H`` (frame → map, ``inliers`` supporting it) is no placement; None if it is one.
+
+    Too few inliers, degenerate, the frame's outline crossing the horizon or not convex, an
+    area ratio or a conditioning outside ``config``'s bounds.
+    """
     if inliers < config.min_inliers:
         return f'too few inliers ({inliers} < {config.min_inliers})'
     if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:

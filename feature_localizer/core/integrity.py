@@ -58,7 +58,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.footprint import apply_homography, frame_corners, polygon_area
-from feature_localizer.core.homography import HomographyConfig, robust_fit
+from feature_localizer.core.homography import HomographyConfig, quality_failure, robust_fit
 from feature_localizer.core.pose_refinement import is_usable_covariance
 from feature_localizer.core.rigid_transform import FloatArray
 
@@ -178,14 +178,19 @@ class Rival:
 
 
 def rival_placement(frame_xy: FloatArray, map_xy: FloatArray, inlier_mask: NDArray[np.bool_],
-                    H: FloatArray, frame_size: tuple[int, int],
+                    H: FloatArray, frame_size: tuple[int, int], map_size: tuple[int, int],
                     config: HomographyConfig) -> Rival | None:
-    """Return the placement the matches outside ``inlier_mask`` support best, or None."""
+    """Return the placement the matches outside ``inlier_mask`` support best, or None.
+
+    A fit that would not pass as a placement itself (`homography.quality_failure`: e.g. many
+    frame features matched to one map feature, which collapses the frame to a point) is none.
+    """
     outliers = ~inlier_mask
     if outliers.sum() < config.min_inliers:
         return None
     rival, mask = robust_fit(frame_xy[outliers], map_xy[outliers], config)
-    if rival is None:
+    if rival is None or quality_failure(rival, int(mask.sum()), frame_size, map_size,
+                                        config) is not None:
         return None
     corners = frame_corners(*frame_size)
     centre = np.array([[(frame_size[0] - 1) / 2, (frame_size[1] - 1) / 2]])

@@ -403,8 +403,9 @@ class Localizer:
             return None
         estimate = found.estimate
         assert estimate.H is not None
+        map_size = (space.map_image.shape[1], space.map_image.shape[0])
         rival = rival_placement(found.frame_xy, found.map_xy, estimate.inlier_mask, estimate.H,
-                                space.view_size, self.homography_config)
+                                space.view_size, map_size, self.homography_config)
         blur = blur_ratio(space.frame_gray, space.map_image, space.frame_to_level(H))
         evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
                                 estimate.inliers, len(found.frame_xy), rival, blur)

@@ -58,7 +58,7 @@ test-quick: $(BUILD_STAMP)
 
 test-graph: $(BUILD_STAMP)
 	VENV=$(VENV_ABS) scripts/with_env $(INSTALL_BASE) pytest -q test/test_nodes.py \
-		test/test_node_graph.py
+		test/test_node_graph.py test/test_flight_nodes.py
 
 test-toolkit: $(TOOLKIT_STAMP)
 	PATH="$(abspath $(TOOLKIT_VENV))/bin:$$PATH" $(TOOLKIT_VENV)/bin/pytest -q -m 'not ros'

@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
+from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.flight import FlightLocalizer, Hints
 from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.localizer import Localizer
@@ -175,6 +176,31 @@ def test_a_given_pose_takes_its_uncertainty_from_a_ros_covariance():
     assert given_prior(pose).sigma_xy_m == pytest.approx(10.0)
     with pytest.raises(PriorError, match='not above the ground'):
         given_prior(nadir_camera_pose(0, 0, 0.0))
+
+
+def test_the_ground_facing_part_of_a_steep_view_is_clipped_whatever_the_homographys_sign():
+    from feature_localizer.core.flight import ground_facing_part, MAX_OBLIQUE_STRETCH
+    from feature_localizer.core.footprint import frame_corners
+    from feature_localizer.core.map_view import MapView
+
+    corners = frame_corners(752, 480)
+    K = np.array([[450.0, 0, 375.5], [0, 450.0, 239.5], [0, 0, 1]])
+    map_camera = CameraModel.pinhole(1000, 1000, 500.0, 500.0, 499.5, 499.5)
+    view = MapView(np.zeros((1000, 1000), np.uint8), map_camera, nadir_camera_pose(0, 0, 10.0))
+    level = view.homography_from(nadir_camera_pose(0, 0, 5.0), K)
+    assert ground_facing_part(corners, level) is corners  # nadir: all of it
+    steep = nadir_camera_pose(0, 0, 5.0)
+    steep = RigidTransform.from_rotation_translation(
+        steep.R @ attitude(math.radians(50), 0, 0), steep.t)  # 50° about the image x axis
+    H = view.homography_from(steep, K)
+    kept = ground_facing_part(corners, H)
+    assert kept is not None and len(kept) == 4 and np.ptp(kept[:, 1]) < 479
+    for sign in (1.0, -1.0):  # a homography is known up to scale, sign included
+        again = ground_facing_part(corners, sign * H)
+        assert again is not None and np.allclose(again, kept)
+    depth = np.column_stack([kept, np.ones(4)]) @ H[2]
+    centre_depth = H[2] @ [375.5, 239.5, 1.0]
+    assert np.all(depth / centre_depth >= MAX_OBLIQUE_STRETCH ** (-2 / 3) - 1e-9)
 
 
 def _view(scene, x, y, scale, yaw):

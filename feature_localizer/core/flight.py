@@ -66,6 +66,9 @@ VIEW_PAD = 32
 #: At most this many map features take part in a window (the strongest): a weak prior's
 #: window over a dense level would otherwise cost more than it can gain.
 MAX_WINDOW_FEATURES = 20000
+#: A frame's part whose ground is sampled more than this many times coarser than at its centre
+#: (a far edge near the horizon) is left out of the view (`ground_facing_part`).
+MAX_OBLIQUE_STRETCH = 4.0
 #: A level with more features than this is searched with FLANN, not brute force.
 FLANN_ABOVE = 60000
 
@@ -275,13 +278,18 @@ class FlightLocalizer:
     # ---- prior-aided matching -------------------------------------------------------------
 
     def _footprint_in_map(self, prior: Prior) -> FloatArray | None:
-        """Return the prior's predicted frame outline in map pixels, if it overlaps the map."""
+        """Return the prior's predicted outline of the frame's used part in map pixels.
+
+        None if it does not overlap the map. The used part is the frame itself, or for a
+        camera tilted so far that its far edge nears the horizon, the part whose ground is
+        sampled at most `MAX_OBLIQUE_STRETCH` times coarser than at the frame's centre
+        (`ground_facing_part`).
+        """
         H = self._predicted_homography(prior)
-        camera = self.localizer.frame_camera
-        corners_h = np.column_stack([frame_corners(*camera.size), np.ones(4)]) @ H.T
-        if np.any(corners_h[:, 2] <= 0):
+        polygon = ground_facing_part(frame_corners(*self.localizer.frame_camera.size), H)
+        if polygon is None:
             return None
-        outline = corners_h[:, :2] / corners_h[:, 2:]
+        outline = apply_homography(H, polygon)
         map_w, map_h = self.localizer.map_view.camera.size
         (x0, y0), (x1, y1) = outline.min(axis=0), outline.max(axis=0)
         if x1 < 0 or y1 < 0 or x0 > map_w - 1 or y0 > map_h - 1:
@@ -339,7 +347,11 @@ class FlightLocalizer:
                                 mode, prior, level.index)
         crop = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]])
         to_view = crop @ to_view
-        view = _warped(to_gray_uint8(frame), to_view, (x1 - x0 + 1, y1 - y0 + 1))
+        clipped = len(outline) != 4 or not np.allclose(
+            apply_homography(_inverse(self._predicted_homography(prior)), outline),
+            frame_corners(*localizer.frame_camera.size), atol=1e-6)
+        view = _warped(to_gray_uint8(frame), to_view, (x1 - x0 + 1, y1 - y0 + 1),
+                       apply_homography(crop @ to_level_gsd, outline) if clipped else None)
         from_map = level.from_map
         window = level.features_in(*apply_homography(from_map, low[None])[0],
                                    *apply_homography(from_map, high[None])[0])
@@ -479,12 +491,45 @@ def _subset(features: Features, rows: NDArray[np.int64]) -> Features:
     return Features(tuple(features.keypoints[i] for i in rows), features.descriptors[rows])
 
 
-def _warped(gray: NDArray[np.uint8], to_view: FloatArray, size: tuple[int, int]
-            ) -> NDArray[np.uint8]:
+def ground_facing_part(corners: FloatArray, H: FloatArray) -> FloatArray | None:
+    """Clip the frame's outline ``corners`` to where ``H`` samples the ground finely enough.
+
+    A homography's local linear stretch at a pixel grows as ``w^(-3/2)`` with its projective
+    depth ``w`` (the third coordinate of ``H·p``); the pixels kept are those with ``w`` at
+    least ``MAX_OBLIQUE_STRETCH^(-2/3)`` times the centre's (a half-plane in the frame: the
+    clipped outline stays convex). ``H`` is known up to scale, sign included: the centre, which
+    a camera tilted less than 90° always sees on the ground, fixes the sign. None for a
+    degenerate ``H``.
+    """
+    centre = corners.mean(axis=0)
+    depth = np.asarray(H, np.float64)[2]
+    w_centre = float(depth @ [centre[0], centre[1], 1.0])
+    if not np.isfinite(w_centre) or w_centre == 0:
+        return None
+    if w_centre < 0:
+        depth, w_centre = -depth, -w_centre
+    w_min = w_centre * MAX_OBLIQUE_STRETCH ** (-2.0 / 3.0)
+    w = np.column_stack([corners, np.ones(len(corners))]) @ depth
+    if np.all(w >= w_min):
+        return corners
+    kept = []
+    for i in range(len(corners)):  # Sutherland–Hodgman against the one half-plane
+        j = (i + 1) % len(corners)
+        if w[i] >= w_min:
+            kept.append(corners[i])
+        if (w[i] >= w_min) != (w[j] >= w_min):
+            t = (w_min - w[i]) / (w[j] - w[i])
+            kept.append(corners[i] + t * (corners[j] - corners[i]))
+    return np.array(kept, np.float64)
+
+
+def _warped(gray: NDArray[np.uint8], to_view: FloatArray, size: tuple[int, int],
+            used: FloatArray | None = None) -> NDArray[np.uint8]:
     """Warp the frame into the view, low-pass filtered first where the warp shrinks it.
 
     The shrink factor is the warp's at the frame centre (frame pixels per view pixel); a
-    Gaussian of σ = 0.6·√(d² − 1) frame pixels takes out what the view cannot hold.
+    Gaussian of σ = 0.6·√(d² − 1) frame pixels takes out what the view cannot hold. Given
+    ``used`` (view pixels: the frame's ground-facing part), only that polygon is kept.
     """
     centre = np.array([(gray.shape[1] - 1) / 2, (gray.shape[0] - 1) / 2])
     step = apply_homography(to_view, np.array([centre, centre + [1.0, 0.0],
@@ -495,6 +540,11 @@ def _warped(gray: NDArray[np.uint8], to_view: FloatArray, size: tuple[int, int]
     if shrink > 1.05:
         sigma = 0.6 * math.sqrt(shrink ** 2 - 1)
         source = np.asarray(cv2.GaussianBlur(gray, (0, 0), sigma), np.uint8)
-    return np.asarray(cv2.warpPerspective(source, to_view, size, flags=cv2.INTER_LINEAR,
+    view = np.asarray(cv2.warpPerspective(source, to_view, size, flags=cv2.INTER_LINEAR,
                                           borderMode=cv2.BORDER_CONSTANT, borderValue=0),
                       np.uint8)
+    if used is not None:
+        mask = np.zeros(view.shape, np.uint8)
+        cv2.fillConvexPoly(mask, np.round(used).astype(np.int32), 255)
+        view[mask == 0] = 0
+    return view

@@ -64,7 +64,7 @@ def test_an_algorithm_without_its_own_fit_gets_the_most_cautious_one():
 def test_flight_mode_has_fits_of_its_own_else_frame_modes(tmp_path):
     frame = {'SIFT': AlgorithmCalibration(2.0, 0.5)}
     flight = {'SIFT': AlgorithmCalibration(9.0, 0.0), 'ORB': AlgorithmCalibration(3.0, 0.2)}
-    calibration = CovarianceCalibration(frame, ('a',), flight)
+    calibration = CovarianceCalibration(frame, ('a',), flight, ('b', 'c'))
     assert calibration.of('SIFT', 'flight') == flight['SIFT']
     assert calibration.of('SIFT') == frame['SIFT']
     assert calibration.of('AKAZE', 'flight').variance_factor == 9.0  # flight's most cautious

@@ -132,7 +132,7 @@ def test_calibrate_writes_a_fit_that_evaluate_takes(sweep, tmp_path):
     assert run.returncode == 0, run.stderr
     fit = load_covariance_calibration(calibration)
     assert fit.tuned_on == (sweep.name,) and set(fit.algorithms) == {'ORB'}
-    assert set(fit.flight_algorithms) == {'ORB'}
+    assert set(fit.flight_algorithms) == {'ORB'} and fit.flight_tuned_on == (sweep.name,)
     assert run.stdout.count('| ORB |') == 2 and 'flight mode:' in run.stdout
     assert 'fitted by: feature-localizer calibrate' in calibration.read_text()
     # evaluated with it, the frames the fit saw fall inside their ellipsoid as fitted, in both

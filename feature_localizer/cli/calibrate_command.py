@@ -53,13 +53,16 @@ def run(args: argparse.Namespace) -> int:
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
     packaged = packaged_covariance_calibration()
     fitted = {'frame': dict(packaged.algorithms), 'flight': dict(packaged.flight_algorithms)}
+    tuned_on = {'frame': packaged.tuned_on, 'flight': packaged.flight_tuned_on}
     names: list[str] = []
     for mode in dict.fromkeys(args.mode):
         fitted[mode], evaluations = tune_covariance(
             args.datasets, algorithms, args.every, _progress(mode), mode)
         names = [e.name for e in evaluations]
+        tuned_on[mode] = tuple(names)
         _print_fits(mode, fitted[mode])
-    calibration = CovarianceCalibration(fitted['frame'], tuple(names), fitted['flight'])
+    calibration = CovarianceCalibration(fitted['frame'], tuned_on['frame'], fitted['flight'],
+                                        tuned_on['flight'])
     command = ' '.join(['feature-localizer calibrate', *(shlex.quote(n) for n in names),
                         '--algorithm', *algorithms, '--every', str(args.every),
                         '--mode', *dict.fromkeys(args.mode)])

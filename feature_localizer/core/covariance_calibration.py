@@ -24,6 +24,9 @@ calibrate``)::
     tuned_on: [hover_rotate, z_sweep]     # the datasets it was fitted on
     algorithms:
       SIFT: {variance_factor: 2.25, scale_exponent: 0.0, frames: 361, far_frames: 120}
+    flight_tuned_on: [hover_rotate, z_sweep, envelope]
+    flight_algorithms:
+      SIFT: {variance_factor: 1.5, scale_exponent: 3.1, frames: 603, far_frames: 458}
 
 An algorithm without an entry gets the largest factor and exponent of the file (the most
 cautious known).
@@ -80,8 +83,9 @@ class CovarianceCalibration:
 
     algorithms: Mapping[str, AlgorithmCalibration] = field(default_factory=dict)
     tuned_on: tuple[str, ...] = ()
-    #: Flight mode's fits (empty: frame mode's serve).
+    #: Flight mode's fits (empty: frame mode's serve), and the datasets they were fitted on.
     flight_algorithms: Mapping[str, AlgorithmCalibration] = field(default_factory=dict)
+    flight_tuned_on: tuple[str, ...] = ()
 
     def of(self, algorithm: str, mode: str = 'frame') -> AlgorithmCalibration:
         """Return the fit of ``algorithm`` in ``mode`` (``frame`` or ``flight``).
@@ -103,6 +107,7 @@ class CovarianceCalibration:
         doc: dict[str, object] = {'tuned_on': list(self.tuned_on),
                                   'algorithms': _fits_document(self.algorithms)}
         if self.flight_algorithms:
+            doc['flight_tuned_on'] = list(self.flight_tuned_on)
             doc['flight_algorithms'] = _fits_document(self.flight_algorithms)
         return doc
 
@@ -165,10 +170,16 @@ def load_covariance_calibration(path: str | os.PathLike[str]) -> CovarianceCalib
     fits = _read_fits(require(doc, 'algorithms', path), path, 'algorithms')
     flight = (_read_fits(doc['flight_algorithms'], path, 'flight_algorithms')
               if 'flight_algorithms' in doc else {})
-    tuned_on = doc.get('tuned_on') or []
-    if not isinstance(tuned_on, list):
-        raise ConfigError(path, 'tuned_on', 'expected a list of dataset names')
-    return CovarianceCalibration(fits, tuple(str(t) for t in tuned_on), flight)
+    tuned_on, flight_tuned_on = (_names(doc, key, path) for key in ('tuned_on',
+                                                                      'flight_tuned_on'))
+    return CovarianceCalibration(fits, tuned_on, flight, flight_tuned_on)
+
+
+def _names(doc: dict[str, object], key: str, path: str | os.PathLike[str]) -> tuple[str, ...]:
+    names = doc.get(key) or []
+    if not isinstance(names, list):
+        raise ConfigError(path, key, 'expected a list of dataset names')
+    return tuple(str(name) for name in names)
 
 
 def _read_fits(algorithms: object, path: str | os.PathLike[str], section: str

@@ -127,6 +127,22 @@ def parameter_client(node: object, target: str, spin_until: Callable[..., bool],
     raise AssertionError(f'{target} never answered a parameter request')
 
 
+def pose_errors(messages: list[object], dataset: Path) -> list[object]:
+    """Each ``PoseStamped`` message's `PoseError` against the dataset's truth at its stamp."""
+    from feature_localizer.core.ground_truth import pose_error
+    from feature_localizer.core.rigid_transform import RigidTransform
+    from feature_localizer.io.dataset import load_dataset
+
+    track = load_dataset(dataset).ground_truth().track
+    errors = []
+    for msg in messages:
+        p, q = msg.pose.position, msg.pose.orientation  # type: ignore[attr-defined]
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9  # type: ignore[attr-defined]
+        estimate = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
+        errors.append(pose_error(estimate, track.interpolate(stamp)))
+    return errors
+
+
 def copy_checkout(destination: Path) -> Path:
     """Copy what a clone of the repository holds (tracked and new, not ignored, files)."""
     listed = subprocess.run(['git', 'ls-files', '--cached', '--others', '--exclude-standard',

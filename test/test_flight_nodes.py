@@ -10,13 +10,11 @@ from __future__ import annotations
 import csv
 import shutil
 
-from conftest import parameter_client
+from conftest import parameter_client, pose_errors
 import numpy as np
 import pytest
 
 from feature_localizer.core.flight import FLIGHT_MODES
-from feature_localizer.core.ground_truth import pose_error
-from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.io.dataset import load_dataset
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
@@ -28,10 +26,6 @@ EVALUATOR = 'extractor_descriptor_evaluator_node'
 def envelope_dataset(rendered_flight):
     """6 s of the envelope: 416 m → 52 m, 2.25 yaw turns, tilting, with IMU and rangefinder."""
     return rendered_flight('envelope', 6.0)
-
-
-def stamp_of(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
 def skips(diagnostics, kind: str) -> int:
@@ -153,12 +147,7 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
     assert any(p == 'track+imu+range' for p in tracked)
 
     # never confidently wrong; and mostly right, within 2 % of height
-    track = load_dataset(envelope_dataset).ground_truth().track
-    errors = []
-    for msg in poses:
-        p, q = msg.pose.position, msg.pose.orientation
-        estimate = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
-        errors.append(pose_error(estimate, track.interpolate(stamp_of(msg))))
+    errors = pose_errors(poses, envelope_dataset)
     assert len(errors) >= 10
     assert max(e.position_rel_height for e in errors) < 0.05
     assert max(e.rotation_deg for e in errors) < 5.0

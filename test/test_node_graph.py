@@ -12,6 +12,7 @@ import csv
 from pathlib import Path
 import shutil
 
+from conftest import pose_errors
 import cv2
 import numpy as np
 import pytest
@@ -152,11 +153,7 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
 
     # metric poses against the ground truth of the bag
     track = load_dataset(hover_dataset).ground_truth().track
-    errors = []
-    for msg in got['pose']:
-        p, q = msg.pose.position, msg.pose.orientation
-        estimate = RigidTransform.from_pose([p.x, p.y, p.z], [q.x, q.y, q.z, q.w])
-        errors.append(pose_error(estimate, track.interpolate(stamp_of(msg))))
+    errors = pose_errors(got['pose'], hover_dataset)
     assert len(errors) >= 40
     assert max(e.position_rel_height for e in errors) < 0.01
     assert max(e.rotation_deg for e in errors) < 1.0

@@ -74,31 +74,22 @@ from feature_localizer.nodes.conversions import (
     pose_to_rigid,
 )
 from feature_localizer.nodes.health import NodeHealth
-from feature_localizer.nodes.parameters import NodeParameters, ParameterError, ParameterSpec
+from feature_localizer.nodes.parameters import (
+    NodeParameters,
+    ParameterError,
+    ParameterSpec,
+    raising,
+)
 from feature_localizer.resources import resident_mib
 
 #: Seconds without a frame (or a camera model) before the node reports the input silent.
 SILENT_AFTER_S = 3.0
 
 
-def _known_algorithm(name: Any) -> str | None:
-    try:
-        create_feature_algorithm(name)
-    except (ValueError, TypeError) as err:
-        return str(err)
-    return None
 
 
 def _ratio(value: Any) -> str | None:
     return None if 0 < value <= 1 else f'must be in (0, 1], got {value}'
-
-
-def _known_mode(value: Any) -> str | None:
-    try:
-        check_mode(value)
-    except ValueError as err:
-        return str(err)
-    return None
 
 
 def _mount(value: Any) -> str | None:
@@ -130,14 +121,6 @@ def initial_pose_prior(value: Any) -> Prior | None:
     return given_prior(nadir_camera_pose(x, y, z, yaw))
 
 
-def _initial_pose(value: Any) -> str | None:
-    try:
-        initial_pose_prior(value)
-    except PriorError as err:
-        return str(err)
-    return None
-
-
 PARAMETERS = (
     ParameterSpec('dataset', '', 'dataset folder holding map.png, map_pose.yaml and '
                   'camchain.yaml (cam1: the map camera)', read_only=True),
@@ -147,7 +130,7 @@ PARAMETERS = (
     ParameterSpec('map_pose', '', 'map_pose.yaml of the map camera (without dataset)',
                   read_only=True),
     ParameterSpec('algorithm', 'ORB', f"feature algorithm: {', '.join(known_algorithms())}",
-                  check=_known_algorithm),
+                  check=raising(create_feature_algorithm, ValueError, TypeError)),
     ParameterSpec('max_features', 2000, 'keep at most this many keypoints per image (0: all)',
                   low=0, high=100000),
     ParameterSpec('ratio', 0.75, "Lowe's ratio test: a match is kept when its distance is "
@@ -159,11 +142,12 @@ PARAMETERS = (
                   "(feature-localizer calibrate; '' for the packaged one)", read_only=True),
     ParameterSpec('mode', 'frame', 'frame: every frame against the whole map; flight: '
                   'prior-aided, windowed and gated, with a global search when lost',
-                  check=_known_mode),
+                  check=raising(check_mode, ValueError)),
     ParameterSpec('initial_pose', [], "flight mode: the next frame's prior, [x, y, z, yaw] of "
                   'a nadir camera (world frame, m; yaw in degrees of the image x axis from '
                   'world x; σ 10 % of z in position, 15° yaw, 10° tilt); [] for none',
-                  check=_initial_pose, kind=Parameter.Type.DOUBLE_ARRAY),
+                  check=raising(initial_pose_prior, PriorError),
+                  kind=Parameter.Type.DOUBLE_ARRAY),
     ParameterSpec('sensors', True, 'flight mode: sharpen the prior with imu (attitude) and '
                   'range (height) when they come'),
     ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "

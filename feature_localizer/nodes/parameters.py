@@ -218,6 +218,21 @@ def non_empty(value: Any) -> str | None:
     return 'must not be empty' if not str(value).strip() else None
 
 
+def raising(validate: Callable[[Any], object], *errors: type[Exception]) -> Check:
+    """Make a `Check` of ``validate``, which raises one of ``errors`` for a value it refuses.
+
+    The exception's message is the reason.
+    """
+    def check(value: Any) -> str | None:
+        try:
+            validate(value)
+        except errors as err:
+            return str(err)
+        return None
+
+    return check
+
+
 def one_of(choices: Iterable[str]) -> Check:
     """Accept only one of ``choices``."""
     allowed = tuple(choices)

@@ -269,6 +269,29 @@ def test_first_fix_from_no_prior_and_relocalization_after_a_kidnap(scene, orb_fl
     assert kidnap_fix is not None and kidnap_fix < 12 + 10
 
 
+def test_an_imu_that_disagrees_with_every_match_is_never_trusted_into_a_wrong_pose(
+        scene, orb_flight):
+    """An IMU 55° off: its priors fail, the global search still fixes; nothing is wrong.
+
+    (35° off the views are still matched: the warp's error is within what ORB takes.)
+    """
+    orb_flight.reset()
+    height = scene.height_at_scale(1.5)
+    modes, fixes = [], 0
+    for k in range(16):
+        truth = nadir_camera_pose(-0.5 + 0.01 * k, 0.3, height, 40.0 + k)
+        bad_imu = attitude(math.radians(55.0), 0.0, 0.0) @ truth.R
+        outcome = orb_flight.localize(scene.renderer.render(truth), 0.05 * k,
+                                      Hints(bad_imu, 2.0, height, 0.02 * height))
+        modes.append(outcome.mode)
+        if outcome.localized:
+            fixes += 1
+            error = pose_error(outcome.result.T_world_cam, truth)
+            assert not is_false_fix(error.position_rel_height, error.rotation_deg), k
+    assert modes[0] == 'global' and fixes >= 3  # the global searches fix
+    assert 'lost' in modes  # the priors the bad attitude made failed, the track was dropped
+
+
 @pytest.mark.slow
 def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_flight):
     """The envelope's bag holds Imu and Range; flight mode fixes it, with them and without.

@@ -66,6 +66,10 @@ VIEW_PAD = 32
 #: At most this many map features take part in a window (the strongest): a weak prior's
 #: window over a dense level would otherwise cost more than it can gain.
 MAX_WINDOW_FEATURES = 20000
+#: ... and at most this many per feature of the view: the window's footprint holds about as
+#: many as the view (the level's density is the frame's), so this leaves room for a margin of
+#: the prior's uncertainty, and keeps the matching cost the view's, not the window's.
+WINDOW_FEATURES_PER_VIEW_FEATURE = 4
 #: A frame's part whose ground is sampled more than this many times coarser than at its centre
 #: (a far edge near the horizon) is left out of the view (`ground_facing_part`).
 MAX_OBLIQUE_STRETCH = 4.0
@@ -366,7 +370,8 @@ class FlightLocalizer:
         timer.lap('detect')
         space = MatchSpace(to_gray_uint8(frame), (view.shape[1], view.shape[0]), level.image,
                            _inverse(to_view), _inverse(from_map))
-        window_features = _subset(level.features, _strongest(level, window))
+        limit = min(MAX_WINDOW_FEATURES, WINDOW_FEATURES_PER_VIEW_FEATURE * len(features))
+        window_features = _subset(level.features, _strongest(level, window, limit))
         matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
         matcher.set_map(window_features.descriptors)
         found = self._match(features, window_features, level, space, timer, matcher)
@@ -480,11 +485,11 @@ def _inverse(H: FloatArray) -> FloatArray:
     return np.asarray(np.linalg.inv(H), np.float64)
 
 
-def _strongest(level: MapLevel, rows: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Keep the `MAX_WINDOW_FEATURES` strongest of ``rows`` (all if fewer), by response."""
-    if len(rows) <= MAX_WINDOW_FEATURES:
+def _strongest(level: MapLevel, rows: NDArray[np.int64], limit: int) -> NDArray[np.int64]:
+    """Keep the ``limit`` strongest of ``rows`` (all if fewer), by response."""
+    if len(rows) <= limit:
         return rows
-    return rows[np.argsort(-level.responses[rows], kind='stable')[:MAX_WINDOW_FEATURES]]
+    return rows[np.argsort(-level.responses[rows], kind='stable')[:limit]]
 
 
 def _subset(features: Features, rows: NDArray[np.int64]) -> Features:

@@ -77,9 +77,10 @@ def test_flight_mode_has_fits_of_its_own_else_frame_modes(tmp_path):
 def test_the_packaged_calibration_was_tuned_on_flights_for_every_default_algorithm():
     calibration = packaged_covariance_calibration()
     assert calibration.tuned_on == ('hover_rotate', 'z_sweep')
+    assert calibration.flight_tuned_on == ('hover_rotate', 'z_sweep', 'envelope')
     for name in ('SIFT', 'SURF', 'USURF', 'ORB', 'AKAZE', 'BRISK'):
-        fit = calibration.algorithms[name]
-        assert fit.variance_factor > 0.0 and fit.scale_exponent >= 0.0 and fit.frames > 100
+        for fit in (calibration.algorithms[name], calibration.flight_algorithms[name]):
+            assert fit.variance_factor > 0.0 and fit.scale_exponent >= 0.0 and fit.frames > 100
 
 
 @pytest.mark.parametrize('text, key', [

@@ -178,6 +178,30 @@ def test_a_given_pose_takes_its_uncertainty_from_a_ros_covariance():
         given_prior(nadir_camera_pose(0, 0, 0.0))
 
 
+def test_a_crowded_window_keeps_the_strongest_share_of_every_cell():
+    import cv2
+
+    from feature_localizer.core.features import Features
+    from feature_localizer.core.flight import _strongest
+    from feature_localizer.core.map_index import _indexed, CELL_SIDE
+
+    rng = np.random.default_rng(2)
+    keypoints = []
+    for cell_x, strength in ((0, 100.0), (1, 1.0)):  # a high-contrast cell, a faint one
+        for _ in range(100):
+            x = cell_x * CELL_SIDE + rng.uniform(0, CELL_SIDE - 1)
+            keypoints.append(cv2.KeyPoint(float(x), float(rng.uniform(0, CELL_SIDE - 1)),
+                                          7.0, -1, float(strength * rng.uniform(1, 2))))
+    level = _indexed(0, np.zeros((CELL_SIDE, 2 * CELL_SIDE), np.uint8),
+                     Features(tuple(keypoints), np.zeros((200, 32), np.uint8)))
+    rows = np.arange(200)
+    kept = _strongest(level, rows, 50)
+    assert len(kept) == 50 and np.sum(kept < 100) == 25  # half from each cell
+    faint = level.responses[100:]
+    assert set(kept[kept >= 100]) == set(100 + np.argsort(-faint)[:25])  # each cell's best
+    assert np.array_equal(_strongest(level, rows, 500), rows)
+
+
 def test_the_ground_facing_part_of_a_steep_view_is_clipped_whatever_the_homographys_sign():
     from feature_localizer.core.flight import ground_facing_part, MAX_OBLIQUE_STRETCH
     from feature_localizer.core.footprint import frame_corners

@@ -46,7 +46,13 @@ from feature_localizer.core.localizer import (
     MatchSpace,
     StageTimer,
 )
-from feature_localizer.core.map_index import level_scale_matrix, MapIndex, MapLevel, shrink
+from feature_localizer.core.map_index import (
+    CELL_SIDE,
+    level_scale_matrix,
+    MapIndex,
+    MapLevel,
+    shrink,
+)
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
 from feature_localizer.core.prior import innovation, MotionModel, Prior, PriorError, TrackPredictor
 from feature_localizer.core.rigid_transform import FloatArray
@@ -486,10 +492,22 @@ def _inverse(H: FloatArray) -> FloatArray:
 
 
 def _strongest(level: MapLevel, rows: NDArray[np.int64], limit: int) -> NDArray[np.int64]:
-    """Keep the ``limit`` strongest of ``rows`` (all if fewer), by response."""
+    """Keep about ``limit`` of ``rows`` (all if fewer): the strongest of each index cell.
+
+    Every cell keeps the same share of its features, the strongest by response, so the kept
+    ones cover the window as all of them did (a high-contrast part of the map does not crowd
+    out the rest, and the inliers' spread is not cut).
+    """
     if len(rows) <= limit:
         return rows
-    return rows[np.argsort(-level.responses[rows], kind='stable')[:limit]]
+    xy = level.points_xy[rows]
+    cell = ((xy[:, 1] // CELL_SIDE).astype(np.int64) * level.columns
+            + (xy[:, 0] // CELL_SIDE).astype(np.int64))
+    order = np.lexsort((-level.responses[rows], cell))  # by cell, strongest first
+    _, start, count = np.unique(cell[order], return_index=True, return_counts=True)
+    rank = np.arange(len(order)) - np.repeat(start, count)
+    quota = np.repeat(np.ceil(count * (limit / len(rows))), count)
+    return np.sort(rows[order[rank < quota]])
 
 
 def _subset(features: Features, rows: NDArray[np.int64]) -> Features:

@@ -56,6 +56,10 @@ def test_the_map_size_run_measures_cold_and_cached_loads_on_the_same_frames(enve
     assert runs[1].cold.features > 2 * runs[0].cold.features  # four times the area
     prior = [{f.index for f in run.report.frames if f.mode == 'prior'} for run in runs]
     assert len(prior[0] & prior[1]) >= 10
+    # the 4 s descent ends at 52 m, where a frame sees 150 m: inside the 1000 px (200 m) map
+    assert runs[0].inside and runs[0].inside <= runs[1].inside
+    assert max(runs[0].inside) == 80 and 0 not in runs[0].inside  # at 416 m it sees 1.2 km
     table = map_size_table(runs)
     assert '| ORB | 1000² |' in table and '| ORB | 2000² |' in table
     assert f'| {len(prior[0] & prior[1])} |' in table
+    assert f'| {len(prior[0] & prior[1] & runs[0].inside)} |' in table

@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.features import to_gray_uint8
 from feature_localizer.core.flight import FlightLocalizer
+from feature_localizer.core.footprint import apply_homography, frame_corners
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_index import MapLoadReport
 from feature_localizer.core.map_view import MapView
@@ -112,6 +113,8 @@ class MapSizeRun:
     #: The process's resident memory with the index loaded, MiB.
     resident_mib: float
     report: AlgorithmReport
+    #: Frames whose true footprint lies inside this map with `INSIDE_MARGIN_PX` to spare.
+    inside: frozenset[int] = frozenset()
 
 
 def compare_map_sizes(folder: str | os.PathLike[str], algorithms: Sequence[str],
@@ -141,34 +144,75 @@ def compare_map_sizes(folder: str | os.PathLike[str], algorithms: Sequence[str],
                 gc.collect()
                 report = evaluate(grown, algorithm, every, progress, mode='flight',
                                   cache_dir=Path(cache))
-            runs.append(MapSizeRun(side, report.algorithm, cold, cached, memory, report))
+            runs.append(MapSizeRun(side, report.algorithm, cold, cached, memory, report,
+                                   _inside(grown, report)))
     return runs
 
 
-def _medians(reports: Sequence[AlgorithmReport], mode: str) -> list[float]:
-    """Median ms of the frames every report ran in ``mode`` (the same frames for each)."""
+#: A footprint this close to a map's edge counts as leaving it (`MapSizeRun.inside`).
+INSIDE_MARGIN_PX = 96
+
+
+def _inside(inputs: EvaluationInputs, report: AlgorithmReport) -> frozenset[int]:
+    """Return the frames whose true footprint lies `INSIDE_MARGIN_PX` inside the map.
+
+    The truth only chooses which frames to compare (where a smaller map does not cut the
+    window short, so every size does the same work); it is never a prior.
+    """
+    view, K = inputs.map_view, inputs.undistorter.output.K
+    corners = frame_corners(*inputs.undistorter.output.size)
+    width, height = view.camera.size
+    kept = set()
+    for frame in report.frames:
+        truth = inputs.ground_truth.track.interpolate(frame.stamp)
+        if truth is None:
+            continue
+        outline = apply_homography(view.homography_from(truth, K), corners)
+        if (outline.min() >= INSIDE_MARGIN_PX and outline[:, 0].max() <= width - 1 -
+                INSIDE_MARGIN_PX and outline[:, 1].max() <= height - 1 - INSIDE_MARGIN_PX):
+            kept.add(frame.index)
+    return frozenset(kept)
+
+
+def _shared(reports: Sequence[AlgorithmReport], mode: str,
+            among: frozenset[int] | None = None) -> set[int]:
+    """Frames every report ran in ``mode`` (and timed), optionally only those in ``among``."""
     shared = set.intersection(*({f.index for f in r.frames if f.mode == mode
                                  and math.isfinite(f.ms)} for r in reports))
-    return [float(np.median([f.ms for f in r.frames if f.index in shared])) if shared
-            else math.nan for r in reports]
+    return shared if among is None else shared & among
+
+
+def _median_ms(report: AlgorithmReport, frames: set[int]) -> float:
+    return (float(np.median([f.ms for f in report.frames if f.index in frames])) if frames
+            else math.nan)
 
 
 def map_size_table(runs: Sequence[MapSizeRun]) -> str:
-    """Markdown: load cold and cached, memory, prior-aided and global ms per side, the ratio."""
+    """Markdown: load cold and cached, memory, prior-aided and global ms per side, the ratio.
+
+    Prior-aided frames are compared twice: all those every size ran prior-aided, and those of
+    them whose footprint lies inside the smallest map (``inside``: where every size does the
+    same work; a smaller map than the frame's footprint cuts the window, and the work, short).
+    """
     lines = ['| algorithm | map px | features | index MiB | load cold s | load cached s | '
-             'resident MiB | prior frames | prior ms | × first | global frames | global ms |',
-             '| --- |' + ' ---: |' * 11]
+             'resident MiB | prior frames | prior ms | × first | inside frames | inside ms | '
+             '× first | global frames | global ms |', '| --- |' + ' ---: |' * 14]
     for algorithm in dict.fromkeys(run.algorithm for run in runs):
         group = [run for run in runs if run.algorithm == algorithm]
         reports = [run.report for run in group]
-        prior, global_ = _medians(reports, 'prior'), _medians(reports, 'global')
-        shared = len(set.intersection(*({f.index for f in r.frames if f.mode == 'prior'}
-                                        for r in reports)))
-        for run, prior_ms, global_ms in zip(group, prior, global_, strict=True):
+        prior = _shared(reports, 'prior')
+        inside = _shared(reports, 'prior', frozenset.intersection(*(r.inside for r in group)))
+        global_ = _shared(reports, 'global')
+        first_prior, first_inside = (_median_ms(reports[0], prior),
+                                     _median_ms(reports[0], inside))
+        for run in group:
+            prior_ms, inside_ms = _median_ms(run.report, prior), _median_ms(run.report, inside)
             globals_ = sum(f.mode in ('global', 'lost') for f in run.report.frames)
             lines.append(
                 f'| {algorithm} | {run.side}² | {run.cold.features} | '
                 f'{run.cold.bytes / 2 ** 20:.0f} | {run.cold.seconds:.1f} | '
-                f'{run.cached.seconds:.1f} | {run.resident_mib:.0f} | {shared} | '
-                f'{prior_ms:.1f} | {prior_ms / prior[0]:.2f} | {globals_} | {global_ms:.0f} |')
+                f'{run.cached.seconds:.1f} | {run.resident_mib:.0f} | {len(prior)} | '
+                f'{prior_ms:.1f} | {prior_ms / first_prior:.2f} | {len(inside)} | '
+                f'{inside_ms:.1f} | {inside_ms / first_inside:.2f} | {globals_} | '
+                f'{_median_ms(run.report, global_):.0f} |')
     return '\n'.join(lines)

@@ -135,17 +135,31 @@ def test_calibrate_writes_a_fit_that_evaluate_takes(sweep, tmp_path):
     assert set(fit.flight_algorithms) == {'ORB'} and fit.flight_tuned_on == (sweep.name,)
     assert run.stdout.count('| ORB |') == 2 and 'flight mode:' in run.stdout
     assert 'fitted by: feature-localizer calibrate' in calibration.read_text()
-    # evaluated with it, the frames the fit saw fall inside their ellipsoid as fitted, in both
-    # modes (each with its own fit)
-    for mode in ('frame', 'flight'):
-        out = tmp_path / f'{mode}.json'
+    raw = tmp_path / 'raw.yaml'
+    raw.write_text('algorithms: {}\n', encoding='utf-8')  # no fits: the raw covariance
+
+    def evaluated(mode: str, covariance: Path) -> dict:
+        out = tmp_path / f'{mode}_{covariance.stem}.json'
         run = subprocess.run([command, 'evaluate', str(sweep), '--algorithm', 'ORB', '--every',
-                              '2', '--mode', mode, '--covariance-calibration', str(calibration),
+                              '2', '--mode', mode, '--covariance-calibration', str(covariance),
                               '--json', str(out)], capture_output=True, text=True, timeout=600)
         assert run.returncode == 0, run.stderr
         document = json.loads(out.read_text())
         assert document['frames_with_covariance'] > 10
-        assert 0.85 <= document['inside_95_ellipsoid'] <= 1.0, (mode, document)
+        return document
+
+    # frame mode: evaluated with the fit, the frames it saw fall inside their ellipsoid as fitted
+    assert 0.85 <= evaluated('frame', calibration)['inside_95_ellipsoid'] <= 1.0
+    # flight mode takes its own fit: the covariance feeds back into the flight (the gate, the
+    # track's windows), so later frames differ between runs, but a first global search is the
+    # same measurement in both, its covariance scaled by the flight fit's factor
+    fitted, unfitted = evaluated('flight', calibration), evaluated('flight', raw)
+    first = [next(f for f in run['per_frame'] if f['localized']) for run in (fitted, unfitted)]
+    assert first[0]['index'] == first[1]['index'] and first[0]['mode'] == 'global'
+    factor = fit.flight_algorithms['ORB'].factor(1.0 / first[0]['scale'])
+    assert factor != pytest.approx(fit.algorithms['ORB'].factor(1.0 / first[0]['scale']))
+    assert (np.array(first[0]['covariance']) / np.array(first[1]['covariance'])
+            == pytest.approx(factor, rel=0.02))
     broken = tmp_path / 'broken.yaml'
     broken.write_text('algorithms: {ORB: {variance_factor: -1}}\n', encoding='utf-8')
     run = subprocess.run([command, 'evaluate', str(sweep), '--covariance-calibration',

@@ -12,7 +12,7 @@ def resident_mib() -> float:
     try:
         pages = int(Path('/proc/self/statm').read_text(encoding='ascii').split()[1])
     except (OSError, IndexError, ValueError):
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+        return peak_resident_mib()
     return pages * os.sysconf('SC_PAGE_SIZE') / 2 ** 20
 
 

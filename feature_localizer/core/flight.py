@@ -287,16 +287,17 @@ class FlightLocalizer:
 
     # ---- prior-aided matching -------------------------------------------------------------
 
-    def _footprint_in_map(self, prior: Prior) -> FloatArray | None:
+    def _footprint_in_map(self, prior: Prior) -> tuple[FloatArray, bool] | None:
         """Return the prior's predicted outline of the frame's used part in map pixels.
 
-        None if it does not overlap the map. The used part is the frame itself, or for a
-        camera tilted so far that its far edge nears the horizon, the part whose ground is
-        sampled at most `MAX_OBLIQUE_STRETCH` times coarser than at the frame's centre
-        (`ground_facing_part`).
+        None if it does not overlap the map; else the outline and whether the used part was
+        clipped. The used part is the frame itself, or for a camera tilted so far that its far
+        edge nears the horizon, the part whose ground is sampled at most
+        `MAX_OBLIQUE_STRETCH` times coarser than at the frame's centre (`ground_facing_part`).
         """
         H = self._predicted_homography(prior)
-        polygon = ground_facing_part(frame_corners(*self.localizer.frame_camera.size), H)
+        corners = frame_corners(*self.localizer.frame_camera.size)
+        polygon = ground_facing_part(corners, H)
         if polygon is None:
             return None
         outline = apply_homography(H, polygon)
@@ -304,7 +305,7 @@ class FlightLocalizer:
         (x0, y0), (x1, y1) = outline.min(axis=0), outline.max(axis=0)
         if x1 < 0 or y1 < 0 or x0 > map_w - 1 or y0 > map_h - 1:
             return None
-        return outline
+        return outline, polygon is not corners
 
     def _predicted_homography(self, prior: Prior) -> FloatArray:
         """Frame pixels → map pixels, if the camera were where the prior says."""
@@ -326,12 +327,13 @@ class FlightLocalizer:
         localizer = self.localizer
         timer = StageTimer()
         mode = 'prior'
-        outline = self._footprint_in_map(prior)
-        if outline is None:
+        footprint = self._footprint_in_map(prior)
+        if footprint is None:
             self.counts.refuse('prior outside the map')
             return FlightResult(LocalizationResult(0, timings_ms=timer.ms, check='prior',
                                                    failure="the prior's view does not see the "
                                                            'map'), mode, prior)
+        outline, clipped = footprint
         scale = localizer.map_view.scale_change(prior.T_world_cam, localizer.frame_camera.K)
         level = self.index.level_for(scale)
         view_gsd = max(1.0, scale)  # map pixels per view pixel: never finer than the map
@@ -357,9 +359,6 @@ class FlightLocalizer:
                                 mode, prior, level.index)
         crop = np.array([[1.0, 0, -x0], [0, 1.0, -y0], [0, 0, 1.0]])
         to_view = crop @ to_view
-        clipped = len(outline) != 4 or not np.allclose(
-            apply_homography(_inverse(self._predicted_homography(prior)), outline),
-            frame_corners(*localizer.frame_camera.size), atol=1e-6)
         view = _warped(to_gray_uint8(frame), to_view, (x1 - x0 + 1, y1 - y0 + 1),
                        apply_homography(crop @ to_level_gsd, outline) if clipped else None)
         from_map = level.from_map

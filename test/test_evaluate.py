@@ -152,14 +152,21 @@ def test_calibrate_writes_a_fit_that_evaluate_takes(sweep, tmp_path):
     assert 0.85 <= evaluated('frame', calibration)['inside_95_ellipsoid'] <= 1.0
     # flight mode takes its own fit: the covariance feeds back into the flight (the gate, the
     # track's windows), so later frames differ between runs, but a first global search is the
-    # same measurement in both, its covariance scaled by the flight fit's factor
+    # same measurement in both, its covariance scaled by the flight fit's factor, and its
+    # position's floored along the line of sight (this nadir sweep's: vertical, the height long)
     fitted, unfitted = evaluated('flight', calibration), evaluated('flight', raw)
     first = [next(f for f in run['per_frame'] if f['localized']) for run in (fitted, unfitted)]
     assert first[0]['index'] == first[1]['index'] and first[0]['mode'] == 'global'
-    factor = fit.flight_algorithms['ORB'].factor(1.0 / first[0]['scale'])
+    flight_fit = fit.flight_algorithms['ORB']
+    factor = flight_fit.factor(1.0 / first[0]['scale'])
     assert factor != pytest.approx(fit.algorithms['ORB'].factor(1.0 / first[0]['scale']))
-    assert (np.array(first[0]['covariance']) / np.array(first[1]['covariance'])
-            == pytest.approx(factor, rel=0.02))
+    with_fit, without = (np.array(f['covariance']) for f in first)
+    assert with_fit[3:, 3:] == pytest.approx(factor * without[3:, 3:], rel=0.02)
+    floor = with_fit[:3, :3] - factor * without[:3, :3]
+    height = first[0]['height_m']
+    assert floor[2, 2] == pytest.approx((flight_fit.scale_floor * height) ** 2, rel=0.05,
+                                        abs=1e-3 * factor * without[2, 2])
+    assert np.abs(floor[:2, :]).max() <= 0.1 * floor[2, 2] + 1e-3 * factor * without[2, 2]
     broken = tmp_path / 'broken.yaml'
     broken.write_text('algorithms: {ORB: {variance_factor: -1}}\n', encoding='utf-8')
     run = subprocess.run([command, 'evaluate', str(sweep), '--covariance-calibration',

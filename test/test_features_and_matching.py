@@ -108,6 +108,32 @@ def test_flann_finds_most_of_the_exact_matches(name, crop):
     assert len(pairs['flann'] & pairs['bruteforce']) >= 0.7 * len(pairs['bruteforce'])
 
 
+@pytest.mark.parametrize('name', ['SIFT', 'ORB'])
+def test_guided_matching_keeps_a_repeated_feature_near_its_prediction_only(name, crop):
+    """A texture repeated twice in the map defeats the ratio test; a prediction resolves it."""
+    algorithm = create_feature_algorithm(name, max_features=800)
+    frame = algorithm.detect_and_compute(crop[:, :700])
+    once = algorithm.detect_and_compute(crop[:, 40:740])  # the frame's texture, shifted 40 px
+    # the map holds that texture twice: as it is, and again 2000 px further right
+    twice = np.concatenate([once.descriptors, once.descriptors])
+    map_xy = np.concatenate([once.points_xy, once.points_xy + [2000.0, 0.0]])
+    matcher = DescriptorMatcher(algorithm.norm)
+    matcher.set_map(twice)
+    assert len(matcher.match(frame.descriptors)) < 0.05 * len(frame.descriptors)
+    # predicted 5 px off where each frame feature truly lies in the first copy
+    predicted = frame.points_xy - [40.0, 0.0] + [3.0, 4.0]
+    guided = matcher.match_near(frame.descriptors, predicted, map_xy, radius=20.0)
+    shift = frame.points_xy[guided.frame_idx] - map_xy[guided.map_idx]
+    assert len(guided) > 0.2 * len(frame.descriptors)
+    assert np.mean(np.linalg.norm(shift - [40, 0], axis=1) < 2) > 0.9
+    # predicted near the second copy, they match there; predicted far from both, not at all
+    there = matcher.match_near(frame.descriptors, predicted + [2000.0, 0.0], map_xy, 20.0)
+    assert len(there) == pytest.approx(len(guided), rel=0.1)
+    assert np.all(map_xy[there.map_idx, 0] >= 2000.0 - 20.0)
+    assert len(matcher.match_near(frame.descriptors, predicted + [1000.0, 0.0], map_xy,
+                                  20.0)) == 0
+
+
 def test_matching_before_the_map_is_set_is_a_programming_error():
     with pytest.raises(RuntimeError, match='set_map'):
         DescriptorMatcher(cv2.NORM_L2).match(np.zeros((3, 128), np.float32))

@@ -245,14 +245,25 @@ def test_a_prior_aided_view_is_correct_where_frame_mode_breaks(scene, orb_flight
 
 
 def test_a_fix_that_disagrees_with_a_confident_prior_is_gated(scene, orb_flight):
+    """Off by 5 map pixels, within the guided matching's smallest radius, but 17 σ away."""
     truth, frame = _view(scene, -0.3, 0.2, 1.0, 0.0)
-    wrong_yaw = RigidTransform.from_rotation_translation(rotation_about_z(25.0) @ truth.R,
-                                                         truth.t)
+    shift = 5 * scene.map_view.gsd_m
+    off = RigidTransform.from_rotation_translation(truth.R, truth.t + [shift, 0.0, 0.0])
     gated_before = orb_flight.counts.gated
-    outcome = orb_flight.localize(frame, 0.0, prior=Prior(wrong_yaw, 0.01, 0.01, 1.0, 1.0))
+    outcome = orb_flight.localize(frame, 0.0, prior=Prior(off, shift / 17, 1e-4, 0.05, 0.05))
     assert outcome.result.check == 'gate' and not outcome.localized
     assert outcome.result.T_world_cam is None and 'σ from the prior' in outcome.result.failure
     assert orb_flight.counts.gated == gated_before + 1
+
+
+def test_a_confident_prior_25_degrees_off_gives_no_pose(scene, orb_flight):
+    """Guided matching finds nothing consistent where the prior says; nothing is reported."""
+    truth, frame = _view(scene, -0.3, 0.2, 1.0, 0.0)
+    wrong_yaw = RigidTransform.from_rotation_translation(rotation_about_z(25.0) @ truth.R,
+                                                         truth.t)
+    outcome = orb_flight.localize(frame, 0.0, prior=Prior(wrong_yaw, 0.01, 0.01, 1.0, 1.0))
+    assert not outcome.localized and outcome.result.T_world_cam is None
+    assert outcome.result.check in ('gate', 'homography', 'support', 'spread', 'uniqueness')
 
 
 def test_an_initial_pose_off_the_map_is_refused(orb_flight):

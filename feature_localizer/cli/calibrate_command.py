@@ -67,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
                         '--algorithm', *algorithms, '--every', str(args.every),
                         '--mode', *dict.fromkeys(args.mode)])
     write_calibration(args.out, calibration, command)
-    print(f'(fitted so that 95 % of the raw NEES fall inside χ²₃ = {CHI2_3DOF_95}); written to '
+    print(f'(fitted so that 95 % of the errors across the line of sight fall inside their 95 % '
+          f'ellipse, and with the floor 95 % of all inside χ²₃ = {CHI2_3DOF_95}); written to '
           f'{args.out}')
     return 0
 
@@ -80,8 +81,8 @@ def _print_fits(mode: str, fits: dict[str, AlgorithmCalibration]) -> None:
     near = f'{NEAR_SCALE:g}×'
     print(f'{mode} mode:')
     print(f'| algorithm | frames ≤ {near} | frames > {near} | variance factor | '
-          'scale exponent |')
-    print('| --- | ---: | ---: | ---: | ---: |')
+          'scale exponent | scale floor |')
+    print('| --- | ---: | ---: | ---: | ---: | ---: |')
     for name, fit in fits.items():
         print(f'| {name} | {fit.frames} | {fit.far_frames} | {fit.variance_factor:.3f} | '
-              f'{fit.scale_exponent:.3f} |')
+              f'{fit.scale_exponent:.3f} | {100 * fit.scale_floor:.3f} % |')

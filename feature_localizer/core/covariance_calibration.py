@@ -1,4 +1,4 @@
-"""Calibration of the pose covariance against ground truth: a variance factor per algorithm.
+"""Calibration of the pose covariance against ground truth: per algorithm, a factor and a floor.
 
 `pose_refinement.pose_covariance` scales (JᵀJ)⁻¹ by the residuals it sees, which assumes that
 the points' errors are independent and as large as the residuals say. They are not quite: a
@@ -6,17 +6,31 @@ detector's keypoints share errors that no number of matches averages away (its l
 in scale space, the resampling of frame and map), and matching a frame against a map of
 another ground sampling distance pairs keypoints of different octaves, whose errors the
 frame's residuals understate. So the raw covariance is off by a factor of its own, which grows
-with the scale change. It is measured, not guessed:
+with the scale change, and by a floor: the octaves' positions disagree by a small *relative
+scale*, the same for every point of a frame, which moves the camera along its line of sight to
+the ground (a nadir camera: up or down) however many points there are. Both are measured, not
+guessed:
 
-    calibrated covariance = f₀ · max(1, s)^p · raw covariance
+    calibrated covariance = f₀ · max(1, s)^p · raw covariance + (κ · v)(κ · v)ᵀ
 
 with s the scale change at the pose (`scale_change`: frame GSD over map GSD; above 1 the frame
-is the coarser). On flights with ground truth, every localized frame's position NEES e·Σ⁻¹·e
-with the raw covariance gives the fit: f₀ puts 95 % of the frames with s ≤ `NEAR_SCALE`
-inside their 95 % ellipsoid (the 95th percentile of their NEES over χ²₃(0.95) = 7.815), and p
-(≥ 0) does the same for the frames of larger s. A factor below 1 is kept: where the residuals
-overstate the errors (AKAZE's), a covariance too large is as wrong as one too small, and makes
-the integrity checks reject good fixes.
+is the coarser), v the camera's line of sight (`sight_vector`: from the ground point on its
+optical axis to the camera, m) and κ the relative scale floor (position block only; a scale
+error leaves the orientation alone). On flights with ground truth, every localized frame's
+position error e and raw covariance give the fit: the errors across the line of sight (where
+the floor adds nothing; 2 degrees of freedom) give f₀ — 95 % of the frames with s ≤
+`NEAR_SCALE` inside their 95 % ellipse, the 95th percentile of their NEES over χ²₂(0.95) =
+5.991 — and p (≥ 0) the same for the frames of larger s; then κ (≥ 0, the smallest that does)
+puts 95 % of all the frames inside their 95 % ellipsoid in all three axes (NEES e·Σ⁻¹·e over
+χ²₃(0.95) = 7.815). A factor below 1 is kept: where the residuals overstate the errors
+(AKAZE's), a covariance too large is as wrong as one too small, and makes the integrity checks
+reject good fixes.
+
+Why the floor: without it, one factor has to cover the height errors of a few tenths of a
+percent that the octaves' scale bias gives (measured in flight mode: up to 0.2 % of height on
+the envelope, against a raw σ of 0.03 %); the factor then inflates the horizontal position and
+the tilt as much, and a fix from a sliver of map at the top of a descent has a protection level
+beyond the alert limit though it is right to 1 %.
 
 A calibration file (``config/covariance_calibration.yaml``, written by ``feature-localizer
 calibrate``)::
@@ -26,10 +40,11 @@ calibrate``)::
       SIFT: {variance_factor: 2.25, scale_exponent: 0.0, frames: 361, far_frames: 120}
     flight_tuned_on: [hover_rotate, z_sweep, envelope]
     flight_algorithms:
-      SIFT: {variance_factor: 1.5, scale_exponent: 3.1, frames: 603, far_frames: 458}
+      SIFT: {variance_factor: 1.5, scale_exponent: 0.4, scale_floor: 0.0006, frames: 603,
+             far_frames: 458}
 
-An algorithm without an entry gets the largest factor and exponent of the file (the most
-cautious known).
+``scale_floor`` (κ) may be left out (0: no floor). An algorithm without an entry gets the
+largest factor, exponent and floor of the file (the most cautious known).
 
 Flight mode (`flight`) matches a view resampled to the map's GSD, heading and nadir, so its raw
 covariance is off by other factors than frame mode's: it has fits of its own, under
@@ -40,41 +55,75 @@ flight mode). A file without them gives flight mode frame mode's fits.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 import math
 import os
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from feature_localizer.core.pose_refinement import PoseCovariance
+from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 from feature_localizer.core.yaml_config import load_yaml_mapping, require
 from feature_localizer.errors import ConfigError
 from feature_localizer.package_files import package_file
 
 #: χ² of 3 degrees of freedom at 95 %: the 95 % position ellipsoid.
 CHI2_3DOF_95 = 7.815
+#: χ² of 2 degrees of freedom at 95 %: the 95 % ellipse across the line of sight.
+CHI2_2DOF_95 = 5.991
 #: Share of the tuning frames the fit puts inside their 95 % ellipsoid.
 TUNING_SHARE = 0.95
 #: Frames up to this scale change fit the factor; those beyond it, the exponent.
 NEAR_SCALE = 1.25
 #: Largest exponent the fit tries.
 MAX_EXPONENT = 4.0
+#: Largest relative scale floor the fit tries (and a file may hold).
+MAX_SCALE_FLOOR = 0.1
+#: A line of sight is taken at least this steep (its cosine to the vertical), so that a camera
+#: looking at the horizon does not get an unbounded floor.
+MIN_SIGHT_COSINE = 0.2
 #: The packaged calibration, relative to the package's share folder.
 PACKAGED = 'config/covariance_calibration.yaml'
 
 
 @dataclass(frozen=True)
 class AlgorithmCalibration:
-    """One algorithm's fit: f₀, p, and the frames each was fitted on."""
+    """One algorithm's fit: f₀, p, κ, and the frames they were fitted on."""
 
     variance_factor: float = 1.0
     scale_exponent: float = 0.0
     frames: int = 0
     far_frames: int = 0
+    #: κ: the relative scale error no number of points averages away.
+    scale_floor: float = 0.0
 
     def factor(self, scale: float) -> float:
         """Return f₀ · max(1, scale)^p."""
         return float(self.variance_factor * max(1.0, scale) ** self.scale_exponent)
+
+    def calibrated(self, raw: PoseCovariance, T_world_cam: RigidTransform,
+                   scale: float) -> PoseCovariance:
+        """Return ``raw`` calibrated at the pose ``T_world_cam`` of scale change ``scale``."""
+        covariance = raw.covariance * self.factor(scale)
+        if self.scale_floor:
+            v = self.scale_floor * sight_vector(T_world_cam)
+            covariance = covariance.copy()
+            covariance[:3, :3] += np.outer(v, v)
+        return PoseCovariance(covariance, raw.rms_px, raw.points)
+
+
+def sight_vector(T_world_cam: RigidTransform) -> FloatArray:
+    """Return the camera's position minus the ground point (world z = 0) on its optical axis.
+
+    A relative error ε of the view's scale about that point moves the camera by ε times this
+    vector. Its steepness is taken as at least `MIN_SIGHT_COSINE`.
+    """
+    axis = np.asarray(T_world_cam.R, np.float64)[:, 2]  # the optical axis, world
+    height = float(T_world_cam.t[2])
+    down = max(-float(axis[2]), MIN_SIGHT_COSINE)
+    return np.asarray(-axis * (height / down), np.float64)
 
 
 @dataclass(frozen=True)
@@ -100,7 +149,8 @@ class CovarianceCalibration:
         if not fits:
             return AlgorithmCalibration()
         return AlgorithmCalibration(max(f.variance_factor for f in fits.values()),
-                                    max(f.scale_exponent for f in fits.values()))
+                                    max(f.scale_exponent for f in fits.values()),
+                                    scale_floor=max(f.scale_floor for f in fits.values()))
 
     def document(self) -> dict[str, object]:
         """Return the yaml document of this calibration."""
@@ -115,17 +165,23 @@ class CovarianceCalibration:
 def _fits_document(fits: Mapping[str, AlgorithmCalibration]) -> dict[str, object]:
     return {name: {'variance_factor': round(fit.variance_factor, 3),
                    'scale_exponent': round(fit.scale_exponent, 3),
+                   **({'scale_floor': float(f'{fit.scale_floor:.3g}')} if fit.scale_floor
+                      else {}),
                    'frames': fit.frames, 'far_frames': fit.far_frames}
             for name, fit in fits.items()}
 
 
-def _share_factor(values: Sequence[float] | np.ndarray) -> float:
-    """Return the factor that puts `TUNING_SHARE` of NEES ``values`` inside the ellipsoid."""
-    return float(np.quantile(values, TUNING_SHARE)) / CHI2_3DOF_95
+def _share_factor(values: Sequence[float] | np.ndarray, chi2: float = CHI2_3DOF_95) -> float:
+    """Return the factor that puts `TUNING_SHARE` of NEES ``values`` inside ``chi2``."""
+    return float(np.quantile(values, TUNING_SHARE)) / chi2
 
 
-def fit_calibration(raw_nees: Sequence[float], scales: Sequence[float]) -> AlgorithmCalibration:
-    """Fit f₀ and p to frames' raw-covariance NEES and scale changes (module docstring).
+def fit_calibration(errors: ArrayLike, covariances: ArrayLike, sights: ArrayLike,
+                    scales: ArrayLike) -> AlgorithmCalibration:
+    """Fit f₀, p and κ to frames' position errors and raw covariances (module docstring).
+
+    ``errors`` are estimate minus truth (N × 3, m), ``covariances`` the raw position blocks
+    (N × 3 × 3), ``sights`` the `sight_vector` of each estimate, ``scales`` the scale changes.
 
     Raises
     ------
@@ -133,27 +189,70 @@ def fit_calibration(raw_nees: Sequence[float], scales: Sequence[float]) -> Algor
         Without frames at a scale change up to `NEAR_SCALE` to fit f₀ on.
 
     """
-    nees = np.asarray(raw_nees, np.float64)
+    e = np.asarray(errors, np.float64).reshape(-1, 3)
+    covariance = np.asarray(covariances, np.float64).reshape(-1, 3, 3)
+    sight = np.asarray(sights, np.float64).reshape(-1, 3)
     scale = np.asarray(scales, np.float64)
-    usable = np.isfinite(nees) & np.isfinite(scale)
-    nees, scale = nees[usable], scale[usable]
+    usable = (np.isfinite(e).all(axis=1) & np.isfinite(covariance).all(axis=(1, 2))
+              & np.isfinite(sight).all(axis=1) & (np.linalg.norm(sight, axis=1) > 0)
+              & np.isfinite(scale))
+    e, covariance, sight, scale = e[usable], covariance[usable], sight[usable], scale[usable]
     near = scale <= NEAR_SCALE
     if not near.any():
         raise ValueError(f'no localized frame with ground truth and a covariance at a scale '
                          f'change up to {NEAR_SCALE:g} to fit on')
-    factor = _share_factor(nees[near])
-    far_nees, far_scale = nees[~near], scale[~near]
-    exponent = 0.0
-    if len(far_nees) and _share_factor(far_nees / factor) > 1.0:
-        low, high = 0.0, MAX_EXPONENT
-        for _ in range(50):  # the share factor falls as p grows: bisect for 1
-            exponent = (low + high) / 2
-            if _share_factor(far_nees / (factor * far_scale ** exponent)) > 1.0:
-                low = exponent
-            else:
-                high = exponent
-        exponent = high
-    return AlgorithmCalibration(factor, exponent, int(near.sum()), int((~near).sum()))
+    across = _nees_across(e, covariance, sight)
+    factor = _share_factor(across[near], CHI2_2DOF_95)
+    exponent = _fitted_exponent(across[~near] / factor, scale[~near])
+    fit = AlgorithmCalibration(factor, exponent, int(near.sum()), int((~near).sum()))
+    return replace(fit, scale_floor=_fitted_floor(e, covariance * np.array(
+        [fit.factor(s) for s in scale])[:, None, None], sight))
+
+
+def _nees_across(e: FloatArray, covariance: FloatArray, sight: FloatArray) -> FloatArray:
+    """NEES of the errors' part across each line of sight (its marginal, 2 degrees of freedom)."""
+    u = sight / np.linalg.norm(sight, axis=1)[:, None]
+    helper = np.where(np.abs(u[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    b1 = np.cross(u, helper)
+    b1 /= np.linalg.norm(b1, axis=1)[:, None]
+    basis = np.stack([b1, np.cross(u, b1)], axis=2)  # N × 3 × 2, across the line of sight
+    e2 = np.einsum('nij,ni->nj', basis, e)
+    covariance2 = np.einsum('nik,nij,njl->nkl', basis, covariance, basis)
+    return np.asarray(np.einsum('ni,ni->n', e2, np.linalg.solve(covariance2, e2[..., None])[
+        ..., 0]), np.float64)
+
+
+def _fitted_exponent(nees: FloatArray, scale: FloatArray) -> float:
+    """Return the smallest p ≥ 0 that puts 95 % of ``nees`` / s^p inside the 95 % ellipse."""
+    if not len(nees) or _share_factor(nees, CHI2_2DOF_95) <= 1.0:
+        return 0.0
+    low, high = 0.0, MAX_EXPONENT
+    for _ in range(50):  # the share factor falls as p grows: bisect for 1
+        exponent = (low + high) / 2
+        if _share_factor(nees / scale ** exponent, CHI2_2DOF_95) > 1.0:
+            low = exponent
+        else:
+            high = exponent
+    return high
+
+
+def _fitted_floor(e: FloatArray, covariance: FloatArray, sight: FloatArray) -> float:
+    """Return the smallest κ ≥ 0 that puts 95 % of the 3-D NEES inside the 95 % ellipsoid."""
+    def share(floor: float) -> float:
+        total = covariance + floor ** 2 * np.einsum('ni,nj->nij', sight, sight)
+        nees = np.einsum('ni,ni->n', e, np.linalg.solve(total, e[..., None])[..., 0])
+        return _share_factor(nees)
+
+    if share(0.0) <= 1.0:
+        return 0.0
+    low, high = 0.0, MAX_SCALE_FLOOR
+    for _ in range(50):  # the share falls as κ grows
+        floor = (low + high) / 2
+        if share(floor) > 1.0:
+            low = floor
+        else:
+            high = floor
+    return high
 
 
 def load_covariance_calibration(path: str | os.PathLike[str]) -> CovarianceCalibration:
@@ -197,8 +296,12 @@ def _read_fits(algorithms: object, path: str | os.PathLike[str], section: str
             raise ConfigError(path, f'{key}.variance_factor', f'must be > 0, got {factor:g}')
         if exponent < 0.0:
             raise ConfigError(path, f'{key}.scale_exponent', f'must be ≥ 0, got {exponent:g}')
+        floor = _number(fit.get('scale_floor', 0.0), path, f'{key}.scale_floor')
+        if not 0.0 <= floor <= MAX_SCALE_FLOOR:
+            raise ConfigError(path, f'{key}.scale_floor',
+                              f'must be in [0, {MAX_SCALE_FLOOR:g}], got {floor:g}')
         fits[str(name)] = AlgorithmCalibration(factor, exponent, int(fit.get('frames', 0)),
-                                               int(fit.get('far_frames', 0)))
+                                               int(fit.get('far_frames', 0)), floor)
     return fits
 
 

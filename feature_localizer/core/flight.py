@@ -79,6 +79,9 @@ WINDOW_FEATURES_PER_VIEW_FEATURE = 4
 #: A frame's part whose ground is sampled more than this many times coarser than at its centre
 #: (a far edge near the horizon) is left out of the view (`ground_facing_part`).
 MAX_OBLIQUE_STRETCH = 4.0
+#: Smallest radius of guided matching, level pixels: a keypoint's own localisation error, and
+#: its octave's, however certain the prior.
+MIN_GUIDE_RADIUS = 8.0
 #: A level with more features than this is searched with FLANN, not brute force.
 FLANN_ABOVE = 60000
 
@@ -379,7 +382,10 @@ class FlightLocalizer:
         window_features = _subset(level.features, _strongest(level, window, limit))
         matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
         matcher.set_map(window_features.descriptors)
-        found = self._match(features, window_features, level, space, timer, matcher)
+        # guided: a view feature's candidates lie within the margin of where the prior puts it
+        level_from_view = from_map @ _inverse(crop @ to_level_gsd)
+        guide = (level_from_view, max(margin / level.factor, MIN_GUIDE_RADIUS))
+        found = self._match(features, window_features, level, space, timer, matcher, guide)
         outcome = self._solved(features, len(window), found, space, timer, mode, level, prior)
         return self._gated(outcome)
 
@@ -455,8 +461,20 @@ class FlightLocalizer:
     # ---- shared ---------------------------------------------------------------------------
 
     def _match(self, features: Features, map_features: Features, level: MapLevel,
-               space: MatchSpace, timer: StageTimer, matcher: DescriptorMatcher) -> FeatureMatch:
-        matches = matcher.match(features.descriptors)
+               space: MatchSpace, timer: StageTimer, matcher: DescriptorMatcher,
+               guide: tuple[FloatArray, float] | None = None) -> FeatureMatch:
+        """Match and fit the homography.
+
+        ``guide`` (view → level, a radius in level pixels) restricts each feature's candidates
+        to those near where it predicts it (`DescriptorMatcher.match_near`).
+        """
+        if guide is None:
+            matches = matcher.match(features.descriptors)
+        else:
+            level_from_view, radius = guide
+            matches = matcher.match_near(features.descriptors,
+                                         apply_homography(level_from_view, features.points_xy),
+                                         map_features.points_xy, radius)
         timer.lap('match')
         view_xy = features.points_xy[matches.frame_idx]
         level_xy = map_features.points_xy[matches.map_idx]

@@ -373,9 +373,9 @@ class Localizer:
             T_world_cam = refine_on_plane(T_world_cam, frame_points, world_points,
                                           self.frame_camera.K)
         scale = self.map_view.scale_change(T_world_cam, self.frame_camera.K)
-        covariance = pose_covariance(T_world_cam, frame_points, world_points,
-                                     self.frame_camera.K).scaled(
-                                         self.calibration_fit(mode).factor(scale))
+        covariance = self.calibration_fit(mode).calibrated(
+            pose_covariance(T_world_cam, frame_points, world_points, self.frame_camera.K),
+            T_world_cam, scale)
         spread = inlier_spread(frame_points, H, self.frame_camera.size,
                                self.map_view.camera.size)
         rejected = self._integrity_failure(space, found, H, T_world_cam, covariance, spread)

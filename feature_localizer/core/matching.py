@@ -3,6 +3,13 @@
 The map's descriptors are given once (`DescriptorMatcher.set_map`) and indexed once; each frame
 is then matched against them. Brute force or FLANN (randomised KD-trees for float descriptors,
 LSH for binary ones, Muja & Lowe 2009) is chosen by the descriptor type.
+
+Guided matching (`DescriptorMatcher.match_near`; Hartley & Zisserman 2004, "Multiple View
+Geometry", §11.8, as "search by projection" in visual SLAM): when a prior predicts where each
+frame feature lies in the map, only map features within a radius of that prediction are its
+candidates, and the ratio test compares the best two of those. A descriptor that resembles
+many across the window, but only one near its predicted place, is then kept, and one that
+resembles something far away cannot be matched to it.
 """
 
 from __future__ import annotations
@@ -16,6 +23,9 @@ from numpy.typing import NDArray
 
 #: Matching back-ends.
 METHODS = ('bruteforce', 'flann')
+#: Nearest neighbours in descriptor space a guided match looks among for the ones near its
+#: predicted place; beyond them, the k-th distance bounds the second-best near one from below.
+GUIDED_NEIGHBOURS = 10
 
 
 @dataclass(frozen=True)
@@ -99,6 +109,50 @@ class DescriptorMatcher:
         if not kept:
             return _empty()
         frame_idx, map_idx, distance = (np.array(column) for column in zip(*kept, strict=True))
+        return self._checked(frame, frame_idx, map_idx, distance)
+
+    def match_near(self, descriptors: NDArray[Any], predicted_xy: NDArray[np.float64],
+                   map_xy: NDArray[np.float64], radius: float) -> Matches:
+        """Guided ratio-test matches (module docstring).
+
+        ``predicted_xy`` (M × 2) is where each frame descriptor's keypoint is predicted in the
+        map's pixels, ``map_xy`` (N × 2) where the map's keypoints are; a map keypoint more
+        than ``radius`` pixels from the prediction is not a candidate.
+        """
+        if self._map_descriptors is None:
+            raise RuntimeError('set_map() must be called before match_near()')
+        frame = self._prepared(descriptors)
+        k = min(GUIDED_NEIGHBOURS, len(self._map_descriptors))
+        if len(frame) == 0 or k < 2:
+            return _empty()
+        pairs = self._forward.knnMatch(frame, k=k)
+        train = np.full((len(frame), k), -1, np.int64)
+        distance = np.full((len(frame), k), np.inf, np.float32)
+        for row, found in enumerate(pairs):
+            train[row, :len(found)] = [m.trainIdx for m in found]
+            distance[row, :len(found)] = [m.distance for m in found]
+        offset = (np.asarray(map_xy, np.float64)[np.maximum(train, 0)]
+                  - np.asarray(predicted_xy, np.float64)[:, None, :])
+        near = (train >= 0) & (np.einsum('nkj,nkj->nk', offset, offset) <= radius * radius)
+        first = np.argmax(near, axis=1)
+        rows = np.arange(len(frame))
+        has_first = near[rows, first]
+        later = near.copy()
+        later[rows, first] = False
+        second = np.argmax(later, axis=1)
+        # the second-best near one, or (none among the k) at least the k-th distance
+        second_distance = np.where(later[rows, second], distance[rows, second],
+                                   distance[:, -1])
+        best_distance = distance[rows, first]
+        keep = has_first & (best_distance < self.config.ratio * second_distance)
+        if not keep.any():
+            return _empty()
+        return self._checked(frame, rows[keep], train[rows, first][keep], best_distance[keep])
+
+    def _checked(self, frame: NDArray[Any], frame_idx: NDArray[Any], map_idx: NDArray[Any],
+                 distance: NDArray[Any]) -> Matches:
+        """Return the matches, cross-checked if configured."""
+        assert self._map_descriptors is not None
         if self.config.mutual:
             candidates = np.unique(map_idx)
             best_frame_for_map = np.full(len(self._map_descriptors), -1)
@@ -106,8 +160,8 @@ class DescriptorMatcher:
                 best_frame_for_map[candidates[m.queryIdx]] = m.trainIdx
             agree = best_frame_for_map[map_idx] == frame_idx
             frame_idx, map_idx, distance = frame_idx[agree], map_idx[agree], distance[agree]
-        return Matches(frame_idx.astype(np.int64), map_idx.astype(np.int64),
-                       distance.astype(np.float32))
+        return Matches(np.asarray(frame_idx, np.int64), np.asarray(map_idx, np.int64),
+                       np.asarray(distance, np.float32))
 
     def _prepared(self, descriptors: NDArray[Any]) -> NDArray[Any]:
         if self._binary:

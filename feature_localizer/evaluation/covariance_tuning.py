@@ -3,8 +3,9 @@
 Each algorithm runs over the datasets (in frame mode or flight mode) with the raw covariance
 (`CovarianceCalibration()`) and the integrity checks on but the one that reads the covariance
 (``uncertainty``: its alert limit infinite), so the fit describes the poses that can be
-reported without depending on itself; the position NEES and the scale change of its localized
-frames, pooled over the datasets, give its factor and exponent (`fit_calibration`).
+reported without depending on itself; the position errors, raw covariances, lines of sight and
+scale changes of its localized frames, pooled over the datasets, give its factor, exponent and
+scale floor (`fit_calibration`).
 """
 
 from __future__ import annotations
@@ -14,12 +15,14 @@ import math
 import os
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from feature_localizer.core.covariance_calibration import (
     AlgorithmCalibration,
     CovarianceCalibration,
     fit_calibration,
+    sight_vector,
 )
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.evaluation.dataset_evaluation import DatasetEvaluation, evaluate_dataset
@@ -48,12 +51,15 @@ def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Seque
                    for folder in folders]
     fits: dict[str, AlgorithmCalibration] = {}
     for index, name in enumerate(algorithms):
-        fitted = [(f.position_nees, 1.0 / f.scale)
-                  for evaluation in evaluations for f in evaluation.reports[index].frames
+        frames = [f for evaluation in evaluations for f in evaluation.reports[index].frames
                   if f.position_nees is not None]
         try:
             fits[evaluations[0].reports[index].algorithm] = fit_calibration(
-                [nees for nees, _ in fitted], [scale for _, scale in fitted])
+                np.array([f.position_error_xyz_m for f in frames]).reshape(-1, 3),
+                np.array([f.covariance for f in frames]).reshape(-1, 6, 6)[:, :3, :3],
+                np.array([sight_vector(f.T_world_est) for f in frames
+                          if f.T_world_est is not None]).reshape(-1, 3),
+                np.array([1.0 / f.scale for f in frames]))
         except ValueError as err:
             raise ValueError(f'{name}: {err}') from err
     return fits, evaluations

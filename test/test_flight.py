@@ -350,3 +350,28 @@ def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_fl
         assert report.correct >= 0.9 * len(report.frames)
         assert {f.mode for f in report.frames} <= {'prior', 'global', 'lost'}
         assert report.frames[first + 1].mode == 'prior'
+
+
+def test_upright_surfs_global_search_turns_the_frame_to_find_a_first_fix(monkeypatch):
+    """USURF cannot match a frame turned 100° from the map; the search's turned copies can."""
+    from feature_localizer.core.features import is_rotation_invariant
+    import feature_localizer.core.flight as flight_module
+
+    assert not is_rotation_invariant('USURF') and not is_rotation_invariant('FAST+BRIEF')
+    assert is_rotation_invariant('SURF') and is_rotation_invariant('FAST+FREAK')
+    small = Scene.wide(sample_image('yellowstone_forest.png')[600:1400, 600:1400])
+    truth = nadir_camera_pose(0.05, -0.03, small.height_at_scale(1.0), 100.0)
+    frame = small.renderer.render(truth)
+    hints = Hints(height_m=float(truth.t[2]), sigma_height_m=0.01 * float(truth.t[2]))
+
+    def first_search(step_deg: float):
+        monkeypatch.setattr(flight_module, 'GLOBAL_TURN_STEP_DEG', step_deg)
+        flight = FlightLocalizer(Localizer(small.map_view, small.camera, 'USURF'), cache_dir='')
+        return flight.localize(frame, 0.0, hints)
+
+    unturned = first_search(360.0)  # the frame only as it is
+    assert unturned.mode == 'global' and not unturned.localized
+    turned = first_search(30.0)
+    assert turned.mode == 'global' and turned.localized, turned.result.failure
+    error = pose_error(turned.result.T_world_cam, truth)
+    assert is_correct(error.position_rel_height, error.rotation_deg)

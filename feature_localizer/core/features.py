@@ -205,6 +205,12 @@ DESCRIPTORS: dict[str, tuple[Callable[[str], Backend], int]] = {
     'DAISY': (lambda det: _contrib.DAISY_create(), cv2.NORM_L2),
 }
 PAIR_DETECTORS = ('ORB', 'BRISK', 'SIFT', 'AKAZE', 'FAST', 'SURF')
+#: Descriptors that ignore the keypoint's orientation as OpenCV builds them (BRIEF's and DAISY's
+#: ``use_orientation`` is off), the one that finds its own (FREAK's ``orientationNormalized``),
+#: and the detector that gives no orientation (FAST's angle is -1).
+UNORIENTED_DESCRIPTORS = ('BRIEF', 'DAISY')
+SELF_ORIENTING_DESCRIPTORS = ('FREAK',)
+UNORIENTED_DETECTORS = ('FAST',)
 #: Complete algorithms, each its own detector and descriptor.
 COMPLETE = tuple(name for name, spec in DETECTORS_AND_DESCRIPTORS.items() if spec.norm is not None)
 
@@ -270,6 +276,11 @@ class FeatureAlgorithm:
     def binary(self) -> bool:
         """Whether descriptors are bit strings compared by Hamming distance."""
         return self.norm in (cv2.NORM_HAMMING, cv2.NORM_HAMMING2)
+
+    @property
+    def rotation_invariant(self) -> bool:
+        """Whether a turned image gives the same descriptors (`is_rotation_invariant`)."""
+        return is_rotation_invariant(self.name)
 
     def detect_and_compute(self, image: ImageArray) -> Features:
         """Detect keypoints and describe them.
@@ -339,6 +350,20 @@ def create_feature_algorithm(name: str, **params: Any) -> FeatureAlgorithm:
     make_descriptor, norm = DESCRIPTORS[descriptor_name]
     return FeatureAlgorithm(name, values, norm, detector, make_descriptor(detector_name), True,
                             spec.keypoint_fix)
+
+
+def is_rotation_invariant(name: str) -> bool:
+    """Whether algorithm ``name`` describes a feature the same however the image is turned.
+
+    Upright SURF does not (by design), nor a pair whose descriptor ignores orientation or
+    whose detector gives none (unless the descriptor finds its own).
+    """
+    detector, descriptor = _split(name)
+    if descriptor is None:
+        return detector != 'USURF'
+    if descriptor in SELF_ORIENTING_DESCRIPTORS:
+        return True
+    return descriptor not in UNORIENTED_DESCRIPTORS and detector not in UNORIENTED_DETECTORS
 
 
 def _split(name: str) -> tuple[str, str | None]:

@@ -82,6 +82,9 @@ MAX_OBLIQUE_STRETCH = 4.0
 #: Smallest radius of guided matching, level pixels: a keypoint's own localisation error, and
 #: its octave's, however certain the prior.
 MIN_GUIDE_RADIUS = 8.0
+#: Step of the frame's turns in a global search for an algorithm that is not rotation
+#: invariant, degrees: upright SURF holds to about ±15° of yaw.
+GLOBAL_TURN_STEP_DEG = 30.0
 #: A level with more features than this is searched with FLANN, not brute force.
 FLANN_ABOVE = 60000
 
@@ -406,36 +409,44 @@ class FlightLocalizer:
     # ---- global search --------------------------------------------------------------------
 
     def _global(self, frame: ImageArray, hints: Hints | None) -> FlightResult:
-        """Match the frame against whole pyramid levels; the best candidate that passes."""
+        """Match the frame against whole pyramid levels; the best candidate that passes.
+
+        An algorithm that is not rotation invariant (upright SURF) is given the frame turned
+        in steps of `GLOBAL_TURN_STEP_DEG` as well, as GisNav turns its map to the heading:
+        without a prior nothing says how the frame is turned from the map.
+        """
         mode = 'lost' if self._lost else 'global'
         localizer = self.localizer
         scales = self._global_scales(hints)
+        turns = ((0.0,) if localizer.algorithm.rotation_invariant
+                 else tuple(np.arange(0.0, 360.0, GLOBAL_TURN_STEP_DEG)))
         gray = to_gray_uint8(frame)
-        native: Features | None = None
         best: FlightResult | None = None
-        for scale in scales:
-            timer = StageTimer()
-            if scale < 1.0:
-                view = shrink(gray, 1.0 / scale)
-                features = localizer.algorithm.detect_and_compute(view)
-            else:
-                view = gray
-                native = native or localizer.algorithm.detect_and_compute(gray)
-                features = native
-            timer.lap('detect')
-            level = self.index.level_for(scale)
-            frame_from_view = (_inverse(level_scale_matrix(1.0 / scale)) if scale < 1.0
-                               else np.eye(3))
-            space = MatchSpace(gray, (view.shape[1], view.shape[0]), level.image,
-                               frame_from_view, _inverse(level.from_map))
-            found = self._match(features, level.features, level, space, timer,
-                                self._global_matcher(level))
-            outcome = self._solved(features, len(level.features), found, space, timer, mode,
-                                   level, None)
-            if best is None or _better(outcome, best):
-                best = outcome
+        timer = StageTimer()  # the whole search: every candidate's stages add up
+        for turn in turns:
+            turned, view_from_frame = _turned(gray, float(turn))
+            native: Features | None = None
+            for scale in scales:
+                if scale < 1.0:
+                    view = shrink(turned, 1.0 / scale)
+                    features = localizer.algorithm.detect_and_compute(view)
+                    to_view = level_scale_matrix(1.0 / scale) @ view_from_frame
+                else:
+                    view, to_view = turned, view_from_frame
+                    native = native or localizer.algorithm.detect_and_compute(turned)
+                    features = native
+                timer.lap('detect')
+                level = self.index.level_for(scale)
+                space = MatchSpace(gray, (view.shape[1], view.shape[0]), level.image,
+                                   _inverse(to_view), _inverse(level.from_map))
+                found = self._match(features, level.features, level, space, timer,
+                                    self._global_matcher(level))
+                outcome = self._solved(features, len(level.features), found, space, timer,
+                                       mode, level, None)
+                if best is None or _better(outcome, best):
+                    best = outcome
         assert best is not None
-        return best
+        return replace(best, result=replace(best.result, timings_ms=dict(timer.ms)))
 
     def _global_scales(self, hints: Hints | None) -> list[float]:
         if hints is None or hints.height_m is None or not hints.height_m > 0:
@@ -502,6 +513,23 @@ def _better(candidate: FlightResult, best: FlightResult) -> bool:
     if candidate.localized != best.localized:
         return candidate.localized
     return candidate.result.inliers > best.result.inliers
+
+
+def _turned(gray: NDArray[np.uint8], degrees: float) -> tuple[NDArray[np.uint8], FloatArray]:
+    """Return the frame turned by ``degrees`` about its centre, whole, and frame → turned.
+
+    Unturned, the frame itself; turned, on a canvas as wide as the frame's diagonal.
+    """
+    if degrees == 0.0:
+        return gray, np.eye(3)
+    height, width = gray.shape
+    side = int(math.ceil(math.hypot(width, height)))
+    turn = np.vstack([cv2.getRotationMatrix2D(((width - 1) / 2, (height - 1) / 2), degrees,
+                                              1.0), [0.0, 0.0, 1.0]])
+    turn[:2, 2] += (side - width) / 2, (side - height) / 2
+    image = cv2.warpAffine(gray, turn[:2], (side, side), flags=cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return np.asarray(image, np.uint8), np.asarray(turn, np.float64)
 
 
 def _inverse(H: FloatArray) -> FloatArray:

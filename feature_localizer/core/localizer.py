@@ -140,9 +140,12 @@ class StageTimer:
         self._start = self._clock = time.perf_counter()
 
     def lap(self, stage: str) -> None:
-        """End ``stage`` now: its time since the last lap, and the total so far."""
+        """End ``stage`` now: its time since the last lap, and the total so far.
+
+        A stage lapped again adds up (a global search's candidates).
+        """
         now = time.perf_counter()
-        self.ms[stage] = (now - self._clock) * 1e3
+        self.ms[stage] = self.ms.get(stage, 0.0) + (now - self._clock) * 1e3
         self.ms['total'] = (now - self._start) * 1e3
         self._clock = now
 

@@ -232,9 +232,12 @@ def _view(scene, x, y, scale, yaw):
     return truth, scene.renderer.render(truth)
 
 
-@pytest.mark.parametrize('scale', [0.5, 3.0, 5.0])
+@pytest.mark.parametrize('scale', [0.25, 0.5, 3.0, 5.0])
 def test_a_prior_aided_view_is_correct_where_frame_mode_breaks(scene, orb_flight, scale):
-    """ORB in frame mode breaks down at 2.25×; with a prior the view is normalized."""
+    """ORB in frame mode breaks down at 2.25×; with a prior the view is normalized.
+
+    At 0.25× the view is 160 × 120 map pixels: it and its window are matched magnified 2×.
+    """
     truth, frame = _view(scene, 0.1, -0.2, scale, 70.0)
     prior = PriorOffset().prior(truth, np.random.default_rng(1))
     outcome = orb_flight.localize(frame, 0.0, prior=prior)
@@ -375,3 +378,28 @@ def test_upright_surfs_global_search_turns_the_frame_to_find_a_first_fix(monkeyp
     assert turned.mode == 'global' and turned.localized, turned.result.failure
     error = pose_error(turned.result.T_world_cam, truth)
     assert is_correct(error.position_rel_height, error.rotation_deg)
+
+
+def test_magnified_features_are_placed_in_the_images_own_pixels():
+    """Features of a crop magnified 2× land where the whole image's magnified ones do."""
+    from feature_localizer.core.features import create_feature_algorithm
+    from feature_localizer.core.flight import magnified_features
+
+    image = sample_image('yellowstone_forest.png')[300:500, 300:560]
+    algorithm = create_feature_algorithm('SIFT', max_features=0)  # every keypoint, no budget
+    whole = magnified_features(algorithm, image, 2)
+    part = magnified_features(algorithm, image[40:160, 60:220], 2, (60, 40))
+    assert len(part) > 50
+    xy, part_xy = whole.points_xy, part.points_xy
+    inner = ((part_xy[:, 0] > 80) & (part_xy[:, 0] < 200) & (part_xy[:, 1] > 60)
+             & (part_xy[:, 1] < 140))  # away from the crop's edges
+
+    def twinned(points):  # share of the points with a whole-image keypoint within 0.1 px
+        nearest = np.min(np.linalg.norm(points[:, None] - xy[None], axis=2), axis=1)
+        return np.mean(nearest < 0.1)
+
+    assert twinned(part_xy[inner]) > 0.6
+    assert twinned(part_xy[inner] - [60, 40]) < 0.05  # and not where a wrong origin puts them
+    assert np.median([kp.size for kp in part.keypoints]) < np.median(
+        [kp.size for kp in algorithm.detect_and_compute(cv2.resize(image[40:160, 60:220], None,
+                                                                   fx=2, fy=2)).keypoints])

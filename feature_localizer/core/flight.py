@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from feature_localizer.core.features import Features, to_gray_uint8
+from feature_localizer.core.features import FeatureAlgorithm, Features, to_gray_uint8
 from feature_localizer.core.footprint import apply_homography, frame_corners
 from feature_localizer.core.homography import estimate_homography
 from feature_localizer.core.image_array import ImageArray
@@ -85,6 +85,12 @@ MIN_GUIDE_RADIUS = 8.0
 #: Step of the frame's turns in a global search for an algorithm that is not rotation
 #: invariant, degrees: upright SURF holds to about ±15° of yaw.
 GLOBAL_TURN_STEP_DEG = 30.0
+#: A view with fewer pixels than this share of the frame's (a frame much finer than the map,
+#: shrunk to its GSD) is matched magnified this many times, and so is its window of the map
+#: (`magnified_features`): a 188 × 120 px view holds too few features at the detectors' finest
+#: scale and ORB's 31 px patch.
+SMALL_VIEW_SHARE = 0.25
+SMALL_VIEW_MAGNIFICATION = 2
 #: A level with more features than this is searched with FLANN, not brute force.
 FLANN_ABOVE = 60000
 
@@ -377,12 +383,21 @@ class FlightLocalizer:
                                                    failure=f"the prior's window holds "
                                                            f'{len(window)} map features'),
                                 mode, prior, level.index)
-        features = localizer.algorithm.detect_and_compute(view)
+        bounds = np.concatenate([np.floor(apply_homography(from_map, low[None])[0]),
+                                 np.ceil(apply_homography(from_map, high[None])[0])])
+        magnify = self._magnification(view, level, bounds.astype(int))
+        algorithm = localizer.algorithm
+        features = magnified_features(algorithm, view, magnify)
+        if magnify > 1:  # the window's map, magnified as the view is
+            x0, y0, x1, y1 = bounds.astype(int)
+            window_features = magnified_features(algorithm, level.image[y0:y1 + 1, x0:x1 + 1],
+                                                 magnify, (x0, y0))
+        else:
+            limit = min(MAX_WINDOW_FEATURES, WINDOW_FEATURES_PER_VIEW_FEATURE * len(features))
+            window_features = _subset(level.features, _strongest(level, window, limit))
         timer.lap('detect')
         space = MatchSpace(to_gray_uint8(frame), (view.shape[1], view.shape[0]), level.image,
                            _inverse(to_view), _inverse(from_map))
-        limit = min(MAX_WINDOW_FEATURES, WINDOW_FEATURES_PER_VIEW_FEATURE * len(features))
-        window_features = _subset(level.features, _strongest(level, window, limit))
         matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
         matcher.set_map(window_features.descriptors)
         # guided: a view feature's candidates lie within the margin of where the prior puts it
@@ -391,6 +406,22 @@ class FlightLocalizer:
         found = self._match(features, window_features, level, space, timer, matcher, guide)
         outcome = self._solved(features, len(window), found, space, timer, mode, level, prior)
         return self._gated(outcome)
+
+    def _magnification(self, view: NDArray[np.uint8], level: MapLevel,
+                       window: NDArray[np.int64]) -> int:
+        """Return how many times to magnify the view and its window (1: not at all).
+
+        `SMALL_VIEW_MAGNIFICATION` for a small view of a frame finer than the map: fewer pixels
+        than `SMALL_VIEW_SHARE` of the frame's, and a window (level pixels
+        ``x0, y0, x1, y1``) that magnified holds at most `MAX_VIEW_AREA_FRAMES` frames' pixels.
+        """
+        camera = self.localizer.frame_camera
+        pixels = camera.width * camera.height
+        if level.index != 0 or view.size >= SMALL_VIEW_SHARE * pixels:
+            return 1
+        x0, y0, x1, y1 = window
+        magnified = (x1 - x0 + 1) * (y1 - y0 + 1) * SMALL_VIEW_MAGNIFICATION ** 2
+        return SMALL_VIEW_MAGNIFICATION if magnified <= MAX_VIEW_AREA_FRAMES * pixels else 1
 
     def _gated(self, outcome: FlightResult) -> FlightResult:
         result, prior = outcome.result, outcome.prior
@@ -530,6 +561,28 @@ def _turned(gray: NDArray[np.uint8], degrees: float) -> tuple[NDArray[np.uint8],
     image = cv2.warpAffine(gray, turn[:2], (side, side), flags=cv2.INTER_LINEAR,
                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     return np.asarray(image, np.uint8), np.asarray(turn, np.float64)
+
+
+def magnified_features(algorithm: FeatureAlgorithm, image: NDArray[np.uint8], magnify: int,
+                       origin: tuple[int, int] = (0, 0)) -> Features:
+    """Detect and describe ``image`` magnified ``magnify`` times; keypoints in its pixels.
+
+    Keypoint positions are given in ``image``'s pixels plus ``origin`` (pixel centres), their
+    sizes in its pixels. Magnifying invents no detail when both images compared are magnified
+    alike: it lets the detector's finest scale and the descriptor's patch (ORB's is 31 px)
+    reach features a few map pixels across, as Lowe (2004) doubles the input image.
+    """
+    if magnify == 1:
+        return algorithm.detect_and_compute(image)
+    big = cv2.resize(image, (image.shape[1] * magnify, image.shape[0] * magnify),
+                     interpolation=cv2.INTER_LINEAR)
+    found = algorithm.detect_and_compute(big)
+    ox, oy = origin
+    keypoints = tuple(cv2.KeyPoint((kp.pt[0] + 0.5) / magnify - 0.5 + ox,
+                                   (kp.pt[1] + 0.5) / magnify - 0.5 + oy, kp.size / magnify,
+                                   kp.angle, kp.response, kp.octave, kp.class_id)
+                      for kp in found.keypoints)
+    return Features(keypoints, found.descriptors)
 
 
 def _inverse(H: FloatArray) -> FloatArray:

@@ -1,6 +1,6 @@
 # Calibration of the pose covariance (feature_localizer.core.covariance_calibration),
 # frame mode (algorithms) fitted by: feature-localizer calibrate hover_rotate z_sweep --algorithm SIFT SURF USURF ORB AKAZE BRISK --every 2
-# flight mode (flight_algorithms) fitted by: feature-localizer calibrate hover_rotate z_sweep envelope --algorithm SIFT SURF USURF ORB AKAZE BRISK --every 2 --mode flight
+# flight mode (flight_algorithms) fitted by: feature-localizer calibrate hover_rotate z_sweep envelope --algorithm SIFT SURF USURF ORB AKAZE BRISK --every 2 --mode flight (with the scale floor; frame mode's fits predate it)
 tuned_on:
 - hover_rotate
 - z_sweep
@@ -41,32 +41,38 @@ flight_tuned_on:
 - envelope
 flight_algorithms:
   SIFT:
-    variance_factor: 1.506
-    scale_exponent: 3.15
+    variance_factor: 1.653
+    scale_exponent: 0.649
+    scale_floor: 0.00051
     frames: 603
     far_frames: 458
   SURF:
-    variance_factor: 1.624
-    scale_exponent: 0.61
+    variance_factor: 1.637
+    scale_exponent: 0.0
+    scale_floor: 0.000351
     frames: 603
-    far_frames: 437
+    far_frames: 440
   USURF:
-    variance_factor: 1.421
-    scale_exponent: 0.856
+    variance_factor: 1.154
+    scale_exponent: 0.0
+    scale_floor: 0.000476
     frames: 579
     far_frames: 449
   ORB:
-    variance_factor: 1.542
-    scale_exponent: 0.487
+    variance_factor: 1.033
+    scale_exponent: 0.005
+    scale_floor: 0.000509
     frames: 603
-    far_frames: 427
+    far_frames: 422
   AKAZE:
-    variance_factor: 2.538
-    scale_exponent: 0.534
+    variance_factor: 3.009
+    scale_exponent: 0.0
+    scale_floor: 8.58e-05
     frames: 603
-    far_frames: 410
+    far_frames: 412
   BRISK:
-    variance_factor: 3.646
-    scale_exponent: 1.252
+    variance_factor: 1.596
+    scale_exponent: 0.298
+    scale_floor: 0.000739
     frames: 603
-    far_frames: 452
+    far_frames: 455

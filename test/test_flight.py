@@ -331,10 +331,13 @@ def test_an_imu_that_disagrees_with_every_match_is_never_trusted_into_a_wrong_po
 
 
 @pytest.mark.slow
-def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_flight):
+@pytest.mark.parametrize('algorithm', ['ORB', 'BRISK'])
+def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_flight, algorithm):
     """The envelope's bag holds Imu and Range; flight mode fixes it, with them and without.
 
-    The first fix comes within 10 frames and no pose is more than 5 % of the height off.
+    The first fix comes within 10 frames, at the top of the descent where the map fills 13 % of
+    the frame (ORB's and BRISK's came late before the covariance's scale floor), and no pose is
+    more than 5 % of the height off.
     """
     from feature_localizer.evaluation.run import evaluate, EvaluationInputs, read_sensors
     from feature_localizer.io.dataset import load_dataset
@@ -344,7 +347,7 @@ def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_fl
     assert sensors.kinds == ('imu', 'range') and not sensors.refused
     inputs = EvaluationInputs.of(dataset)
     for use_sensors in (True, False):
-        report = evaluate(inputs, 'ORB', mode='flight', sensors=use_sensors)
+        report = evaluate(inputs, algorithm, mode='flight', sensors=use_sensors)
         assert report.mode == 'flight' and report.false_fixes == 0
         assert report.prior_inputs == (('own fixes', 'imu', 'range') if use_sensors
                                        else ('own fixes',))

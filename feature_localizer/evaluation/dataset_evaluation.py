@@ -48,7 +48,10 @@ class DatasetEvaluation:
         return markdown_table(self.reports)
 
     def flight_lines(self) -> list[str]:
-        """Return, in flight mode, a line per algorithm: prior inputs, modes, gate, refusals."""
+        """Return, in flight mode, a line per algorithm: priors, first fix, modes, gate, refusals.
+
+        The first fix is the bag's frame index of the first localized frame.
+        """
         lines = []
         for report in self.reports:
             if report.mode != 'flight':
@@ -56,8 +59,10 @@ class DatasetEvaluation:
             counts = report.flight_counts
             modes = ', '.join(f'{name} {n}' for name, n in counts.get('modes', {}).items())
             refused = counts.get('refused', {})
+            first = next((f.index for f in report.frames if f.localized), None)
             lines.append(f"{report.algorithm}: priors from {', '.join(report.prior_inputs)}; "
-                         f"frames by mode: {modes}; gated {counts.get('gated', 0)}"
+                         + ('no fix' if first is None else f'first fix at frame {first}')
+                         + f"; frames by mode: {modes}; gated {counts.get('gated', 0)}"
                          + (f"; refused: {', '.join(f'{k} ×{v}' for k, v in refused.items())}"
                             if refused else ''))
         return lines

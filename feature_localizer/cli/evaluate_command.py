@@ -7,6 +7,7 @@ from pathlib import Path
 
 from feature_localizer.cli.common import (
     add_dataset_run_options,
+    at_least_one,
     chosen_algorithms,
     CommandError,
     number,
@@ -19,6 +20,7 @@ from feature_localizer.core.covariance_calibration import load_covariance_calibr
 from feature_localizer.core.flight import LOCALIZER_MODES
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.prior import given_prior, nadir_camera_pose, PriorError
+from feature_localizer.core.tracking import TrackingConfig
 from feature_localizer.evaluation.dataset_evaluation import (
     evaluate_dataset,
     OutputPaths,
@@ -61,14 +63,18 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help="flight mode: the first frame's prior, a nadir camera at X Y Z "
                              '(m, world) with its image x axis YAW degrees from world x; '
                              'σ 10 %% of Z in position, 15° in yaw, 10° in tilt')
+    parser.add_argument('--track', type=at_least_one, metavar='N',
+                        help="flight mode: follow each detection's inliers into the next "
+                             'frames (map-anchored tracking), re-anchoring by a detection at '
+                             'least every N frames (default: detect every frame)')
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
-    if args.mode == 'frame' and (args.no_sensors or args.initial_pose):
-        raise CommandError('--no-sensors and --initial-pose belong to --mode flight')
+    if args.mode == 'frame' and (args.no_sensors or args.initial_pose or args.track):
+        raise CommandError('--no-sensors, --initial-pose and --track belong to --mode flight')
     initial = None
     if args.initial_pose:
         x, y, z, yaw = args.initial_pose
@@ -81,7 +87,9 @@ def run(args: argparse.Namespace) -> int:
                                   IntegrityConfig(enabled=not args.no_integrity),
                                   load_covariance_calibration(args.covariance_calibration)
                                   if args.covariance_calibration else None,
-                                  args.mode, not args.no_sensors, initial)
+                                  args.mode, not args.no_sensors, initial,
+                                  TrackingConfig(reanchor_every=args.track) if args.track
+                                  else None)
     print(evaluation.table())
     for line in evaluation.flight_lines():
         print(f'flight mode, {line}')

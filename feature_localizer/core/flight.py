@@ -56,9 +56,11 @@ from feature_localizer.core.map_index import (
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
 from feature_localizer.core.prior import innovation, MotionModel, Prior, PriorError, TrackPredictor
 from feature_localizer.core.rigid_transform import FloatArray
+from feature_localizer.core.tracking import AnchoredPoints, is_trackable_step, TrackingConfig
 
-#: The modes a frame can be localized in (`FlightResult.mode`).
-FLIGHT_MODES = ('prior', 'global', 'lost')
+#: The modes a frame can be localized in (`FlightResult.mode`): ``track`` from the points of
+#: the last detection followed into it (`tracking`), when tracking is on.
+FLIGHT_MODES = ('prior', 'global', 'lost', 'track')
 #: The localizing nodes' and commands' modes: the thesis's stateless one, and this one.
 LOCALIZER_MODES = ('frame', 'flight')
 #: Checks flight mode adds to the stages' and integrity's (`LocalizationResult.check`).
@@ -119,6 +121,9 @@ class FlightConfig:
         height to tell it which.
     motion : MotionModel
         How the track's prediction loses certainty.
+    tracking : TrackingConfig or None
+        Follow a fix's inliers into the next frames instead of detecting (None: detect every
+        frame).
 
     """
 
@@ -127,6 +132,7 @@ class FlightConfig:
     lost_after: int = 3
     global_scales: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
     motion: MotionModel = field(default_factory=MotionModel)
+    tracking: TrackingConfig | None = None
 
     def __post_init__(self) -> None:
         """Refuse settings outside their ranges."""
@@ -174,6 +180,8 @@ class FlightCounts:
     modes: dict[str, int] = field(default_factory=lambda: {m: 0 for m in FLIGHT_MODES})
     #: Fixes the gate rejected.
     gated: int = 0
+    #: Tracked frames that failed (a detection then ran on the frame).
+    track_failed: int = 0
     #: Priors and hints refused (outside the map, not usable), and why.
     refused: dict[str, int] = field(default_factory=dict)
 
@@ -207,6 +215,8 @@ class FlightLocalizer:
         self._failures = 0
         self._lost = False
         self._global_matchers: dict[int, DescriptorMatcher] = {}
+        self._points = (AnchoredPoints(self.config.tracking) if self.config.tracking is not None
+                        else None)
         self.index = self._build_index()
 
     def _build_index(self) -> MapIndex:
@@ -228,6 +238,8 @@ class FlightLocalizer:
         self.track.reset()
         self._failures = 0
         self._lost = False
+        if self._points is not None:
+            self._points.reset()
 
     def set_initial_pose(self, prior: Prior) -> None:
         """Use ``prior`` for the next frame (and forget the track), if it sees the map.
@@ -253,10 +265,69 @@ class FlightLocalizer:
         """
         self.localizer.check_frame_size(frame)
         used = prior or self._prior(stamp, hints)
-        outcome = (self._with_prior(frame, used) if used is not None
-                   else self._global(frame, hints))
+        outcome = None
+        if prior is None and used is not None:
+            outcome = self._tracked(frame, used)
+        if outcome is None:
+            outcome = (self._with_prior(frame, used) if used is not None
+                       else self._global(frame, hints))
+            self._anchor(frame, outcome)
         self._account(outcome, stamp)
         return outcome
+
+    # ---- tracking -------------------------------------------------------------------------
+
+    def _tracked(self, frame: ImageArray, prior: Prior) -> FlightResult | None:
+        """Localize from the last detection's points followed into ``frame``, or None.
+
+        None when there is no track, a re-anchor is due, the prior predicts a step too large
+        to track (`tracking.is_trackable_step`), or the tracked pose fails a check or the gate
+        (counted): the frame is then detected. The tracking time is the frame's
+        ``detect`` stage (it takes the detection's place).
+        """
+        points = self._points
+        if points is None or not points.active:
+            return None
+        last = self.track.last_pose
+        if last is None or not is_trackable_step(last, prior.T_world_cam, points.config):
+            points.reset()  # a step too large to follow: detect, and anchor again
+            return None
+        timer = StageTimer()
+        gray = to_gray_uint8(frame)
+        followed = points.follow(gray)
+        timer.lap('detect')
+        if followed is None:
+            return None
+        frame_xy, map_xy = followed
+        localizer = self.localizer
+        level = self.index.levels[0]
+        estimate = estimate_homography(frame_xy, map_xy, localizer.frame_camera.size,
+                                       level.size, localizer.homography_config)
+        timer.lap('homography')
+        counts = {'features_map': len(map_xy), 'features_frame': len(frame_xy)}
+        result = localizer.pose_from_match(MatchSpace.identity(gray, level.image),
+                                           FeatureMatch(frame_xy, map_xy, estimate), counts,
+                                           timer, 'flight')
+        outcome = self._gated(FlightResult(result, 'track', prior, level.index))
+        if not outcome.localized:
+            points.reset()
+            self.counts.track_failed += 1
+            return None
+        points.keep_only(estimate.inlier_mask)
+        return outcome
+
+    def _anchor(self, frame: ImageArray, outcome: FlightResult) -> None:
+        """Anchor the track on a detected fix's inliers (frame and map pixels)."""
+        points = self._points
+        if points is None:
+            return
+        result = outcome.result
+        frame_xy, map_xy, inliers = (result.matched_frame_xy, result.matched_map_xy,
+                                     result.inlier_mask)
+        if not result.localized or frame_xy is None or map_xy is None or inliers is None:
+            points.reset()
+            return
+        points.anchor(to_gray_uint8(frame), frame_xy[inliers], map_xy[inliers])
 
     def _account(self, outcome: FlightResult, stamp: float) -> None:
         self.counts.modes[outcome.mode] += 1

@@ -246,6 +246,11 @@ class TrackPredictor:
         """Stamp of the last fix, or None."""
         return self._fixes[-1].stamp if self._fixes else None
 
+    @property
+    def last_pose(self) -> RigidTransform | None:
+        """Pose of the last fix, or None."""
+        return self._fixes[-1].T_world_cam if self._fixes else None
+
     def update(self, stamp: float, T_world_cam: RigidTransform, covariance: FloatArray) -> None:
         """Add a fix (its 6×6 covariance, `pose_refinement`)."""
         C = np.asarray(covariance, np.float64)

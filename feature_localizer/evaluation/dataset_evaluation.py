@@ -15,6 +15,7 @@ from pathlib import Path
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.prior import Prior
+from feature_localizer.core.tracking import TrackingConfig
 from feature_localizer.evaluation.report import (
     markdown_table,
     write_csv,
@@ -87,12 +88,13 @@ def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], 
                      integrity: IntegrityConfig | None = None,
                      calibration: CovarianceCalibration | None = None, mode: str = 'frame',
                      sensors: bool = True,
-                     initial_pose: Prior | None = None) -> DatasetEvaluation:
+                     initial_pose: Prior | None = None,
+                     tracking: TrackingConfig | None = None) -> DatasetEvaluation:
     """Evaluate each of ``algorithms`` on every ``every``-th frame of the dataset ``folder``.
 
     ``progress(algorithm)`` gives the progress callback of one algorithm's run; ``integrity``
-    and ``calibration`` configure the checks and the covariance, ``mode``, ``sensors`` and
-    ``initial_pose`` flight mode (`evaluate`).
+    and ``calibration`` configure the checks and the covariance, ``mode``, ``sensors``,
+    ``initial_pose`` and ``tracking`` flight mode (`evaluate`).
 
     Raises
     ------
@@ -104,7 +106,8 @@ def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], 
     """
     inputs = EvaluationInputs.of(load_dataset(folder))
     reports = tuple(evaluate(inputs, name, every, progress(name) if progress else None,
-                             integrity, calibration, mode, sensors, initial_pose)
+                             integrity, calibration, mode, sensors, initial_pose,
+                             tracking=tracking)
                     for name in algorithms)
     return DatasetEvaluation(inputs, reports)
 

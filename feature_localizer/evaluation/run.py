@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
-from feature_localizer.core.flight import check_mode, FlightLocalizer, FlightResult
+from feature_localizer.core.flight import check_mode, FlightConfig, FlightLocalizer, FlightResult
 from feature_localizer.core.ground_truth import heading_deg, pose_error, rmse, wrap_deg
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import LocalizationResult, Localizer
@@ -27,6 +27,7 @@ from feature_localizer.core.pose_refinement import xyz_yaw_sigmas
 from feature_localizer.core.prior import Prior
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.sensor_priors import SensorBuffer
+from feature_localizer.core.tracking import TrackingConfig
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.evaluation.criteria import CHI2_3DOF_95, is_correct, is_false_fix
 from feature_localizer.io.bag_reader import BagReader
@@ -239,7 +240,8 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
              progress: Progress | None = None, integrity: IntegrityConfig | None = None,
              calibration: CovarianceCalibration | None = None, mode: str = 'frame',
              sensors: bool = True, initial_pose: Prior | None = None,
-             cache_dir: Path | None = None) -> AlgorithmReport:
+             cache_dir: Path | None = None,
+             tracking: TrackingConfig | None = None) -> AlgorithmReport:
     """Localize every ``every``-th frame of the dataset with ``algorithm``.
 
     ``integrity`` configures the checks a pose must pass (default: on, `IntegrityConfig`),
@@ -247,7 +249,8 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
     ``'flight'`` runs the frames in order through a `flight.FlightLocalizer` whose priors come
     only from its own fixes, the bag's IMU and rangefinder (unless ``sensors`` is False) and
     ``initial_pose`` for the first frame: never from the ground truth; its map index is
-    cached in ``cache_dir`` (default: `map_index.default_cache_dir`).
+    cached in ``cache_dir`` (default: `map_index.default_cache_dir`); ``tracking`` follows each
+    fix's inliers into the next frames instead of detecting them (`tracking.AnchoredPoints`).
 
     Raises
     ------
@@ -259,7 +262,8 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
     dataset, undistorter = inputs.dataset, inputs.undistorter
     localizer = Localizer(inputs.map_view, undistorter.output, algorithm,
                           integrity=integrity, covariance_calibration=calibration)
-    flight = FlightLocalizer(localizer, cache_dir=cache_dir) if mode == 'flight' else None
+    flight = (FlightLocalizer(localizer, FlightConfig(tracking=tracking), cache_dir=cache_dir)
+              if mode == 'flight' else None)
     hints = (read_sensors(dataset) if flight is not None and sensors
              else SensorBuffer(dataset.mocap.T_body_cam))
     if flight is not None and initial_pose is not None:

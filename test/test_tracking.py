@@ -1,0 +1,105 @@
+"""Map-anchored tracking: points followed with their map pixels, poses from them, re-anchors.
+
+Views are rendered from the NEON orthophoto with exact poses (`experiments.Scene.wide`), so the
+tracked points and poses are checked against known ground truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from feature_localizer.core.flight import FlightConfig, FlightLocalizer, Hints
+from feature_localizer.core.footprint import apply_homography
+from feature_localizer.core.ground_truth import pose_error
+from feature_localizer.core.localizer import Localizer
+from feature_localizer.core.prior import nadir_camera_pose
+from feature_localizer.core.tracking import AnchoredPoints, TrackingConfig
+from feature_localizer.evaluation.criteria import is_correct, is_false_fix
+from feature_localizer.evaluation.experiments import sample_image, Scene
+
+
+@pytest.fixture(scope='module')
+def scene() -> Scene:
+    """The wide scene: the whole orthophoto as the map, one pixel per texel."""
+    return Scene.wide(sample_image('yellowstone_forest.png'))
+
+
+def _pose(scene: Scene, k: int):
+    """Frame ``k`` of a slow pass: 1 cm and 0.5° a frame at 1.5× the map's GSD."""
+    return nadir_camera_pose(-0.4 + 0.01 * k, 0.2 + 0.004 * k, scene.height_at_scale(1.5),
+                             30.0 + 0.5 * k)
+
+
+def _true_frame_xy(scene: Scene, truth, map_xy):
+    """Where map pixels ``map_xy`` are seen in the view at ``truth``."""
+    H = scene.map_view.homography_from(truth, scene.camera.K)  # frame → map
+    return apply_homography(np.linalg.inv(H), map_xy)
+
+
+def test_followed_points_stay_on_their_map_pixels_and_a_reanchor_comes_when_due(scene):
+    first, second = _pose(scene, 0), _pose(scene, 1)
+    rng = np.random.default_rng(3)
+    frame_xy = rng.uniform([40, 40], [710, 440], size=(300, 2))
+    H0 = scene.map_view.homography_from(first, scene.camera.K)
+    map_xy = apply_homography(H0, frame_xy)
+    points = AnchoredPoints(TrackingConfig(reanchor_every=2, min_points=30))
+    points.anchor(scene.renderer.render(first), frame_xy, map_xy)
+    followed = points.follow(scene.renderer.render(second))
+    assert followed is not None
+    tracked_xy, tracked_map_xy = followed
+    assert len(tracked_xy) > 0.8 * len(frame_xy)  # the forward–backward check keeps most
+    error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, second, tracked_map_xy), axis=1)
+    assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5
+    assert points.follow(scene.renderer.render(_pose(scene, 2))) is not None
+    assert points.follow(scene.renderer.render(_pose(scene, 3))) is None  # 2 frames: re-anchor
+    assert not points.active
+
+
+def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
+    truth = _pose(scene, 0)
+    frame = scene.renderer.render(truth)
+    points = AnchoredPoints(TrackingConfig(min_points=30))
+    points.anchor(frame, np.zeros((10, 2)), np.zeros((10, 2)))
+    assert not points.active  # too few to anchor on
+    xy = np.random.default_rng(1).uniform([40, 40], [700, 400], size=(100, 2))
+    points.anchor(frame, xy, xy)
+    assert points.follow(frame[:200, :300].copy()) is None and not points.active
+    points.anchor(frame, xy, xy)
+    blank = np.full_like(frame, 128)  # nothing to track on: the points are lost
+    assert points.follow(blank) is None and not points.active
+    with pytest.raises(ValueError, match='min_kept_share'):
+        TrackingConfig(min_kept_share=1.5)
+
+
+def test_tracked_frames_are_as_right_as_detected_ones_and_reanchor_at_the_minimum_rate(scene):
+    """A slow pass at 20 Hz, tracked between detections against detection on every frame."""
+    results = {}
+    for tracking in (None, TrackingConfig(reanchor_every=5)):
+        flight = FlightLocalizer(Localizer(scene.map_view, scene.camera, 'ORB'),
+                                 FlightConfig(tracking=tracking), cache_dir='')
+        modes, errors = [], []
+        for k in range(16):
+            truth = _pose(scene, k)
+            height = float(truth.t[2])
+            outcome = flight.localize(scene.renderer.render(truth), 0.05 * k,
+                                      Hints(truth.R, 2.0, height, 0.02 * height))
+            modes.append(outcome.mode)
+            assert outcome.localized, (k, outcome.result.failure)
+            error = pose_error(outcome.result.T_world_cam, truth)
+            assert not is_false_fix(error.position_rel_height, error.rotation_deg)
+            assert is_correct(error.position_rel_height, error.rotation_deg), k
+            assert outcome.result.covariance is not None  # the same covariance as detected
+            errors.append(error.position_rel_height)
+        results[tracking is not None] = (modes, np.sqrt(np.mean(np.square(errors))))
+    detected_modes, detected_rmse = results[False]
+    tracked_modes, tracked_rmse = results[True]
+    assert 'track' not in detected_modes
+    assert tracked_modes.count('track') >= 10
+    # never more than 5 tracked frames in a row: then a detection re-anchors
+    run = longest = 0
+    for mode in tracked_modes:
+        run = run + 1 if mode == 'track' else 0
+        longest = max(longest, run)
+    assert longest == 5
+    assert tracked_rmse <= 1.5 * detected_rmse

@@ -20,8 +20,8 @@ string failure             # why not, if not localized; empty otherwise
 string check
 
 # How the frame was localized: frame (against the whole map), or flight mode's prior (windowed
-# by a prior), global (no prior yet: the whole map pyramid) or lost (searching again after
-# failures); and where the prior came from (track, initial_pose, initialpose, with +imu or
+# by a prior), global (no prior yet: the whole map pyramid), lost (searching again after
+# failures) or track (the last detection's points followed into the frame); and where the prior came from (track, initial_pose, initialpose, with +imu or
 # +range when a sensor sharpened it; empty without a prior).
 string mode
 string prior_source

@@ -9,7 +9,9 @@ Geometry", §11.8, as "search by projection" in visual SLAM): when a prior predi
 frame feature lies in the map, only map features within a radius of that prediction are its
 candidates, and the ratio test compares the best two of those. A descriptor that resembles
 many across the window, but only one near its predicted place, is then kept, and one that
-resembles something far away cannot be matched to it.
+resembles something far away cannot be matched to it. The search itself only visits the map
+features in a grid neighbourhood of each prediction, so it costs what lies near the
+predictions, not the whole window.
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ METHODS = ('bruteforce', 'flann')
 #: Nearest neighbours in descriptor space a guided match looks among for the ones near its
 #: predicted place; beyond them, the k-th distance bounds the second-best near one from below.
 GUIDED_NEIGHBOURS = 10
+#: Smallest side of the grid cells guided matching searches in, pixels: a frame descriptor's
+#: candidates are the map features in the 3 × 3 cells around its predicted place.
+GUIDED_CELL_MIN_PX = 64.0
 
 
 @dataclass(frozen=True)
@@ -125,14 +130,10 @@ class DescriptorMatcher:
         k = min(GUIDED_NEIGHBOURS, len(self._map_descriptors))
         if len(frame) == 0 or k < 2:
             return _empty()
-        pairs = self._forward.knnMatch(frame, k=k)
-        train = np.full((len(frame), k), -1, np.int64)
-        distance = np.full((len(frame), k), np.inf, np.float32)
-        for row, found in enumerate(pairs):
-            train[row, :len(found)] = [m.trainIdx for m in found]
-            distance[row, :len(found)] = [m.distance for m in found]
-        offset = (np.asarray(map_xy, np.float64)[np.maximum(train, 0)]
-                  - np.asarray(predicted_xy, np.float64)[:, None, :])
+        predicted = np.asarray(predicted_xy, np.float64).reshape(-1, 2)
+        points = np.asarray(map_xy, np.float64).reshape(-1, 2)
+        train, distance = self._nearest_in_neighbourhoods(frame, predicted, points, radius)
+        offset = points[np.maximum(train, 0)] - predicted[:, None, :]
         near = (train >= 0) & (np.einsum('nkj,nkj->nk', offset, offset) <= radius * radius)
         first = np.argmax(near, axis=1)
         rows = np.arange(len(frame))
@@ -140,14 +141,59 @@ class DescriptorMatcher:
         later = near.copy()
         later[rows, first] = False
         second = np.argmax(later, axis=1)
-        # the second-best near one, or (none among the k) at least the k-th distance
-        second_distance = np.where(later[rows, second], distance[rows, second],
-                                   distance[:, -1])
+        # the second-best near one; else (none among the k) at least the k-th distance, or
+        # (the neighbourhood held fewer than k) its farthest candidate's
+        farthest = np.max(np.where(np.isfinite(distance), distance, -np.inf), axis=1)
+        bound = np.where(np.isfinite(distance[:, -1]), distance[:, -1], farthest)
+        second_distance = np.where(later[rows, second], distance[rows, second], bound)
         best_distance = distance[rows, first]
         keep = has_first & (best_distance < self.config.ratio * second_distance)
         if not keep.any():
             return _empty()
         return self._checked(frame, rows[keep], train[rows, first][keep], best_distance[keep])
+
+    def _nearest_in_neighbourhoods(self, frame: NDArray[Any], predicted: NDArray[np.float64],
+                                   points: NDArray[np.float64], radius: float
+                                   ) -> tuple[NDArray[np.int64], NDArray[np.float32]]:
+        """Return each frame descriptor's nearest map descriptors in its neighbourhood.
+
+        `GUIDED_NEIGHBOURS` of them (rows and distances; -1 and inf where fewer). The
+        neighbourhood is the 3 × 3 block of grid cells (side at least 2·``radius``) around
+        the cell of its predicted place: it holds every map feature within ``radius`` of it,
+        and the search costs the neighbourhood's features, not the map's.
+        """
+        assert self._map_descriptors is not None
+        k = GUIDED_NEIGHBOURS
+        train = np.full((len(frame), k), -1, np.int64)
+        distance = np.full((len(frame), k), np.inf, np.float32)
+        side = max(2.0 * radius, GUIDED_CELL_MIN_PX)
+        map_cells = np.floor(points / side).astype(np.int64)
+        order = np.lexsort((map_cells[:, 1], map_cells[:, 0]))
+        cells, starts, counts = np.unique(map_cells[order], axis=0, return_index=True,
+                                          return_counts=True)
+        by_cell = {(int(x), int(y)): order[start:start + count]
+                   for (x, y), start, count in zip(cells, starts, counts, strict=True)}
+        query_cells, group = np.unique(np.floor(predicted / side).astype(np.int64), axis=0,
+                                       return_inverse=True)
+        brute = cv2.BFMatcher(self.norm, crossCheck=False)
+        for index, (x, y) in enumerate(query_cells):
+            parts = [by_cell[x + dx, y + dy] for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+                     if (x + dx, y + dy) in by_cell]
+            candidates = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+            if len(candidates) < 2:
+                continue
+            rows = np.flatnonzero(group.ravel() == index)
+            count = min(k, len(candidates))
+            found = brute.knnMatch(frame[rows], self._map_descriptors[candidates], k=count)
+            if all(len(matches) == count for matches in found):  # the usual case, at once
+                train[rows, :count] = candidates[np.array(
+                    [[m.trainIdx for m in matches] for matches in found], np.int64)]
+                distance[rows, :count] = [[m.distance for m in matches] for matches in found]
+                continue
+            for row, matches in zip(rows, found, strict=True):
+                train[row, :len(matches)] = candidates[[m.trainIdx for m in matches]]
+                distance[row, :len(matches)] = [m.distance for m in matches]
+        return train, distance
 
     def _checked(self, frame: NDArray[Any], frame_idx: NDArray[Any], map_idx: NDArray[Any],
                  distance: NDArray[Any]) -> Matches:

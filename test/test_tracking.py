@@ -70,6 +70,8 @@ def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
     assert points.follow(blank) is None and not points.active
     with pytest.raises(ValueError, match='min_kept_share'):
         TrackingConfig(min_kept_share=1.5)
+    with pytest.raises(ValueError, match='max_turn_deg'):
+        TrackingConfig(max_turn_deg=0.0)
 
 
 def test_tracked_frames_are_as_right_as_detected_ones_and_reanchor_at_the_minimum_rate(scene):

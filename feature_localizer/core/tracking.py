@@ -69,6 +69,8 @@ class TrackingConfig:
         if not self.forward_backward_px > 0.0 or self.window_px < 3 or self.pyramid_levels < 0:
             raise ValueError('forward_backward_px must be > 0, window_px ≥ 3, '
                              'pyramid_levels ≥ 0')
+        if not (self.max_scale_step > 0.0 and self.max_turn_deg > 0.0):
+            raise ValueError('max_scale_step and max_turn_deg must be > 0')
 
 
 def is_trackable_step(T_last: RigidTransform, T_next: RigidTransform,

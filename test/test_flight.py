@@ -236,7 +236,7 @@ def _view(scene, x, y, scale, yaw):
 def test_a_prior_aided_view_is_correct_where_frame_mode_breaks(scene, orb_flight, scale):
     """ORB in frame mode breaks down at 2.25×; with a prior the view is normalized.
 
-    At 0.25× the view is 160 × 120 map pixels: it and its window are matched magnified 2×.
+    At 0.25× the view is 188 × 120 map pixels: it and its window are matched magnified 2×.
     """
     truth, frame = _view(scene, 0.1, -0.2, scale, 70.0)
     prior = PriorOffset().prior(truth, np.random.default_rng(1))

@@ -54,7 +54,7 @@ flight mode). A file without them gives flight mode frame mode's fits.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
 import math
@@ -106,11 +106,12 @@ class AlgorithmCalibration:
     def calibrated(self, raw: PoseCovariance, T_world_cam: RigidTransform,
                    scale: float) -> PoseCovariance:
         """Return ``raw`` calibrated at the pose ``T_world_cam`` of scale change ``scale``."""
-        covariance = raw.covariance * self.factor(scale)
-        if self.scale_floor:
-            v = self.scale_floor * sight_vector(T_world_cam)
-            covariance = covariance.copy()
-            covariance[:3, :3] += np.outer(v, v)
+        scaled = raw.scaled(self.factor(scale))
+        if not self.scale_floor:
+            return scaled
+        v = self.scale_floor * sight_vector(T_world_cam)
+        covariance = scaled.covariance.copy()
+        covariance[:3, :3] += np.outer(v, v)
         return PoseCovariance(covariance, raw.rms_px, raw.points)
 
 
@@ -224,16 +225,10 @@ def _nees_across(e: FloatArray, covariance: FloatArray, sight: FloatArray) -> Fl
 
 def _fitted_exponent(nees: FloatArray, scale: FloatArray) -> float:
     """Return the smallest p ≥ 0 that puts 95 % of ``nees`` / s^p inside the 95 % ellipse."""
-    if not len(nees) or _share_factor(nees, CHI2_2DOF_95) <= 1.0:
+    if not len(nees):
         return 0.0
-    low, high = 0.0, MAX_EXPONENT
-    for _ in range(50):  # the share factor falls as p grows: bisect for 1
-        exponent = (low + high) / 2
-        if _share_factor(nees / scale ** exponent, CHI2_2DOF_95) > 1.0:
-            low = exponent
-        else:
-            high = exponent
-    return high
+    return _smallest_passing(lambda p: _share_factor(nees / scale ** p, CHI2_2DOF_95),
+                             MAX_EXPONENT)
 
 
 def _fitted_floor(e: FloatArray, covariance: FloatArray, sight: FloatArray) -> float:
@@ -243,15 +238,23 @@ def _fitted_floor(e: FloatArray, covariance: FloatArray, sight: FloatArray) -> f
         nees = np.einsum('ni,ni->n', e, np.linalg.solve(total, e[..., None])[..., 0])
         return _share_factor(nees)
 
+    return _smallest_passing(share, MAX_SCALE_FLOOR)
+
+
+def _smallest_passing(share: Callable[[float], float], largest: float) -> float:
+    """Return the smallest x in [0, ``largest``] with ``share(x)`` ≤ 1 (0 if 0 passes).
+
+    ``share`` falls as x grows, so bisection finds it (``largest`` if nothing smaller does).
+    """
     if share(0.0) <= 1.0:
         return 0.0
-    low, high = 0.0, MAX_SCALE_FLOOR
-    for _ in range(50):  # the share falls as κ grows
-        floor = (low + high) / 2
-        if share(floor) > 1.0:
-            low = floor
+    low, high = 0.0, largest
+    for _ in range(50):
+        middle = (low + high) / 2
+        if share(middle) > 1.0:
+            low = middle
         else:
-            high = floor
+            high = middle
     return high
 
 

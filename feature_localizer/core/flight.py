@@ -445,8 +445,8 @@ class FlightLocalizer:
         view = _warped(to_gray_uint8(frame), to_view, (x1 - x0 + 1, y1 - y0 + 1),
                        apply_homography(crop @ to_level_gsd, outline) if clipped else None)
         from_map = level.from_map
-        window = level.features_in(*apply_homography(from_map, low[None])[0],
-                                   *apply_homography(from_map, high[None])[0])
+        low_level, high_level = apply_homography(from_map, np.array([low, high]))
+        window = level.features_in(*low_level, *high_level)
         min_inliers = localizer.homography_config.min_inliers
         if len(window) < min_inliers:
             return FlightResult(LocalizationResult(len(window), timings_ms=timer.ms,
@@ -454,8 +454,7 @@ class FlightLocalizer:
                                                    failure=f"the prior's window holds "
                                                            f'{len(window)} map features'),
                                 mode, prior, level.index)
-        bounds = np.concatenate([np.floor(apply_homography(from_map, low[None])[0]),
-                                 np.ceil(apply_homography(from_map, high[None])[0])])
+        bounds = np.concatenate([np.floor(low_level), np.ceil(high_level)])
         magnify = self._magnification(view, level, bounds.astype(int))
         algorithm = localizer.algorithm
         features = magnified_features(algorithm, view, magnify)

@@ -51,15 +51,15 @@ def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Seque
                    for folder in folders]
     fits: dict[str, AlgorithmCalibration] = {}
     for index, name in enumerate(algorithms):
-        frames = [f for evaluation in evaluations for f in evaluation.reports[index].frames
-                  if f.position_nees is not None]
+        fitted = [(f, sight_vector(f.T_world_est))
+                  for evaluation in evaluations for f in evaluation.reports[index].frames
+                  if f.position_nees is not None and f.T_world_est is not None]
         try:
             fits[evaluations[0].reports[index].algorithm] = fit_calibration(
-                np.array([f.position_error_xyz_m for f in frames]).reshape(-1, 3),
-                np.array([f.covariance for f in frames]).reshape(-1, 6, 6)[:, :3, :3],
-                np.array([sight_vector(f.T_world_est) for f in frames
-                          if f.T_world_est is not None]).reshape(-1, 3),
-                np.array([1.0 / f.scale for f in frames]))
+                np.array([f.position_error_xyz_m for f, _ in fitted]).reshape(-1, 3),
+                np.array([f.covariance for f, _ in fitted]).reshape(-1, 6, 6)[:, :3, :3],
+                np.array([sight for _, sight in fitted]).reshape(-1, 3),
+                np.array([1.0 / f.scale for f, _ in fitted]))
         except ValueError as err:
             raise ValueError(f'{name}: {err}') from err
     return fits, evaluations

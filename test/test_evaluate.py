@@ -334,7 +334,7 @@ def test_a_dataset_from_another_tool_ros1_transformstamped_rgb_is_evaluated(swee
 
 
 def test_flight_mode_with_tracking_follows_fixes_between_detections(rendered_flight, tmp_path):
-    """``--track N``: tracked frames between detections, each re-anchored within N frames.
+    """``--reanchor-every N``: tracked frames between detections, re-anchored within N frames.
 
     The hover turns 4.5° a frame here (3 turns in 12 s at 20 Hz), within what is tracked.
     """
@@ -342,7 +342,8 @@ def test_flight_mode_with_tracking_follows_fixes_between_detections(rendered_fli
     command = shutil.which('feature-localizer')
     out = tmp_path / 'tracked.json'
     run = subprocess.run([command, 'evaluate', str(hover), '--algorithm', 'ORB', '--mode',
-                          'flight', '--track', '4', '--json', str(out)], capture_output=True,
+                          'flight', '--reanchor-every', '4', '--json', str(out)],
+                         capture_output=True,
                          text=True, timeout=600)
     assert run.returncode == 0, run.stderr
     frames = json.loads(out.read_text())['per_frame']  # one algorithm: its document
@@ -351,6 +352,11 @@ def test_flight_mode_with_tracking_follows_fixes_between_detections(rendered_fli
     assert max(len(r) for r in ''.join('t' if m == 'track' else ' ' for m in modes).split()) <= 4
     assert all(f['localized'] and f['position_error_rel_height'] < 0.02 for f in frames)
     assert 'track ' in run.stdout  # the flight line counts the tracked frames
-    refused = subprocess.run([command, 'evaluate', str(hover), '--track', '4'],
-                             capture_output=True, text=True, timeout=600)
-    assert refused.returncode == 2 and '--track' in refused.stderr
+    for flags in (['--reanchor-every', '4'], ['--no-tracking']):  # frame mode refuses them
+        refused = subprocess.run([command, 'evaluate', str(hover), *flags],
+                                 capture_output=True, text=True, timeout=600)
+        assert refused.returncode == 2 and flags[0] in refused.stderr
+    both = subprocess.run([command, 'evaluate', str(hover), '--mode', 'flight', '--no-tracking',
+                           '--reanchor-every', '4'], capture_output=True, text=True,
+                          timeout=600)
+    assert both.returncode == 2 and '--no-tracking' in both.stderr

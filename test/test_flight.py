@@ -354,7 +354,9 @@ def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_fl
         first = next(f.index for f in report.frames if f.localized)
         assert first < 10
         assert report.correct >= 0.9 * len(report.frames)
-        assert {f.mode for f in report.frames} <= {'prior', 'global', 'lost'}
+        assert {f.mode for f in report.frames} <= {'prior', 'global', 'lost', 'track'}
+        # the global search's fix is not tracked from: the next frame is detected, and anchors
+        assert report.frames[first].mode == 'global'
         assert report.frames[first + 1].mode == 'prior'
 
 

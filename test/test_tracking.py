@@ -14,7 +14,7 @@ from feature_localizer.core.footprint import apply_homography
 from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.prior import nadir_camera_pose
-from feature_localizer.core.tracking import AnchoredPoints, TrackingConfig
+from feature_localizer.core.tracking import AnchoredPoints, spread_subset, TrackingConfig
 from feature_localizer.evaluation.criteria import is_correct, is_false_fix
 from feature_localizer.evaluation.experiments import sample_image, Scene
 
@@ -42,9 +42,8 @@ def test_followed_points_stay_on_their_map_pixels_and_a_reanchor_comes_when_due(
     rng = np.random.default_rng(3)
     frame_xy = rng.uniform([40, 40], [710, 440], size=(300, 2))
     H0 = scene.map_view.homography_from(first, scene.camera.K)
-    map_xy = apply_homography(H0, frame_xy)
     points = AnchoredPoints(TrackingConfig(reanchor_every=2, min_points=30))
-    points.anchor(scene.renderer.render(first), frame_xy, map_xy)
+    points.anchor(scene.renderer.render(first), frame_xy, H0)
     followed = points.follow(scene.renderer.render(second))
     assert followed is not None
     tracked_xy, tracked_map_xy = followed
@@ -60,12 +59,12 @@ def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
     truth = _pose(scene, 0)
     frame = scene.renderer.render(truth)
     points = AnchoredPoints(TrackingConfig(min_points=30))
-    points.anchor(frame, np.zeros((10, 2)), np.zeros((10, 2)))
+    points.anchor(frame, np.zeros((10, 2)), np.eye(3))
     assert not points.active  # too few to anchor on
     xy = np.random.default_rng(1).uniform([40, 40], [700, 400], size=(100, 2))
-    points.anchor(frame, xy, xy)
+    points.anchor(frame, xy, np.eye(3))
     assert points.follow(frame[:200, :300].copy()) is None and not points.active
-    points.anchor(frame, xy, xy)
+    points.anchor(frame, xy, np.eye(3))
     blank = np.full_like(frame, 128)  # nothing to track on: the points are lost
     assert points.follow(blank) is None and not points.active
     with pytest.raises(ValueError, match='min_kept_share'):
@@ -80,18 +79,24 @@ def test_tracked_frames_are_as_right_as_detected_ones_and_reanchor_at_the_minimu
     for tracking in (None, TrackingConfig(reanchor_every=5)):
         flight = FlightLocalizer(Localizer(scene.map_view, scene.camera, 'ORB'),
                                  FlightConfig(tracking=tracking), cache_dir='')
-        modes, errors = [], []
+        modes, errors, anchor_covariance = [], [], None
         for k in range(16):
             truth = _pose(scene, k)
             height = float(truth.t[2])
-            outcome = flight.localize(scene.renderer.render(truth), 0.05 * k,
+            stamp = 0.05 * k + (1.0 if k >= 12 else 0.0)  # a 1 s gap before frame 12
+            outcome = flight.localize(scene.renderer.render(truth), stamp,
                                       Hints(truth.R, 2.0, height, 0.02 * height))
             modes.append(outcome.mode)
             assert outcome.localized, (k, outcome.result.failure)
             error = pose_error(outcome.result.T_world_cam, truth)
             assert not is_false_fix(error.position_rel_height, error.rotation_deg)
             assert is_correct(error.position_rel_height, error.rotation_deg), k
-            assert outcome.result.covariance is not None  # the same covariance as detected
+            covariance = outcome.result.covariance
+            assert covariance is not None  # the same covariance as detected ...
+            if outcome.mode == 'track':  # ... with the anchoring fix's error added to it
+                assert np.linalg.eigvalsh(covariance.covariance - anchor_covariance).min() > 0
+            else:
+                anchor_covariance = covariance.covariance
             errors.append(error.position_rel_height)
         results[tracking is not None] = (modes, np.sqrt(np.mean(np.square(errors))))
     detected_modes, detected_rmse = results[False]
@@ -104,4 +109,60 @@ def test_tracked_frames_are_as_right_as_detected_ones_and_reanchor_at_the_minimu
         run = run + 1 if mode == 'track' else 0
         longest = max(longest, run)
     assert longest == 5
+    assert tracked_modes[12] != 'track'  # after the gap: detected, not tracked
     assert tracked_rmse <= 1.5 * detected_rmse
+
+
+def test_points_followed_through_a_turn_do_not_drift_from_their_map_pixels(scene):
+    """30 frames turning 3° a frame (90° in all): each is tracked from the anchor, warped by
+    the prediction (here the frame before's true homography, as a constant-position prior
+    would give), so a point's error stays one tracking error, however far the view turned."""
+    def pose(k):
+        return nadir_camera_pose(-0.3 + 0.004 * k, 0.1, scene.height_at_scale(1.5), 10.0 + 3.0 * k)
+
+    def to_map(k):
+        return scene.map_view.homography_from(pose(k), scene.camera.K)
+
+    rng = np.random.default_rng(7)
+    frame_xy = rng.uniform([40, 40], [710, 440], size=(600, 2))
+    points = AnchoredPoints(TrackingConfig(reanchor_every=100, max_points=300,
+                                           min_kept_share=0.2))
+    points.anchor(scene.renderer.render(pose(0)), frame_xy, to_map(0))
+    medians = []
+    for k in range(1, 31):
+        followed = points.follow(scene.renderer.render(pose(k)), to_map(k - 1))
+        assert followed is not None, k
+        tracked_xy, map_xy = followed
+        assert 30 <= len(tracked_xy) <= 300  # the anchor kept at most max_points
+        medians.append(float(np.median(np.linalg.norm(
+            tracked_xy - _true_frame_xy(scene, pose(k), map_xy), axis=1))))
+    assert max(medians) < 0.2
+    assert np.mean(medians[-10:]) < 1.2 * np.mean(medians[:10])  # no drift as it turns
+
+
+def test_spread_subset_takes_every_part_of_the_frame_before_a_crowded_one():
+    rng = np.random.default_rng(2)
+    crowded = rng.uniform([0, 0], [90, 80], size=(900, 2))  # one cell of 8 × 6
+    elsewhere = rng.uniform([100, 0], [752, 480], size=(100, 2))  # the other cells
+    xy = np.vstack([crowded, elsewhere])
+    kept = spread_subset(xy, (752, 480), 200)
+    assert len(kept) == 200 and len(set(kept.tolist())) == 200
+    cells = {(int(x * 8 / 752), int(y * 6 / 480)) for x, y in xy}
+    kept_cells = {(int(x * 8 / 752), int(y * 6 / 480)) for x, y in xy[kept]}
+    assert kept_cells == cells  # every part with points keeps some
+    assert np.sum(kept >= 900) == 100  # the sparse points are all kept before the crowd's
+    assert np.array_equal(spread_subset(xy[:50], (752, 480), 200), np.arange(50))
+
+
+def test_a_shrunken_spread_asks_for_a_reanchor(scene):
+    frame = scene.renderer.render(_pose(scene, 0))
+    xy = np.random.default_rng(4).uniform([40, 40], [700, 400], size=(100, 2))
+    points = AnchoredPoints(TrackingConfig(min_spread_share=0.7))
+    points.anchor(frame, xy, np.eye(3))
+    assert points.follow(frame) is not None
+    points.keep_inliers(np.ones(100, bool), 0.8)  # the first tracked frame's spread
+    assert points.follow(frame) is not None
+    points.keep_inliers(np.ones(100, bool), 0.6)  # 0.75 of it: still enough
+    assert points.follow(frame) is not None
+    points.keep_inliers(np.ones(100, bool), 0.5)  # 0.625 of it: detect the next frame
+    assert points.follow(frame) is None and not points.active

@@ -63,18 +63,25 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help="flight mode: the first frame's prior, a nadir camera at X Y Z "
                              '(m, world) with its image x axis YAW degrees from world x; '
                              'σ 10 %% of Z in position, 15° in yaw, 10° in tilt')
-    parser.add_argument('--track', type=at_least_one, metavar='N',
-                        help="flight mode: follow each detection's inliers into the next "
-                             'frames (map-anchored tracking), re-anchoring by a detection at '
-                             'least every N frames (default: detect every frame)')
+    parser.add_argument('--reanchor-every', type=at_least_one, metavar='N',
+                        help="flight mode: between detections, follow each detection's inliers "
+                             'into the next frames (map-anchored tracking), re-anchoring by a '
+                             f'detection at least every N frames (default '
+                             f'{TrackingConfig().reanchor_every})')
+    parser.add_argument('--no-tracking', action='store_true',
+                        help='flight mode: detect every frame (no map-anchored tracking)')
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status."""
     algorithms = chosen_algorithms(args.algorithm, DEFAULT_ALGORITHMS)
-    if args.mode == 'frame' and (args.no_sensors or args.initial_pose or args.track):
-        raise CommandError('--no-sensors, --initial-pose and --track belong to --mode flight')
+    if args.mode == 'frame' and (args.no_sensors or args.initial_pose or args.reanchor_every
+                                 or args.no_tracking):
+        raise CommandError('--no-sensors, --initial-pose, --reanchor-every and --no-tracking '
+                           'belong to --mode flight')
+    if args.no_tracking and args.reanchor_every:
+        raise CommandError('--reanchor-every sets the tracking --no-tracking turns off')
     initial = None
     if args.initial_pose:
         x, y, z, yaw = args.initial_pose
@@ -88,8 +95,9 @@ def run(args: argparse.Namespace) -> int:
                                   load_covariance_calibration(args.covariance_calibration)
                                   if args.covariance_calibration else None,
                                   args.mode, not args.no_sensors, initial,
-                                  TrackingConfig(reanchor_every=args.track) if args.track
-                                  else None)
+                                  None if args.no_tracking
+                                  else TrackingConfig(reanchor_every=args.reanchor_every
+                                                      or TrackingConfig().reanchor_every))
     print(evaluation.table())
     for line in evaluation.flight_lines():
         print(f'flight mode, {line}')

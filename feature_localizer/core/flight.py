@@ -132,7 +132,7 @@ class FlightConfig:
     lost_after: int = 3
     global_scales: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
     motion: MotionModel = field(default_factory=MotionModel)
-    tracking: TrackingConfig | None = None
+    tracking: TrackingConfig | None = field(default_factory=TrackingConfig)
 
     def __post_init__(self) -> None:
         """Refuse settings outside their ranges."""
@@ -217,6 +217,7 @@ class FlightLocalizer:
         self._global_matchers: dict[int, DescriptorMatcher] = {}
         self._points = (AnchoredPoints(self.config.tracking) if self.config.tracking is not None
                         else None)
+        self._anchor_covariance: FloatArray | None = None  # the anchoring fix's
         self.index = self._build_index()
 
     def _build_index(self) -> MapIndex:
@@ -267,7 +268,7 @@ class FlightLocalizer:
         used = prior or self._prior(stamp, hints)
         outcome = None
         if prior is None and used is not None:
-            outcome = self._tracked(frame, used)
+            outcome = self._tracked(frame, stamp, used)
         if outcome is None:
             outcome = (self._with_prior(frame, used) if used is not None
                        else self._global(frame, hints))
@@ -277,29 +278,35 @@ class FlightLocalizer:
 
     # ---- tracking -------------------------------------------------------------------------
 
-    def _tracked(self, frame: ImageArray, prior: Prior) -> FlightResult | None:
+    def _tracked(self, frame: ImageArray, stamp: float, prior: Prior) -> FlightResult | None:
         """Localize from the last detection's points followed into ``frame``, or None.
 
-        None when there is no track, a re-anchor is due, the prior predicts a step too large
-        to track (`tracking.is_trackable_step`), or the tracked pose fails a check or the gate
-        (counted): the frame is then detected. The tracking time is the frame's
-        ``detect`` stage (it takes the detection's place).
+        None when there is no track, a re-anchor is due, the frame comes more than
+        `TrackingConfig.max_gap_s` after the last fix, the prior predicts a step too large to
+        track (`tracking.is_trackable_step`), or the tracked pose fails a check or the gate
+        (counted): the frame is then detected. The tracking time is the frame's ``detect``
+        stage (it takes the detection's place). The pose's covariance is its own plus the
+        anchoring fix's, whose error the tracked points carry.
         """
         points = self._points
         if points is None or not points.active:
             return None
-        last = self.track.last_pose
-        if last is None or not is_trackable_step(last, prior.T_world_cam, points.config):
-            points.reset()  # a step too large to follow: detect, and anchor again
+        last, last_stamp = self.track.last_pose, self.track.last_stamp
+        if (last is None or last_stamp is None
+                or not 0.0 < stamp - last_stamp <= points.config.max_gap_s
+                or not is_trackable_step(last, prior.T_world_cam, points.config)):
+            points.reset()  # a gap, or a step too large to follow: detect, and anchor again
             return None
         timer = StageTimer()
         gray = to_gray_uint8(frame)
-        followed = points.follow(gray)
+        localizer = self.localizer
+        predicted = localizer.map_view.homography_from(prior.T_world_cam,
+                                                       localizer.frame_camera.K)
+        followed = points.follow(gray, predicted)
         timer.lap('detect')
         if followed is None:
             return None
         frame_xy, map_xy = followed
-        localizer = self.localizer
         level = self.index.levels[0]
         estimate = estimate_homography(frame_xy, map_xy, localizer.frame_camera.size,
                                        level.size, localizer.homography_config)
@@ -307,27 +314,36 @@ class FlightLocalizer:
         counts = {'features_map': len(map_xy), 'features_frame': len(frame_xy)}
         result = localizer.pose_from_match(MatchSpace.identity(gray, level.image),
                                            FeatureMatch(frame_xy, map_xy, estimate), counts,
-                                           timer, 'flight')
+                                           timer, 'flight', self._anchor_covariance)
         outcome = self._gated(FlightResult(result, 'track', prior, level.index))
         if not outcome.localized:
             points.reset()
             self.counts.track_failed += 1
             return None
-        points.keep_only(estimate.inlier_mask)
+        points.keep_inliers(estimate.inlier_mask, outcome.result.spread)
         return outcome
 
     def _anchor(self, frame: ImageArray, outcome: FlightResult) -> None:
-        """Anchor the track on a detected fix's inliers (frame and map pixels)."""
+        """Anchor the track on a prior-aided fix's inliers.
+
+        Not on a global search's: matched without a prior, against a whole level, it is
+        rougher than a windowed detection, and every tracked frame would carry its error; the
+        next frame is detected with the prior it gives, and anchors.
+        """
         points = self._points
         if points is None:
             return
         result = outcome.result
-        frame_xy, map_xy, inliers = (result.matched_frame_xy, result.matched_map_xy,
-                                     result.inlier_mask)
-        if not result.localized or frame_xy is None or map_xy is None or inliers is None:
+        frame_xy, inliers = result.matched_frame_xy, result.inlier_mask
+        if (outcome.mode != 'prior' or not result.localized or frame_xy is None or inliers is None
+                or result.T_world_cam is None or result.covariance is None):
             points.reset()
             return
-        points.anchor(to_gray_uint8(frame), frame_xy[inliers], map_xy[inliers])
+        localizer = self.localizer
+        fix_to_map = localizer.map_view.homography_from(result.T_world_cam,
+                                                        localizer.frame_camera.K)
+        points.anchor(to_gray_uint8(frame), frame_xy[inliers], fix_to_map)
+        self._anchor_covariance = result.covariance.covariance
 
     def _account(self, outcome: FlightResult, stamp: float) -> None:
         self.counts.modes[outcome.mode] += 1

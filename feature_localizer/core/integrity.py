@@ -236,11 +236,12 @@ def _seen_at_half(H: FloatArray, map_width: int, map_height: int, width: int,
     size: its cost does not grow with the map.
     """
     half_w, half_h = (width + 1) // 2, (height + 1) // 2
-    xs, ys = np.meshgrid(np.arange(half_w) * 2.0 + 0.5, np.arange(half_h) * 2.0 + 0.5)
-    mapped = np.stack([xs, ys, np.ones_like(xs)], axis=-1) @ np.asarray(H, np.float64).T
-    w = mapped[..., 2]
+    xs = (np.arange(half_w, dtype=np.float64) * 2.0 + 0.5)[np.newaxis, :]
+    ys = (np.arange(half_h, dtype=np.float64) * 2.0 + 0.5)[:, np.newaxis]
+    (a, b, c), (d, e, f), (g, h, i) = np.asarray(H, np.float64)
+    w = g * xs + h * ys + i
     with np.errstate(divide='ignore', invalid='ignore'):
-        mx, my = mapped[..., 0] / w, mapped[..., 1] / w
+        mx, my = (a * xs + b * ys + c) / w, (d * xs + e * ys + f) / w
         inside = ((w > 0) & (mx >= -0.5) & (mx <= map_width - 0.5) & (my >= -0.5)
                   & (my <= map_height - 0.5))
     return np.where(inside, 255, 0).astype(np.uint8)

@@ -339,14 +339,17 @@ class Localizer:
                                     counts, timer)
 
     def pose_from_match(self, space: MatchSpace, found: FeatureMatch, counts: dict[str, Any],
-                        timer: StageTimer, mode: str = 'frame') -> LocalizationResult:
+                        timer: StageTimer, mode: str = 'frame',
+                        shared_covariance: FloatArray | None = None) -> LocalizationResult:
         """Run the stages after matching, shared by frame mode and flight mode.
 
         ``found`` holds matches and their homography in ``space`` (the images that were
         matched: the frame and the map here, a normalized view and a map level in flight
         mode); they are taken back to frame and map pixels, then decomposed, refined on the
         ground plane, given a covariance (calibrated for ``mode``) and checked (in ``space``,
-        where the matcher's pixels are).
+        where the matcher's pixels are). ``shared_covariance`` (6 × 6, as
+        `PoseCovariance`'s) is an error the pose shares with an earlier fix, added to its own
+        before the checks: a tracked frame's anchor's.
         """
         frame_xy = apply_homography(space.frame_from_view, found.frame_xy)
         map_xy = apply_homography(space.map_from_level, found.map_xy)
@@ -379,6 +382,8 @@ class Localizer:
         covariance = self.calibration_fit(mode).calibrated(
             pose_covariance(T_world_cam, frame_points, world_points, self.frame_camera.K),
             T_world_cam, scale)
+        if shared_covariance is not None:
+            covariance = covariance.plus(shared_covariance)
         spread = inlier_spread(frame_points, H, self.frame_camera.size,
                                self.map_view.camera.size)
         rejected = self._integrity_failure(space, found, H, T_world_cam, covariance, spread)

@@ -103,6 +103,11 @@ class PoseCovariance:
         """Return the same uncertainty with every variance times ``variance_factor``."""
         return PoseCovariance(self.covariance * variance_factor, self.rms_px, self.points)
 
+    def plus(self, covariance: FloatArray) -> PoseCovariance:
+        """Return this uncertainty with an independent error of ``covariance`` added."""
+        return PoseCovariance(self.covariance + np.asarray(covariance, np.float64),
+                              self.rms_px, self.points)
+
     @property
     def is_valid(self) -> bool:
         """Finite, symmetric and positive definite (`is_usable_covariance`)."""

@@ -1,18 +1,19 @@
 """Map-anchored tracking: a fix's inliers, with their map coordinates, followed into later frames.
 
-After a fix, its inlier points keep the map pixels they were matched to; only their frame
-positions are followed, frame to frame, by pyramidal Lucas–Kanade (Bouguet 2001, "Pyramidal
-implementation of the affine Lucas Kanade feature tracker", as OpenCV implements it) with a
-forward–backward check (Kalal, Mikolajczyk & Matas 2010, "Forward-backward error: automatic
-detection of tracking failures"): a point tracked forward and then back must land within
-`TrackingConfig.forward_backward_px` of where it started. A tracked frame's homography comes
-from the tracked points and their map pixels directly, so poses do not chain from frame to
-frame: what drifts is only each point's tracking error, and a re-anchor (a detection) resets
-it. The track asks for one when too few points are left, when too small a share of the
-anchored ones survives, or when `TrackingConfig.reanchor_every` frames have passed; and a frame
-is not tracked at all when the prior predicts a step from the last fix that Lucas–Kanade's
-translational window does not follow well (`is_trackable_step`: a change of scale or heading
-beyond `TrackingConfig.max_scale_step` or `max_turn_deg`).
+After a fix, its inlier points keep the map pixels the fix puts them at; only their frame
+positions are followed, by pyramidal Lucas–Kanade (Bouguet 2001, "Pyramidal implementation of
+the affine Lucas Kanade feature tracker", as OpenCV implements it) with a forward–backward
+check (Kalal, Mikolajczyk & Matas 2010, "Forward-backward error: automatic detection of
+tracking failures"): a point tracked forward and then back must land within
+`TrackingConfig.forward_backward_px` of where it started. Every frame is tracked from the
+anchor frame, warped towards it by the homography the prior predicts, never from the frame
+before: a tracked frame's homography comes from the tracked points and their map pixels
+directly, so nothing chains from frame to frame, and a point's error is one tracking error
+against the anchor. A detection re-anchors the track when too few points are left, when too
+small a share of the anchored ones survives, when their spread has shrunk, when
+`TrackingConfig.reanchor_every` frames have passed, after a gap in the stream, and when the
+prior predicts a step from the last fix too large to follow (`is_trackable_step`: a change of
+scale or heading beyond `TrackingConfig.max_scale_step` or `max_turn_deg`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from feature_localizer.core.footprint import apply_homography
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
 
@@ -48,29 +50,47 @@ class TrackingConfig:
     max_scale_step, max_turn_deg : float
         Largest predicted change of height (a share) and of heading (degrees) from the last
         fix to the frame that is tracked rather than detected.
+    max_points : int
+        Most points an anchor keeps (spread over the frame): a tracked frame's cost grows
+        with them, its accuracy hardly beyond a few hundred.
+    min_spread_share : float
+        A tracked frame whose inliers spread over less than this share of the first tracked
+        frame's (`integrity.inlier_spread`: the points drift to one side as the view moves
+        on, and the pose's accuracy with them) asks for a re-anchor at the next frame.
+    max_gap_s : float
+        A frame more than this after the last fix (a gap in the stream, or every n-th
+        frame evaluated) is detected, not tracked.
 
     """
 
-    reanchor_every: int = 10
+    reanchor_every: int = 60
     min_points: int = 30
     min_kept_share: float = 0.4
     forward_backward_px: float = 0.5
     window_px: int = 21
-    pyramid_levels: int = 3
-    max_scale_step: float = 0.03
-    max_turn_deg: float = 5.0
+    pyramid_levels: int = 2
+    max_scale_step: float = 0.1
+    max_turn_deg: float = 15.0
+    max_points: int = 300
+    min_spread_share: float = 0.7
+    max_gap_s: float = 0.25
 
     def __post_init__(self) -> None:
         """Refuse settings outside their ranges."""
         if self.reanchor_every < 1 or self.min_points < 4:
             raise ValueError('reanchor_every must be ≥ 1 and min_points ≥ 4')
-        if not 0.0 <= self.min_kept_share <= 1.0:
-            raise ValueError(f'min_kept_share must be in [0, 1], got {self.min_kept_share}')
+        if self.max_points < self.min_points:
+            raise ValueError(f'max_points ({self.max_points}) must be ≥ min_points '
+                             f'({self.min_points})')
+        for name in ('min_kept_share', 'min_spread_share'):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)}')
         if not self.forward_backward_px > 0.0 or self.window_px < 3 or self.pyramid_levels < 0:
             raise ValueError('forward_backward_px must be > 0, window_px ≥ 3, '
                              'pyramid_levels ≥ 0')
-        if not (self.max_scale_step > 0.0 and self.max_turn_deg > 0.0):
-            raise ValueError('max_scale_step and max_turn_deg must be > 0')
+        if not (self.max_scale_step > 0.0 and self.max_turn_deg > 0.0
+                and self.max_gap_s > 0.0):
+            raise ValueError('max_scale_step, max_turn_deg and max_gap_s must be > 0')
 
 
 def is_trackable_step(T_last: RigidTransform, T_next: RigidTransform,
@@ -87,70 +107,110 @@ def is_trackable_step(T_last: RigidTransform, T_next: RigidTransform,
 
 
 class AnchoredPoints:
-    """The points of the last anchor still tracked: frame pixels now, map pixels for good."""
+    """The points of the last anchor still tracked: frame pixels now, map pixels for good.
+
+    Each frame is tracked from the anchor frame itself, not from the frame before: the anchor
+    is warped by the last tracked frame's homography (anchor → that frame), so Lucas–Kanade
+    measures only the motion since then, and rotation or scale that built up since the anchor
+    is taken out by the warp. A point's error is therefore one tracking error against the
+    anchor, not a sum over the frames in between.
+    """
 
     def __init__(self, config: TrackingConfig | None = None) -> None:
         self.config = config or TrackingConfig()
-        self._gray: NDArray[np.uint8] | None = None
-        self._frame_xy = np.zeros((0, 2), np.float32)
+        self._anchor_gray: NDArray[np.uint8] | None = None
+        self._anchor_xy = np.zeros((0, 2), np.float64)
         self._map_xy = np.zeros((0, 2), np.float64)
+        self._frame_xy = np.zeros((0, 2), np.float64)
+        self._to_last = np.eye(3)  # anchor frame → the last tracked frame
+        self._anchor_to_map = np.eye(3)
         self._anchored = 0
         self._since_anchor = 0
+        self._first_spread: float | None = None
+        self._due = False
 
     @property
     def active(self) -> bool:
         """Whether there are points to follow."""
-        return self._gray is not None
+        return self._anchor_gray is not None
 
     @property
     def frames_since_anchor(self) -> int:
         """Frames tracked since the last anchor."""
         return self._since_anchor
 
-    def anchor(self, gray: NDArray[np.uint8], frame_xy: FloatArray, map_xy: FloatArray) -> None:
-        """Start following ``frame_xy`` (pixels of ``gray``), matched to ``map_xy``."""
+    def anchor(self, gray: NDArray[np.uint8], frame_xy: FloatArray,
+               frame_to_map: FloatArray) -> None:
+        """Start following ``frame_xy`` (pixels of ``gray``, a fix's inliers).
+
+        ``frame_to_map`` is the fix's homography (``gray``'s pixels → map pixels, from its
+        refined pose). Each point's map pixel is where it puts the point, not the map
+        keypoint it was matched to: the fix rests on all its inliers, so a tracked frame
+        carries the fix's error (`flight.FlightLocalizer` adds the fix's covariance to its
+        own) and not each kept match's keypoint error again. At most
+        `TrackingConfig.max_points` are kept, spread over the frame (`spread_subset`).
+        """
+        frame_xy = np.asarray(frame_xy, np.float64).reshape(-1, 2)
         if len(frame_xy) < self.config.min_points:
             self.reset()
             return
-        self._gray = gray
-        self._frame_xy = np.asarray(frame_xy, np.float32).reshape(-1, 2)
-        self._map_xy = np.asarray(map_xy, np.float64).reshape(-1, 2)
-        self._anchored = len(frame_xy)
+        kept = spread_subset(frame_xy, (gray.shape[1], gray.shape[0]), self.config.max_points)
+        self._anchor_gray = gray
+        self._anchor_xy = frame_xy[kept]
+        self._map_xy = apply_homography(frame_to_map, self._anchor_xy)
+        self._frame_xy = self._anchor_xy.copy()
+        self._to_last = np.eye(3)
+        self._anchor_to_map = np.asarray(frame_to_map, np.float64)
+        self._anchored = len(kept)
         self._since_anchor = 0
+        self._first_spread = None
+        self._due = False
 
     def reset(self) -> None:
         """Drop the points (the next frame needs a detection)."""
-        self._gray = None
-        self._frame_xy = np.zeros((0, 2), np.float32)
+        self._anchor_gray = None
+        self._anchor_xy = np.zeros((0, 2), np.float64)
         self._map_xy = np.zeros((0, 2), np.float64)
+        self._frame_xy = np.zeros((0, 2), np.float64)
+        self._to_last = np.eye(3)
+        self._anchor_to_map = np.eye(3)
         self._anchored = 0
         self._since_anchor = 0
+        self._first_spread = None
+        self._due = False
 
-    def follow(self, gray: NDArray[np.uint8]) -> tuple[FloatArray, FloatArray] | None:
+    def follow(self, gray: NDArray[np.uint8], predicted_to_map: FloatArray | None = None,
+               ) -> tuple[FloatArray, FloatArray] | None:
         """Track the points into ``gray``; their frame pixels there and their map pixels.
 
-        None (and the points dropped) when a re-anchor is due: no points, a frame of another
-        size, too few or too small a share left, or `TrackingConfig.reanchor_every` frames
-        since the anchor.
+        ``predicted_to_map`` (``gray``'s pixels → map pixels, as a prior predicts it) warps
+        the anchor towards ``gray`` before tracking; without it, the last tracked frame's
+        homography does. None (and the points dropped) when a re-anchor is due: no points, a
+        frame of another size, too few or too small a share left, the spread fallen
+        (`keep_inliers`), or `TrackingConfig.reanchor_every` frames since the anchor.
         """
         config = self.config
-        previous = self._gray
-        if (previous is None or previous.shape != gray.shape
+        anchor = self._anchor_gray
+        if (anchor is None or anchor.shape != gray.shape or self._due
                 or self._since_anchor >= config.reanchor_every):
             self.reset()
             return None
+        height, width = gray.shape
+        guess = (self._to_last if predicted_to_map is None
+                 else np.linalg.solve(predicted_to_map, self._anchor_to_map))
+        warped = cv2.warpPerspective(anchor, guess, (width, height),
+                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
         window = (config.window_px, config.window_px)
         criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
-        start = self._frame_xy.reshape(-1, 1, 2)
         forward, ok_forward, _ = cv2.calcOpticalFlowPyrLK(
-            previous, gray, start, None, winSize=window, maxLevel=config.pyramid_levels,
-            criteria=criteria)
+            warped, gray, start, None, winSize=window,
+            maxLevel=config.pyramid_levels, criteria=criteria)
         back, ok_back, _ = cv2.calcOpticalFlowPyrLK(
-            gray, previous, forward, None, winSize=window, maxLevel=config.pyramid_levels,
-            criteria=criteria)
-        height, width = gray.shape
-        moved = forward.reshape(-1, 2)
-        error = np.linalg.norm(back.reshape(-1, 2) - self._frame_xy, axis=1)
+            gray, warped, forward, None, winSize=window,
+            maxLevel=config.pyramid_levels, criteria=criteria)
+        moved = forward.reshape(-1, 2).astype(np.float64)
+        error = np.linalg.norm(back.reshape(-1, 2) - start.reshape(-1, 2), axis=1)
         keep = ((ok_forward.ravel() == 1) & (ok_back.ravel() == 1)
                 & (error <= config.forward_backward_px)
                 & (moved[:, 0] >= 0) & (moved[:, 0] <= width - 1)
@@ -159,18 +219,58 @@ class AnchoredPoints:
         if kept < max(config.min_points, config.min_kept_share * self._anchored):
             self.reset()
             return None
-        self._gray = gray
-        self._frame_xy = moved[keep].astype(np.float32)
+        to_now, _ = cv2.findHomography(self._anchor_xy[keep], moved[keep], 0)
+        if to_now is None:
+            self.reset()
+            return None
+        self._to_last = np.asarray(to_now, np.float64)
+        self._anchor_xy = self._anchor_xy[keep]
         self._map_xy = self._map_xy[keep]
+        self._frame_xy = moved[keep]
         self._since_anchor += 1
-        return self._frame_xy.astype(np.float64), self._map_xy.copy()
+        return self._frame_xy.copy(), self._map_xy.copy()
 
-    def keep_only(self, mask: NDArray[np.bool_]) -> None:
-        """Keep the points ``mask`` selects (the inliers of the tracked frame's homography)."""
-        if self._gray is None or len(mask) != len(self._frame_xy):
+    def keep_inliers(self, mask: NDArray[np.bool_], spread: float | None) -> None:
+        """Keep the points ``mask`` selects: the inliers of the tracked frame's homography.
+
+        ``spread`` is theirs (`integrity.inlier_spread`); once it falls below
+        `TrackingConfig.min_spread_share` of the first tracked frame's, the next frame is
+        detected.
+        """
+        if self._anchor_gray is None or len(mask) != len(self._frame_xy):
             return
         if int(np.sum(mask)) < self.config.min_points:
             self.reset()
             return
-        self._frame_xy = self._frame_xy[mask]
+        if spread is not None:
+            if self._first_spread is None:
+                self._first_spread = spread
+            self._due = spread < self.config.min_spread_share * self._first_spread
+        self._anchor_xy = self._anchor_xy[mask]
         self._map_xy = self._map_xy[mask]
+        self._frame_xy = self._frame_xy[mask]
+
+
+def spread_subset(xy: FloatArray, size: tuple[int, int], limit: int,
+                  cells: tuple[int, int] = (8, 6)) -> NDArray[np.int64]:
+    """Return the rows of at most ``limit`` of the points ``xy``, spread over an image.
+
+    The image (``size``: width, height) is cut into ``cells`` (columns, rows); the points are
+    taken one per cell in turn, in their given order within a cell, so a textured corner does
+    not take the whole budget and the points' spread (what the pose's accuracy rests on) is
+    kept.
+    """
+    count = len(xy)
+    if count <= limit:
+        return np.arange(count)
+    columns, rows = cells
+    column = np.clip((xy[:, 0] * columns / size[0]).astype(np.int64), 0, columns - 1)
+    row = np.clip((xy[:, 1] * rows / size[1]).astype(np.int64), 0, rows - 1)
+    cell = row * columns + column
+    order = np.argsort(cell, kind='stable')
+    _, start, per_cell = np.unique(cell[order], return_index=True, return_counts=True)
+    rank = np.empty(count, np.int64)
+    rank[order] = np.arange(count) - np.repeat(start, per_cell)
+    chosen = np.lexsort((np.arange(count), rank))[:limit]
+    return np.sort(chosen)
+

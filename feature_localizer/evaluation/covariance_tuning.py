@@ -46,8 +46,9 @@ def tune_covariance(folders: Sequence[str | os.PathLike[str]], algorithms: Seque
 
     """
     checks = IntegrityConfig(alert_limit=math.inf)
+    # detections only: a tracked frame's covariance is built on its anchor's
     evaluations = [evaluate_dataset(folder, algorithms, every, progress, checks,
-                                    CovarianceCalibration(), mode)
+                                    CovarianceCalibration(), mode, tracking=None)
                    for folder in folders]
     fits: dict[str, AlgorithmCalibration] = {}
     for index, name in enumerate(algorithms):

@@ -89,7 +89,7 @@ def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], 
                      calibration: CovarianceCalibration | None = None, mode: str = 'frame',
                      sensors: bool = True,
                      initial_pose: Prior | None = None,
-                     tracking: TrackingConfig | None = None) -> DatasetEvaluation:
+                     tracking: TrackingConfig | None = TrackingConfig()) -> DatasetEvaluation:
     """Evaluate each of ``algorithms`` on every ``every``-th frame of the dataset ``folder``.
 
     ``progress(algorithm)`` gives the progress callback of one algorithm's run; ``integrity``

@@ -143,7 +143,7 @@ def compare_map_sizes(folder: str | os.PathLike[str], algorithms: Sequence[str],
                 del held
                 gc.collect()
                 report = evaluate(grown, algorithm, every, progress, mode='flight',
-                                  cache_dir=Path(cache))
+                                  cache_dir=Path(cache), tracking=None)  # detections
             runs.append(MapSizeRun(side, report.algorithm, cold, cached, memory, report,
                                    _inside(grown, report)))
     return runs

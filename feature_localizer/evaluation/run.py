@@ -241,7 +241,7 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
              calibration: CovarianceCalibration | None = None, mode: str = 'frame',
              sensors: bool = True, initial_pose: Prior | None = None,
              cache_dir: Path | None = None,
-             tracking: TrackingConfig | None = None) -> AlgorithmReport:
+             tracking: TrackingConfig | None = TrackingConfig()) -> AlgorithmReport:
     """Localize every ``every``-th frame of the dataset with ``algorithm``.
 
     ``integrity`` configures the checks a pose must pass (default: on, `IntegrityConfig`),
@@ -250,7 +250,8 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
     only from its own fixes, the bag's IMU and rangefinder (unless ``sensors`` is False) and
     ``initial_pose`` for the first frame: never from the ground truth; its map index is
     cached in ``cache_dir`` (default: `map_index.default_cache_dir`); ``tracking`` follows each
-    fix's inliers into the next frames instead of detecting them (`tracking.AnchoredPoints`).
+    fix's inliers into the next frames instead of detecting them (`tracking.AnchoredPoints`;
+    None: detect every frame).
 
     Raises
     ------

@@ -62,8 +62,8 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
                           f'{EVALUATOR}:algorithm=AKAZE', '--set', 'bag_replay_node:rate=0.4',
                           '--set', f'{EVALUATOR}:results_csv={results_csv}', '--linger', '3')
 
-    def prior_fixes() -> int:
-        return sum(s.mode == 'prior' and s.localized for s in stats)
+    def prior_fixes() -> int:  # detected with a prior, or tracked from such a detection
+        return sum(s.mode in ('prior', 'track') and s.localized for s in stats)
 
     assert spin_until([node], lambda: prior_fixes() >= 5, 120), graph.output()
 

@@ -50,9 +50,10 @@ def test_followed_points_stay_on_their_map_pixels_and_a_reanchor_comes_when_due(
     assert len(tracked_xy) > 0.8 * len(frame_xy)  # the forward–backward check keeps most
     error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, second, tracked_map_xy), axis=1)
     assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5
+    assert not points.wants_anchor
     assert points.follow(scene.renderer.render(_pose(scene, 2))) is not None
-    assert points.follow(scene.renderer.render(_pose(scene, 3))) is None  # 2 frames: re-anchor
-    assert not points.active
+    assert points.wants_anchor  # 2 frames: a re-anchor is due, though the points still follow
+    assert points.follow(scene.renderer.render(_pose(scene, 3))) is not None
 
 
 def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
@@ -164,5 +165,52 @@ def test_a_shrunken_spread_asks_for_a_reanchor(scene):
     assert points.follow(frame) is not None
     points.keep_inliers(np.ones(100, bool), 0.6)  # 0.75 of it: still enough
     assert points.follow(frame) is not None
-    points.keep_inliers(np.ones(100, bool), 0.5)  # 0.625 of it: detect the next frame
-    assert points.follow(frame) is None and not points.active
+    assert not points.wants_anchor
+    points.keep_inliers(np.ones(100, bool), 0.5)  # 0.625 of it: a re-anchor is due
+    assert points.wants_anchor
+
+
+def _flight(scene, tracking):
+    return FlightLocalizer(Localizer(scene.map_view, scene.camera, 'ORB'),
+                           FlightConfig(tracking=tracking), cache_dir='')
+
+
+def _hints(truth):
+    height = float(truth.t[2])
+    return Hints(truth.R, 2.0, height, 0.02 * height)
+
+
+def test_a_frame_out_of_order_or_repeated_is_dropped_and_a_new_time_line_drops_the_track(scene):
+    flight = _flight(scene, TrackingConfig())
+    frames = [scene.renderer.render(_pose(scene, k)) for k in range(4)]
+    for k in range(3):
+        assert flight.localize(frames[k], 0.05 * k, _hints(_pose(scene, k))).localized
+    late = flight.localize(frames[3], 0.07, _hints(_pose(scene, 3)))  # before the last (0.10)
+    assert not late.localized and late.result.check == 'stamp'
+    again = flight.localize(frames[2], 0.15, _hints(_pose(scene, 2)))  # the same image again
+    assert not again.localized and again.result.check == 'repeat'
+    assert flight.counts.dropped == {'stamp': 1, 'repeat': 1}
+    assert flight.localize(frames[3], 0.2, _hints(_pose(scene, 3))).mode == 'track'
+    assert flight.counts.time_jumps == 0
+    looped = flight.localize(frames[0], -10.0, _hints(_pose(scene, 0)))  # the replay looped
+    assert flight.counts.time_jumps == 1 and looped.mode == 'global' and looped.localized
+
+
+def test_reanchoring_in_the_background_gives_every_frame_a_tracked_pose(scene):
+    """A re-anchor due every 3 frames runs on a second thread; every frame gets a pose."""
+    flight = _flight(scene, TrackingConfig(reanchor_every=3, background=True))
+    modes = []
+    k = 0
+    while flight.counts.reanchored < 2:  # until two background detections were anchored on
+        assert k < 200, modes
+        truth = _pose(scene, k)
+        outcome = flight.localize(scene.renderer.render(truth), 0.05 * k, _hints(truth))
+        assert outcome.localized, (k, outcome.result.failure)
+        error = pose_error(outcome.result.T_world_cam, truth)
+        assert is_correct(error.position_rel_height, error.rotation_deg), k
+        modes.append(outcome.mode)
+        k += 1
+    flight.close()
+    assert modes[:2] == ['global', 'prior']  # the global fix is not anchored on; the next is
+    assert set(modes[2:]) == {'track'}  # and from then on, nothing waits for a detection
+    assert flight.counts.reanchor_failed == 0

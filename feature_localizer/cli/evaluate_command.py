@@ -70,6 +70,10 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                              f'{TrackingConfig().reanchor_every})')
     parser.add_argument('--no-tracking', action='store_true',
                         help='flight mode: detect every frame (no map-anchored tracking)')
+    parser.add_argument('--background-reanchor', action='store_true',
+                        help='flight mode: re-anchor on a second thread while the track goes '
+                             'on, as the nodes do (results then depend on timing; default: '
+                             'in order, deterministic)')
     parser.set_defaults(run=run)
 
 
@@ -80,8 +84,11 @@ def run(args: argparse.Namespace) -> int:
                                  or args.no_tracking):
         raise CommandError('--no-sensors, --initial-pose, --reanchor-every and --no-tracking '
                            'belong to --mode flight')
-    if args.no_tracking and args.reanchor_every:
-        raise CommandError('--reanchor-every sets the tracking --no-tracking turns off')
+    if args.mode == 'frame' and args.background_reanchor:
+        raise CommandError('--background-reanchor belongs to --mode flight')
+    if args.no_tracking and (args.reanchor_every or args.background_reanchor):
+        raise CommandError('--reanchor-every and --background-reanchor set the tracking '
+                           '--no-tracking turns off')
     initial = None
     if args.initial_pose:
         x, y, z, yaw = args.initial_pose
@@ -97,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
                                   args.mode, not args.no_sensors, initial,
                                   None if args.no_tracking
                                   else TrackingConfig(reanchor_every=args.reanchor_every
-                                                      or TrackingConfig().reanchor_every))
+                                                      or TrackingConfig().reanchor_every,
+                                                      background=args.background_reanchor))
     print(evaluation.table())
     for line in evaluation.flight_lines():
         print(f'flight mode, {line}')

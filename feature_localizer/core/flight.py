@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from feature_localizer.core.background_detection import BackgroundDetection
 from feature_localizer.core.features import FeatureAlgorithm, Features, to_gray_uint8
 from feature_localizer.core.footprint import apply_homography, frame_corners
 from feature_localizer.core.homography import estimate_homography
@@ -63,8 +64,13 @@ from feature_localizer.core.tracking import AnchoredPoints, is_trackable_step, T
 FLIGHT_MODES = ('prior', 'global', 'lost', 'track')
 #: The localizing nodes' and commands' modes: the thesis's stateless one, and this one.
 LOCALIZER_MODES = ('frame', 'flight')
-#: Checks flight mode adds to the stages' and integrity's (`LocalizationResult.check`).
-FLIGHT_CHECKS = ('prior', 'window', 'gate')
+#: Checks flight mode adds to the stages' and integrity's (`LocalizationResult.check`):
+#: ``stamp`` and ``repeat`` drop a frame out of order or identical to the one before.
+FLIGHT_CHECKS = ('prior', 'window', 'gate', 'stamp', 'repeat')
+#: A frame stamped up to this many seconds before the last one came out of order, and is
+#: dropped; further back, the stream's time line started again (a replay looping): the track
+#: is dropped and the frame localized.
+OUT_OF_ORDER_S = 1.0
 #: χ² with 4 degrees of freedom (x, y, z, yaw) at 99.9 %.
 CHI2_4DOF_999 = 18.467
 #: A normalized view larger than this many frames' pixels is refused (a prior far off nadir).
@@ -182,8 +188,17 @@ class FlightCounts:
     gated: int = 0
     #: Tracked frames that failed (a detection then ran on the frame).
     track_failed: int = 0
+    #: Re-anchors detected in the background and anchored on (`TrackingConfig.background`).
+    reanchored: int = 0
+    #: ... and those that gave no fix: a disagreement with the track (gated: the track is
+    #: dropped and the next frame detected) or a failed detection (tried again next frame).
+    reanchor_failed: int = 0
     #: Priors and hints refused (outside the map, not usable), and why.
     refused: dict[str, int] = field(default_factory=dict)
+    #: Frames dropped unlocalized (`FLIGHT_CHECKS` ``stamp``, ``repeat``), by check.
+    dropped: dict[str, int] = field(default_factory=dict)
+    #: Times the stream's time line started again (`OUT_OF_ORDER_S`): the track was dropped.
+    time_jumps: int = 0
 
     def refuse(self, reason: str) -> None:
         """Count a refused prior or hint."""
@@ -218,6 +233,9 @@ class FlightLocalizer:
         self._points = (AnchoredPoints(self.config.tracking) if self.config.tracking is not None
                         else None)
         self._anchor_covariance: FloatArray | None = None  # the anchoring fix's
+        self._background: BackgroundDetection[tuple[ImageArray, Prior], FlightResult] = (
+            BackgroundDetection())
+        self._last_frame: tuple[float, ImageArray] | None = None  # stamp, frame
         self.index = self._build_index()
 
     def _build_index(self) -> MapIndex:
@@ -239,8 +257,13 @@ class FlightLocalizer:
         self.track.reset()
         self._failures = 0
         self._lost = False
+        self._background.cancel()
         if self._points is not None:
             self._points.reset()
+
+    def close(self) -> None:
+        """Stop the background re-anchoring thread (a localizer that is done with)."""
+        self._background.close()
 
     def set_initial_pose(self, prior: Prior) -> None:
         """Use ``prior`` for the next frame (and forget the track), if it sees the map.
@@ -262,9 +285,14 @@ class FlightLocalizer:
         """Localize one undistorted frame taken at ``stamp`` (seconds).
 
         ``prior`` overrides what the localizer would predict (the experiments give each view
-        one); ``hints`` sharpen the prior and steer the global search.
+        one: views, not a stream, so neither their order nor repeats are checked); ``hints``
+        sharpen the prior and steer the global search.
         """
         self.localizer.check_frame_size(frame)
+        dropped = None if prior is not None else self._screened(frame, stamp)
+        if dropped is not None:
+            return dropped
+        self._take_background_anchor()
         used = prior or self._prior(stamp, hints)
         outcome = None
         if prior is None and used is not None:
@@ -272,9 +300,40 @@ class FlightLocalizer:
         if outcome is None:
             outcome = (self._with_prior(frame, used) if used is not None
                        else self._global(frame, hints))
+            self._background.cancel()  # this detection anchors the track now
             self._anchor(frame, outcome)
         self._account(outcome, stamp)
         return outcome
+
+    def _screened(self, frame: ImageArray, stamp: float) -> FlightResult | None:
+        """Drop a frame the stream should not have sent; None to localize it.
+
+        A frame stamped at or before the last one (by at most `OUT_OF_ORDER_S`) is out of
+        order; one identical to the last, pixel for pixel, is a stalled camera's repeat
+        (a real sensor's noise never repeats): either would be localized where the MAV was,
+        not where it is. A stamp further back starts a new time line: the track is dropped.
+        """
+        last, self._last_frame = self._last_frame, (stamp, frame)
+        if last is None:
+            return None
+        last_stamp, last_frame = last
+        check, failure = None, ''
+        if last_stamp - OUT_OF_ORDER_S <= stamp <= last_stamp:
+            check = 'stamp'
+            failure = (f'stamped {stamp:.3f} s, not after the last frame ({last_stamp:.3f} s): '
+                       'out of order, dropped')
+            self._last_frame = last  # the stream's time goes on from the last in order
+        elif stamp < last_stamp:
+            self.counts.time_jumps += 1
+            self.reset()
+        elif last_frame.shape == frame.shape and np.array_equal(last_frame, frame):
+            check = 'repeat'
+            failure = 'identical to the frame before (a stalled camera?): dropped'
+        if check is None:
+            return None
+        self.counts.dropped[check] = self.counts.dropped.get(check, 0) + 1
+        mode = 'global' if self.track.last_pose is None else 'prior'
+        return FlightResult(LocalizationResult(0, check=check, failure=failure), mode)
 
     # ---- tracking -------------------------------------------------------------------------
 
@@ -287,6 +346,11 @@ class FlightLocalizer:
         (counted): the frame is then detected. The tracking time is the frame's ``detect``
         stage (it takes the detection's place). The pose's covariance is its own plus the
         anchoring fix's, whose error the tracked points carry.
+
+        A re-anchor that falls due (`tracking.AnchoredPoints.wants_anchor`) detects the frame
+        instead, or with `TrackingConfig.background` starts its detection on a second thread
+        and tracks it still; the result anchors a later frame (`_take_background_anchor`),
+        and is waited for only when the points can no longer be followed without it.
         """
         points = self._points
         if points is None or not points.active:
@@ -294,15 +358,23 @@ class FlightLocalizer:
         last, last_stamp = self.track.last_pose, self.track.last_stamp
         if (last is None or last_stamp is None
                 or not 0.0 < stamp - last_stamp <= points.config.max_gap_s
-                or not is_trackable_step(last, prior.T_world_cam, points.config)):
-            points.reset()  # a gap, or a step too large to follow: detect, and anchor again
+                or not is_trackable_step(last, prior.T_world_cam, points.config)
+                or (points.wants_anchor and not points.config.background)):
+            # a gap, a step too large to follow, or a re-anchor due: detect, and anchor again
+            points.reset()
+            self._background.cancel()
             return None
+        if points.wants_anchor and not self._background.pending:
+            self._background.start(self._detect_item, (frame, prior))
         timer = StageTimer()
         gray = to_gray_uint8(frame)
         localizer = self.localizer
-        predicted = localizer.map_view.homography_from(prior.T_world_cam,
-                                                       localizer.frame_camera.K)
+        predicted = self._predicted_homography(prior)
         followed = points.follow(gray, predicted)
+        if followed is None and self._background.pending:
+            self._take_background_anchor(wait=True)  # the track cannot go on without it
+            if points.active:
+                followed = points.follow(gray, predicted)
         timer.lap('detect')
         if followed is None:
             return None
@@ -344,6 +416,33 @@ class FlightLocalizer:
                                                         localizer.frame_camera.K)
         points.anchor(to_gray_uint8(frame), frame_xy[inliers], fix_to_map)
         self._anchor_covariance = result.covariance.covariance
+
+    def _detect_item(self, item: tuple[ImageArray, Prior]) -> FlightResult:
+        """Detect a frame with its prior (on the background thread)."""
+        frame, prior = item
+        return self._with_prior(frame, prior)
+
+    def _take_background_anchor(self, wait: bool = False) -> None:
+        """Anchor on the background detection if it is done (or once done, with ``wait``).
+
+        Its frame is older than the next one tracked: the anchor is warped to each frame by
+        the prior's prediction, so that does not matter. A detection the gate refused
+        disagrees with the track it was predicted from: neither is trusted, the points are
+        dropped and the next frame is detected. One that failed otherwise (the frame held
+        too little) leaves the track as it is, to be re-anchored on a later frame.
+        """
+        done = self._background.poll(wait)
+        if done is None or self._points is None:
+            return
+        (frame, _), outcome = done
+        if outcome.localized:
+            self.counts.reanchored += 1
+            self._anchor(frame, outcome)
+            return
+        self.counts.reanchor_failed += 1
+        if outcome.result.check == 'gate':
+            self.counts.gated += 1
+            self._points.reset()
 
     def _account(self, outcome: FlightResult, stamp: float) -> None:
         self.counts.modes[outcome.mode] += 1

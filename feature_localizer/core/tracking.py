@@ -60,6 +60,9 @@ class TrackingConfig:
     max_gap_s : float
         A frame more than this after the last fix (a gap in the stream, or every n-th
         frame evaluated) is detected, not tracked.
+    background : bool
+        Re-anchor on a second thread while the old anchor's points are still followed
+        (`flight.FlightLocalizer`), instead of detecting the frame a re-anchor falls due on.
 
     """
 
@@ -74,6 +77,7 @@ class TrackingConfig:
     max_points: int = 300
     min_spread_share: float = 0.7
     max_gap_s: float = 0.25
+    background: bool = False
 
     def __post_init__(self) -> None:
         """Refuse settings outside their ranges."""
@@ -139,6 +143,16 @@ class AnchoredPoints:
         """Frames tracked since the last anchor."""
         return self._since_anchor
 
+    @property
+    def wants_anchor(self) -> bool:
+        """Whether a re-anchor is due though the points still follow.
+
+        `TrackingConfig.reanchor_every` frames have passed, or the spread has fallen
+        (`keep_inliers`). Done in order, the frame is then detected; in the background, it is
+        tracked while it is detected.
+        """
+        return self.active and (self._due or self._since_anchor >= self.config.reanchor_every)
+
     def anchor(self, gray: NDArray[np.uint8], frame_xy: FloatArray,
                frame_to_map: FloatArray) -> None:
         """Start following ``frame_xy`` (pixels of ``gray``, a fix's inliers).
@@ -185,14 +199,13 @@ class AnchoredPoints:
 
         ``predicted_to_map`` (``gray``'s pixels → map pixels, as a prior predicts it) warps
         the anchor towards ``gray`` before tracking; without it, the last tracked frame's
-        homography does. None (and the points dropped) when a re-anchor is due: no points, a
-        frame of another size, too few or too small a share left, the spread fallen
-        (`keep_inliers`), or `TrackingConfig.reanchor_every` frames since the anchor.
+        homography does. None (and the points dropped) when they cannot be followed: no
+        points, a frame of another size, too few or too small a share left. A re-anchor that
+        is only due (`wants_anchor`) does not stop them.
         """
         config = self.config
         anchor = self._anchor_gray
-        if (anchor is None or anchor.shape != gray.shape or self._due
-                or self._since_anchor >= config.reanchor_every):
+        if anchor is None or anchor.shape != gray.shape:
             self.reset()
             return None
         height, width = gray.shape
@@ -245,7 +258,7 @@ class AnchoredPoints:
         if spread is not None:
             if self._first_spread is None:
                 self._first_spread = spread
-            self._due = spread < self.config.min_spread_share * self._first_spread
+            self._due = self._due or spread < self.config.min_spread_share * self._first_spread
         self._anchor_xy = self._anchor_xy[mask]
         self._map_xy = self._map_xy[mask]
         self._frame_xy = self._frame_xy[mask]

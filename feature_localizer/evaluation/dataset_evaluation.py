@@ -64,6 +64,12 @@ class DatasetEvaluation:
             lines.append(f"{report.algorithm}: priors from {', '.join(report.prior_inputs)}; "
                          + ('no fix' if first is None else f'first fix at frame {first}')
                          + f"; frames by mode: {modes}; gated {counts.get('gated', 0)}"
+                         + (f"; tracked frames failed {counts['track_failed']}"
+                            if counts.get('track_failed') else '')
+                         + (f"; re-anchored in the background {counts['reanchored_in_background']}"
+                            f" (failed {counts.get('background_reanchor_failed', 0)})"
+                            if counts.get('reanchored_in_background')
+                            or counts.get('background_reanchor_failed') else '')
                          + (f"; refused: {', '.join(f'{k} ×{v}' for k, v in refused.items())}"
                             if refused else ''))
         return lines

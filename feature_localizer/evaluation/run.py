@@ -296,9 +296,13 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
         return AlgorithmReport(localizer.algorithm.name, tuple(records), damage)
     inputs_used = ('own fixes', *hints.kinds,
                    *(('initial_pose',) if initial_pose is not None else ()))
+    flight.close()
     counts = flight.counts
     return AlgorithmReport(localizer.algorithm.name, tuple(records), damage, 'flight',
                            inputs_used, {'modes': dict(counts.modes), 'gated': counts.gated,
+                                         'track_failed': counts.track_failed,
+                                         'reanchored_in_background': counts.reanchored,
+                                         'background_reanchor_failed': counts.reanchor_failed,
                                          'refused': dict(counts.refused | hints.refused)})
 
 

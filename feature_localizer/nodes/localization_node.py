@@ -18,7 +18,10 @@ than its camera model, before any camera model) is skipped and counted by reason
 
 ``mode`` (live, like ``algorithm``) is ``frame`` (every frame against the whole map: the
 thesis's experiments) or ``flight`` (`flight.FlightLocalizer`: prior-aided, windowed, gated,
-global search when lost). In flight mode the prior comes from the node's own fixes, from
+global search when lost; with ``tracking``, on by default, the frames between detections are
+tracked from the last one's inliers, and a re-anchor runs on a second thread while tracking
+goes on, so a pose comes for every frame the worker takes). In flight mode the prior comes
+from the node's own fixes, from
 ``initial_pose`` (``[x, y, z, yaw]`` of a nadir camera, world frame, m and degrees; given again,
 it is used again) and from ``initialpose`` (``PoseWithCovarianceStamped`` of the body, as RViz
 and AMCL send it, brought to the camera by ``T_body_cam``; its covariance sets the prior's
@@ -26,8 +29,10 @@ uncertainty where it states one), sharpened by ``imu`` (``sensor_msgs/Imu``: rol
 and ``range`` (``sensor_msgs/Range``: height) unless ``sensors`` is false. A prior the node
 cannot use (off the map, below the ground, a broken quaternion) and a bad IMU or range sample
 are counted skips: the node falls back to a global search. The published pose stays the
-measurement's; the prior only chooses where to look and gates the result. A stream that goes
-back in time (a looping replay) drops the track. Loading the map (and, in flight mode, its
+measurement's; the prior only chooses where to look and gates the result. A frame stamped up
+to a second before the last one (out of order) or identical to the one before (a stalled
+camera) is a counted skip; a stream that goes further back in time (a looping replay) drops
+the track. Loading the map (and, in flight mode, its
 feature pyramid, cached on disk) is logged with its time and the process's resident memory.
 """
 
@@ -55,7 +60,13 @@ from feature_localizer.core.covariance_calibration import (
 )
 from feature_localizer.core.drawing import annotate_localization
 from feature_localizer.core.features import create_feature_algorithm, known_algorithms
-from feature_localizer.core.flight import check_mode, FlightLocalizer, FlightResult
+from feature_localizer.core.flight import (
+    check_mode,
+    FlightConfig,
+    FlightLocalizer,
+    FlightResult,
+    OUT_OF_ORDER_S,
+)
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import LocalizationResult, Localizer, STAGES
 from feature_localizer.core.map_view import MapView
@@ -63,6 +74,7 @@ from feature_localizer.core.matching import MatcherConfig
 from feature_localizer.core.prior import given_prior, nadir_camera_pose, Prior, PriorError
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.sensor_priors import SensorBuffer
+from feature_localizer.core.tracking import TrackingConfig
 from feature_localizer.errors import ConfigError, FeatureLocalizerError
 from feature_localizer.io.dataset import load_dataset, load_map_files
 from feature_localizer.io.image_messages import to_opencv
@@ -150,6 +162,12 @@ PARAMETERS = (
                   kind=Parameter.Type.DOUBLE_ARRAY),
     ParameterSpec('sensors', True, 'flight mode: sharpen the prior with imu (attitude) and '
                   'range (height) when they come'),
+    ParameterSpec('tracking', True, "flight mode: between detections, follow a fix's inliers "
+                  'into the next frames (map-anchored tracking), re-anchoring on a second '
+                  'thread; false: detect every frame'),
+    ParameterSpec('reanchor_every', TrackingConfig().reanchor_every, 'flight mode with '
+                  'tracking: re-anchor by a detection at least every this many frames',
+                  low=1, high=100000),
     ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "
                   "qz, qw] (m; [] for the dataset mocap.yaml's T_body_cam, else identity)",
                   read_only=True, check=_mount, kind=Parameter.Type.DOUBLE_ARRAY),
@@ -191,7 +209,6 @@ class LocalizationNode(Node):
         self._lock = threading.Lock()           # guards the localizers and their settings
         self._sensors = SensorBuffer(self.T_body_cam, horizon_s=SENSOR_HORIZON_S)
         self._sensor_lock = threading.Lock()    # guards the sensor buffer
-        self._last_stamp: float | None = None
         self._mailbox: bytes | None = None
         self._mail = threading.Condition()
         self._stopping = False
@@ -304,6 +321,14 @@ class LocalizationNode(Node):
             self._stopping = True
             self._mail.notify()
         self._worker.join(timeout=10.0)
+        with self._lock:
+            self._drop_flight()
+
+    def _drop_flight(self) -> None:
+        """Forget the flight localizer, its re-anchoring thread stopped (the caller locks)."""
+        if self.flight is not None:
+            self.flight.close()
+        self.flight = None
 
     def destroy_node(self) -> None:
         """Finish (if constructed), then destroy the node."""
@@ -352,12 +377,6 @@ class LocalizationNode(Node):
     def _localize_in_flight(self, frame: Any, stamp: float) -> FlightResult:
         """Localize in flight mode (the caller holds the lock)."""
         assert self.flight is not None
-        if self._last_stamp is not None and stamp < self._last_stamp:
-            self.health.count('frame time jumps back')
-            self.get_logger().warning(f'frame stamp {stamp:.3f} s is before the last '
-                                      f'({self._last_stamp:.3f} s): track dropped')
-            self.flight.reset()
-        self._last_stamp = stamp
         if self._initial is not None:
             prior, self._initial = self._initial, None
             try:
@@ -368,13 +387,22 @@ class LocalizationNode(Node):
         if self.parameters['sensors']:
             with self._sensor_lock:
                 hints = self._sensors.hints(stamp)
-        refused = sum(self.flight.counts.refused.values())
-        gated = self.flight.counts.gated
+        counts = self.flight.counts
+        refused, gated, jumps = sum(counts.refused.values()), counts.gated, counts.time_jumps
         outcome = self.flight.localize(frame, stamp, hints)
-        if sum(self.flight.counts.refused.values()) > refused:
-            self.health.skip('prior refused', outcome.result.failure or 'prior not usable')
-        if self.flight.counts.gated > gated:
+        result = outcome.result
+        if sum(counts.refused.values()) > refused:
+            self.health.skip('prior refused', result.failure or 'prior not usable')
+        if counts.gated > gated:
             self.health.count('fixes gated')
+        if counts.time_jumps > jumps:
+            self.health.count('frame time jumps back')
+            self.get_logger().warning(f'frame stamp {stamp:.3f} s is more than '
+                                      f'{OUT_OF_ORDER_S:.0f} s before the last: track dropped')
+        if result.check == 'stamp':
+            self.health.skip('frame out of order', result.failure or '')
+        elif result.check == 'repeat':
+            self.health.skip('repeated frame', result.failure or '')
         return outcome
 
     def _localizer_for(self, frame: Any) -> Localizer | None:
@@ -387,17 +415,18 @@ class LocalizationNode(Node):
             self.health.skip('wrong frame size', f'frame is {width}×{height}, camera_info_rect '
                              f'says {self.frame_model.width}×{self.frame_model.height}')
             return None
+        p = self.parameters
         if self.localizer is None:
-            p = self.parameters
             self.localizer = Localizer(
                 self.map_view, self.frame_model, p['algorithm'],
                 {'max_features': p['max_features']}, MatcherConfig(ratio=p['ratio']),
                 integrity=IntegrityConfig(enabled=p['integrity_checks']),
                 covariance_calibration=self.covariance_calibration)
-            self.flight = None
-        if self.parameters['mode'] == 'flight' and self.flight is None:
-            self.flight = FlightLocalizer(self.localizer)
-            self._last_stamp = None
+            self._drop_flight()
+        if p['mode'] == 'flight' and self.flight is None:
+            tracking = (TrackingConfig(reanchor_every=p['reanchor_every'], background=True)
+                        if p['tracking'] else None)
+            self.flight = FlightLocalizer(self.localizer, FlightConfig(tracking=tracking))
             self.get_logger().info(f'{self.flight.index.report.summary()}; resident memory '
                                    f'{resident_mib():.0f} MiB')
         return self.localizer
@@ -445,11 +474,14 @@ class LocalizationNode(Node):
             prior = initial_pose_prior(changed['initial_pose'])  # checked before it was set
             with self._lock:
                 self._initial = prior
-        if 'mode' in changed:
+        if {'mode', 'tracking', 'reanchor_every'} & set(changed):
             with self._lock:
-                self.flight = None  # built before the next frame in flight mode
-            self.health.show('mode', changed['mode'])
-            self.get_logger().info(f"mode {changed['mode']}")
+                self._drop_flight()  # built before the next frame in flight mode
+            p = self.parameters
+            self.health.show('mode', p['mode'])
+            self.get_logger().info(f"mode {p['mode']} (tracking "
+                                   f"{'on' if p['tracking'] else 'off'}, re-anchoring at least "
+                                   f"every {p['reanchor_every']} frames)")
         if not {'algorithm', 'max_features', 'ratio'} & set(changed):
             return
         with self._lock:

@@ -1,13 +1,16 @@
 """The node graph against the core pipeline on the same bag: throughput and added latency.
 
     scripts/with_env python benchmarks/graph_benchmark.py [--seconds 30] [--algorithm ORB]
+        [--scenario hover_rotate] [--mode frame] [--undistortion both]
 
 - Offline: read the bag's frames, undistort, localize (the core `Localizer`, as the evaluator
   node runs it) in one process: frames per second.
 - Graph: `feature-localizer launch evaluator` with the bag replayed at each of ``--rates``;
   poses out per second between the first and the last pose. The best of them over the offline
   rate is the cost of running as a graph (transport, message conversion, five processes on
-  two cores); beyond its capacity the graph drops frames.
+  two cores); beyond its capacity the graph drops frames. ``--undistortion`` runs the graph
+  with image_undistort_node (``node``), with the localizing node undistorting in-process
+  (``in_process``, one process and one transfer of each frame fewer), or both in turn.
 - Graph, not saturated (replay at ``--slow-rate``): per frame, the time from the replay
   publishing the frame (its /clock tick, sent just before the frame) to the pose arriving here,
   minus the localizer's own time for that frame (``~/stats`` total_ms): the latency the graph
@@ -27,34 +30,42 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from feature_localizer.core.flight import FlightLocalizer
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.io.bag_reader import BagReader
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
 EVALUATOR = 'extractor_descriptor_evaluator_node'
 
 
-def offline(dataset: Path, algorithm: str) -> tuple[float, int, float]:
-    """Frames per second of read + undistort + localize, frames localized, median ms/frame."""
+def offline(dataset: Path, algorithm: str, mode: str) -> tuple[float, int, float]:
+    """Frames per second of read + undistort + localize, frames localized, median ms/frame.
+
+    Flight mode as the node runs it, but re-anchoring in order, with no IMU or range.
+    """
     folder = load_dataset(dataset)
     undistorter = Undistorter(folder.camera)
     localizer = Localizer(folder.map_view(), undistorter.output, algorithm)
+    flight = FlightLocalizer(localizer) if mode == 'flight' else None
     started, frames, localized, totals = time.perf_counter(), 0, 0, []
     with BagReader(folder.bag) as bag:
         for item in bag.messages([folder.image_topic]):
-            result = localizer.localize(undistorter.undistort_image(to_opencv(item.message)))
+            frame = undistorter.undistort_image(to_opencv(item.message))
+            result = (localizer.localize(frame) if flight is None
+                      else flight.localize(frame, stamp_seconds(item.message.header)).result)
             frames += 1
             localized += result.localized
             totals.append(result.timings_ms['total'])
     return frames / (time.perf_counter() - started), localized, statistics.median(totals)
 
 
-def run_graph(dataset: Path, algorithm: str, rate: float,
-              latency: bool) -> dict[str, list[tuple[int, float]]]:
+def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bool,
+              in_process: bool) -> dict[str, list[tuple[int, float]]]:
     """Run the evaluator graph once; wall-clock arrival times here, per stamp and topic.
 
     Only with ``latency`` are /clock and the statistics taken too (they cost this process
@@ -79,12 +90,16 @@ def run_graph(dataset: Path, algorithm: str, rate: float,
             (stamp(m.clock), time.perf_counter())), 1000)
         node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', lambda m: seen[
             'total_ms'].append((stamp(m.header.stamp), m.total_ms)), 1000)
+    frames_in = load_dataset(dataset).image_topic
+    if not in_process:
+        frames_in = frames_in.rsplit('/', 1)[0] + '/image_rect'
     graph = subprocess.Popen([
         shutil.which('feature-localizer') or 'feature-localizer', 'launch', 'evaluator',
         '--dataset', str(dataset), '--set', f'bag_replay_node:rate={rate}',
-        '--set', f'{EVALUATOR}:algorithm={algorithm}',
-        '--set', "bag_replay_node:wait_for_topics=['/cam0/image_rect', "
-                 f"'/mav/pose_ground_truth', '/{EVALUATOR}/pose']"],
+        '--set', f'{EVALUATOR}:algorithm={algorithm}', '--set', f'{EVALUATOR}:mode={mode}',
+        '--set', f"bag_replay_node:wait_for_topics=['{frames_in}', "
+                 f"'/mav/pose_ground_truth', '/{EVALUATOR}/pose']",
+        *(['--undistort-in-process'] if in_process else [])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
@@ -100,40 +115,52 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=30.0)
     parser.add_argument('--algorithm', default='ORB')
+    parser.add_argument('--scenario', default='hover_rotate')
+    parser.add_argument('--mode', choices=('frame', 'flight'), default='frame')
+    parser.add_argument('--undistortion', choices=('node', 'in_process', 'both'),
+                        default='both')
     parser.add_argument('--rates', type=float, nargs='+', default=[1.0, 1.25, 1.5, 2.0, 3.0],
                         help='replay rates to measure the graph at')
     parser.add_argument('--slow-rate', type=float, default=0.5)
     args = parser.parse_args()
+    variants = {'node': [False], 'in_process': [True], 'both': [False, True]}[args.undistortion]
+    rows: list[tuple[str, str]] = []
     with tempfile.TemporaryDirectory() as scratch:
-        dataset = Path(scratch) / 'hover'
-        write_flight(load_scenario('hover_rotate', duration_s=args.seconds), dataset)
-        offline_fps, localized, offline_ms = offline(dataset, args.algorithm)
-        graph_fps = {}
-        for rate in args.rates:
-            poses = run_graph(dataset, args.algorithm, rate, latency=False)['pose']
-            graph_fps[rate] = (len(poses) - 1) / (poses[-1][1] - poses[0][1])
-        slow = run_graph(dataset, args.algorithm, args.slow_rate, latency=True)
-    published = dict(slow['clock'])
-    total_ms = dict(slow['total_ms'])
-    added = [1000 * (arrived - published[s]) - total_ms[s] for s, arrived in slow['pose']
-             if s in published and s in total_ms]
-    print(f'{args.algorithm}, {args.seconds:g} s hover_rotate bag, {localized} frames '
-          'localized offline')
+        dataset = Path(scratch) / args.scenario
+        scenario = load_scenario(args.scenario, duration_s=args.seconds)
+        write_flight(scenario, dataset)
+        camera_hz = scenario.camera_rate_hz
+        offline_fps, localized, offline_ms = offline(dataset, args.algorithm, args.mode)
+        rows.append(('offline read + undistort + localize (frames/s)', f'{offline_fps:.1f}'))
+        rows.append(('localizer time per frame offline, median (ms)', f'{offline_ms:.1f}'))
+        for in_process in variants:
+            how = 'undistorting in-process' if in_process else 'with image_undistort_node'
+            graph_fps = {}
+            for rate in args.rates:
+                poses = run_graph(dataset, args.algorithm, args.mode, rate, False,
+                                  in_process)['pose']
+                graph_fps[rate] = (len(poses) - 1) / (poses[-1][1] - poses[0][1])
+                rows.append((f'graph {how}, replay at {rate:g}× = {camera_hz * rate:g} '
+                             'frames/s in (poses/s)', f'{graph_fps[rate]:.1f}'))
+            rows.append((f'graph {how} at its best / offline',
+                         f'{max(graph_fps.values()) / offline_fps:.2f}'))
+            slow = run_graph(dataset, args.algorithm, args.mode, args.slow_rate, True,
+                             in_process)
+            published, total_ms = dict(slow['clock']), dict(slow['total_ms'])
+            added = [1000 * (arrived - published[s]) - total_ms[s] for s, arrived in slow['pose']
+                     if s in published and s in total_ms]
+            rows.append((f'graph {how}: localizer time per frame at {args.slow_rate:g}×, '
+                         'median (ms)', f'{statistics.median(total_ms.values()):.1f}'))
+            rows.append((f'graph {how}: added latency at {args.slow_rate:g}×, median (ms)',
+                         f'{statistics.median(added):.1f}'))
+            rows.append((f'graph {how}: added latency at {args.slow_rate:g}×, 90th '
+                         'percentile (ms)', f'{statistics.quantiles(added, n=10)[-1]:.1f}'))
+    print(f'{args.algorithm}, {args.mode} mode, {args.seconds:g} s {args.scenario} bag, '
+          f'{localized} frames localized offline')
     print('| measure | value |')
     print('| --- | ---: |')
-    print(f'| offline read + undistort + localize (frames/s) | {offline_fps:.1f} |')
-    for rate, fps in graph_fps.items():
-        print(f'| graph, replay at {rate:g}× = {20 * rate:g} frames/s in (poses/s) '
-              f'| {fps:.1f} |')
-    best = max(graph_fps.values())
-    print(f'| graph at its best / offline | {best / offline_fps:.2f} |')
-    print(f'| localizer time per frame offline, median (ms) | {offline_ms:.1f} |')
-    print(f'| localizer time per frame in the graph at {args.slow_rate:g}×, median (ms) '
-          f'| {statistics.median(total_ms.values()):.1f} |')
-    print(f'| added latency at {args.slow_rate:g}×, median (ms) '
-          f'| {statistics.median(added):.1f} |')
-    print(f'| added latency at {args.slow_rate:g}×, 90th percentile (ms) | '
-          f'{statistics.quantiles(added, n=10)[-1]:.1f} |')
+    for name, value in rows:
+        print(f'| {name} | {value} |')
 
 
 if __name__ == '__main__':

@@ -5,7 +5,9 @@
   with position_rotation_transform_node turning the bag's mocap poses into ground truth and
   camera_visualisation_node drawing the cameras.
 
-Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
+With ``undistort_in_process``, image_undistort_node is left out and the localizing node
+undistorts the raw frames itself (its ``undistort_camchain``): one process and one transfer of
+each frame fewer. Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
 depends on the dataset folder (bag, camchain, mocap transform, map) is set from it.
 """
 
@@ -33,7 +35,8 @@ def parameter_file(graph: str) -> str:
     return f'config/{graph}.yaml'
 
 
-def graph_nodes(graph: str, dataset: str | Path) -> list[NodeSpec]:
+def graph_nodes(graph: str, dataset: str | Path,
+                undistort_in_process: bool = False) -> list[NodeSpec]:
     """Return the nodes of ``graph`` (one of `GRAPHS`) for a dataset folder.
 
     Raises
@@ -51,20 +54,30 @@ def graph_nodes(graph: str, dataset: str | Path) -> list[NodeSpec]:
     root = str(folder.root.resolve())
     image_topic = folder.image_topic
     camera_ns = image_topic.rsplit('/', 1)[0]
+    camchain = str(folder.root.resolve() / 'camchain.yaml')
+    if undistort_in_process and frames.msgtype != 'sensor_msgs/msg/Image':
+        raise ValueError(f'undistorting in process takes sensor_msgs/Image frames; '
+                         f'{image_topic} holds {frames.msgtype}')
     rect = [('image_rect', f'{camera_ns}/image_rect'),
             ('camera_info_rect', f'{camera_ns}/camera_info_rect')]
     # the replay starts once the graph's inputs have subscribers, so no frame is lost
-    wait_for = [image_topic, f'{camera_ns}/image_rect']
+    wait_for = [image_topic] if undistort_in_process else [image_topic, f'{camera_ns}/image_rect']
     replay = NodeSpec('bag_replay_node', {'bag': root, 'wait_for_topics': wait_for})
-    undistort = NodeSpec('image_undistort_node',
-                         {'camchain_file': str(folder.root.resolve() / 'camchain.yaml'),
-                          'input_type': frames.msgtype.rsplit('/', 1)[-1]},
-                         [('image_raw', image_topic), ('camera_info', f'{camera_ns}/camera_info'),
-                          *rect])
+    front: list[NodeSpec] = []
+    localizing: dict[str, str | list[str]] = {'dataset': root}
+    if undistort_in_process:
+        localizing['undistort_camchain'] = camchain
+        rect = [('image_raw', image_topic)]
+    else:
+        front = [NodeSpec('image_undistort_node',
+                          {'camchain_file': camchain,
+                           'input_type': frames.msgtype.rsplit('/', 1)[-1]},
+                          [('image_raw', image_topic),
+                           ('camera_info', f'{camera_ns}/camera_info'), *rect])]
     if graph == 'picture_align':
-        return [NodeSpec('picture_align_node', {'dataset': root}, rect), undistort, replay]
+        return [NodeSpec('picture_align_node', localizing, rect), *front, replay]
     folder.mocap_stream()  # the evaluator graph needs ground truth: checked likewise
-    evaluator = NodeSpec('extractor_descriptor_evaluator_node', {'dataset': root}, rect)
+    evaluator = NodeSpec('extractor_descriptor_evaluator_node', localizing, rect)
     # the replay publishes reliably: take every mocap sample, none dropped when busy
     transform = NodeSpec('position_rotation_transform_node',
                          {'transform_file': str(folder.root.resolve() / 'mocap.yaml'),
@@ -73,4 +86,4 @@ def graph_nodes(graph: str, dataset: str | Path) -> list[NodeSpec]:
     visualisation = NodeSpec('camera_visualisation_node', {'dataset': root},
                              [('estimated_pose', '/extractor_descriptor_evaluator_node/pose')])
     wait_for += [folder.mocap_topic, '/mav/pose_ground_truth']
-    return [evaluator, transform, visualisation, undistort, replay]
+    return [evaluator, transform, visualisation, *front, replay]

@@ -152,3 +152,50 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
     assert max(e.position_rel_height for e in errors) < 0.05
     assert max(e.rotation_deg for e in errors) < 5.0
     assert np.mean([e.position_rel_height < 0.02 for e in errors]) >= 0.9
+
+
+def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
+        rendered_flight, ros_context, spin_until, start_process, tmp_path):
+    """12 s of hover_rotate (three yaw turns), replayed at half speed, to the evaluator in
+    flight mode that takes the raw frames itself (no image_undistort_node): a pose for almost
+    every frame, most of them tracked, all of them right."""
+    import rclpy
+
+    from feature_localizer.msg import FrameStatistics
+
+    from feature_localizer.core.ground_truth import heading_deg
+
+    dataset = rendered_flight('hover_rotate', 12.0)
+    track = load_dataset(dataset).ground_truth().track
+    start = track.interpolate(track.stamps[0])
+    # the take-off pose, roughly, as a MAV knows it: without one (and with neither IMU nor
+    # rangefinder, as here) the first fix needs global searches that take ~1 s each
+    x, y, z = (float(v) for v in start.t)
+    initial = f'[{x + 0.02:.3f}, {y - 0.02:.3f}, {z * 1.05:.3f}, {heading_deg(start) + 5:.1f}]'
+    node = rclpy.create_node('in_process_test', context=ros_context)
+    stats: list = []
+    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 500)
+    results_csv = tmp_path / 'results.csv'
+    frames_topic = load_dataset(dataset).image_topic
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
+                          '--dataset', dataset, '--undistort-in-process',
+                          '--set', f'{EVALUATOR}:mode=flight',
+                          '--set', f'{EVALUATOR}:initial_pose={initial}',
+                          '--set', f'{EVALUATOR}:results_csv={results_csv}',
+                          '--set', 'bag_replay_node:rate=0.5',
+                          '--set', f"bag_replay_node:wait_for_topics=['{frames_topic}', "
+                                   f"'/mav/pose_ground_truth', '/{EVALUATOR}/stats']",
+                          '--linger', '3')
+    assert spin_until([node], lambda: graph.process.poll() is not None, 240), graph.output()
+    assert graph.wait() == 0, graph.output()
+    node.destroy_node()
+    started = next(line for line in graph.output()[0].splitlines() if ': started ' in line)
+    assert EVALUATOR in started and 'image_undistort_node' not in started
+    rows = list(csv.DictReader(results_csv.read_text().splitlines()))
+    frames = load_dataset(dataset).image_stream().count
+    localized = [row for row in rows if row['localized'] == '1']
+    assert len(localized) >= 0.9 * frames, (len(rows), len(localized), frames)
+    assert sum(row['mode'] == 'track' for row in rows) >= 0.5 * frames
+    errors = [float(row['position_error_rel_height']) for row in localized]
+    errors = [e for e in errors if np.isfinite(e)]  # nan: a frame before the truth came
+    assert len(errors) >= 0.8 * len(localized) and max(errors) < 0.02

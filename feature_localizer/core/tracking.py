@@ -76,7 +76,7 @@ class TrackingConfig:
     max_turn_deg: float = 15.0
     max_points: int = 300
     min_spread_share: float = 0.7
-    max_gap_s: float = 0.25
+    max_gap_s: float = 0.5
     background: bool = False
 
     def __post_init__(self) -> None:

@@ -74,8 +74,10 @@ def _envelope_section(folder: Path, out: Path, say: Callable[[str], None]) -> st
         def progress(algorithm: str, mode: str = mode) -> None:
             say(f'evaluating {algorithm} on envelope in {mode} mode ...')
 
+        # every 8th frame, 0.4 s apart: flight mode's detections (tracking, for frames a
+        # camera's period apart, is measured on survey_30hz: docs/flight.md)
         evaluation = evaluate_dataset(folder, DEFAULT_ALGORITHMS, ENVELOPE_EVERY, progress,
-                                      mode=mode)
+                                      mode=mode, tracking=None)
         (out / mode).mkdir(parents=True, exist_ok=True)
         write_outputs(evaluation, OutputPaths(json=out / mode / 'evaluation.json'))
         section += f'{mode} mode:\n\n{evaluation.table()}\n'

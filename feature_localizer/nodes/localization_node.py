@@ -1,7 +1,9 @@
 """What picture_align_node and extractor_descriptor_evaluator_node share: one `Localizer`.
 
 Subscribes ``image_rect`` (undistorted frames, sensor-data QoS) and ``camera_info_rect`` (their
-pinhole model); publishes ``~/stats`` (`FrameStatistics`), ``~/matches`` (the annotated image,
+pinhole model), or with ``undistort_camchain`` the raw ``image_raw`` only, undistorted in this
+process by image_undistort_node's `undistortion.Undistorter` (one process and one transfer of
+each frame fewer); publishes ``~/stats`` (`FrameStatistics`), ``~/matches`` (the annotated image,
 only while someone subscribes;
 best-effort QoS) and ``~/footprint`` (``PolygonStamped``: the five footprint
 points in map pixels, z = 0). The map comes from ``dataset`` (map.png, map_pose.yaml and
@@ -53,6 +55,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image, Imu, Range
 from std_msgs.msg import Header
 
+from feature_localizer.core.calibration_files import load_camchain
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.covariance_calibration import (
     CovarianceCalibration,
@@ -75,9 +78,10 @@ from feature_localizer.core.prior import given_prior, nadir_camera_pose, Prior, 
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.sensor_priors import SensorBuffer
 from feature_localizer.core.tracking import TrackingConfig
+from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.errors import ConfigError, FeatureLocalizerError
 from feature_localizer.io.dataset import load_dataset, load_map_files
-from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.io.image_messages import resamplable_pixels, to_opencv
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import FrameStatistics
 from feature_localizer.nodes.conversions import (
@@ -88,6 +92,7 @@ from feature_localizer.nodes.conversions import (
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.parameters import (
     NodeParameters,
+    non_empty,
     ParameterError,
     ParameterSpec,
     raising,
@@ -168,6 +173,12 @@ PARAMETERS = (
     ParameterSpec('reanchor_every', TrackingConfig().reanchor_every, 'flight mode with '
                   'tracking: re-anchor by a detection at least every this many frames',
                   low=1, high=100000),
+    ParameterSpec('undistort_camchain', '', 'Kalibr camchain of the raw camera: subscribe '
+                  'image_raw and undistort each frame in this process, with '
+                  "image_undistort_node's remap tables ('' to take image_rect and "
+                  'camera_info_rect from that node)', read_only=True),
+    ParameterSpec('undistort_camera', 'cam0', 'entry of undistort_camchain', read_only=True,
+                  check=non_empty),
     ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "
                   "qz, qw] (m; [] for the dataset mocap.yaml's T_body_cam, else identity)",
                   read_only=True, check=_mount, kind=Parameter.Type.DOUBLE_ARRAY),
@@ -197,12 +208,20 @@ class LocalizationNode(Node):
         self.covariance_calibration = _load_calibration(p['covariance_calibration'])
         self.T_body_cam = self._body_mount()
         self.health = NodeHealth(self)
-        self.health.expect('frames', SILENT_AFTER_S, 'frame on image_rect')
-        self.health.expect('camera_info', SILENT_AFTER_S, 'camera model on camera_info_rect')
+        #: Undistorts raw frames in this process (``undistort_camchain``), else None.
+        self.undistorter = _in_process_undistorter(p['undistort_camchain'],
+                                                   p['undistort_camera'])
+        if self.undistorter is None:
+            self.health.expect('frames', SILENT_AFTER_S, 'frame on image_rect')
+            self.health.expect('camera_info', SILENT_AFTER_S,
+                               'camera model on camera_info_rect')
+        else:
+            self.health.expect('frames', SILENT_AFTER_S, 'frame on image_raw')
         self.health.show('algorithm', p['algorithm'])
         self.health.show('mode', p['mode'])
 
-        self.frame_model: CameraModel | None = None
+        self.frame_model: CameraModel | None = (None if self.undistorter is None
+                                                else self.undistorter.output)
         self.localizer: Localizer | None = None
         self.flight: FlightLocalizer | None = None
         self._initial: Prior | None = initial_pose_prior(p['initial_pose'])
@@ -217,10 +236,12 @@ class LocalizationNode(Node):
         # best effort: a slow viewer of the big annotated images must never stall this node
         self._matches = self.create_publisher(Image, '~/matches', qos_profile_sensor_data)
         self._footprint = self.create_publisher(PolygonStamped, '~/footprint', 10)
-        self.create_subscription(CameraInfo, 'camera_info_rect', self._on_camera_info,
-                                 qos_profile_sensor_data)
+        if self.undistorter is None:
+            self.create_subscription(CameraInfo, 'camera_info_rect', self._on_camera_info,
+                                     qos_profile_sensor_data)
         # raw: a frame is deserialized only if the worker takes it, not when it is dropped
-        self.create_subscription(Image, 'image_rect', self._on_image, qos_profile_sensor_data,
+        self.create_subscription(Image, 'image_rect' if self.undistorter is None
+                                 else 'image_raw', self._on_image, qos_profile_sensor_data,
                                  raw=True)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initial_pose,
                                  10)
@@ -340,9 +361,12 @@ class LocalizationNode(Node):
 
     def _process(self, msg: Image) -> None:
         try:
-            frame = to_opencv(msg)
+            frame = to_opencv(msg if self.undistorter is None else self._undistorted(msg))
         except FeatureLocalizerError as err:
             self.health.skip('undecodable frame', str(err))
+            return
+        except ValueError as err:  # a raw frame of another size than the calibration's
+            self.health.skip('wrong frame size', str(err))
             return
         with self._lock:
             localizer = self._localizer_for(frame)
@@ -373,6 +397,25 @@ class LocalizationNode(Node):
         if self._matches.get_subscription_count() > 0:
             self._matches.publish(self._annotated(msg.header, frame, algorithm, result))
         self.publish_result(msg.header, algorithm, result, stats)
+
+    def _undistorted(self, msg: Image) -> Image:
+        """The raw frame undistorted in-process, as image_undistort_node would publish it.
+
+        Raises
+        ------
+        FeatureLocalizerError
+            If it does not decode.
+        ValueError
+            If it is not of the calibration's size.
+
+        """
+        assert self.undistorter is not None
+        pixels, encoding = resamplable_pixels(msg)
+        height, width = pixels.shape[:2]
+        if (width, height) != self.undistorter.input.size:
+            raise ValueError(f'frame is {width}×{height}, the calibration '
+                             f'{self.undistorter.input.width}×{self.undistorter.input.height}')
+        return image_message(self.undistorter.undistort_image(pixels), encoding, msg.header)
 
     def _localize_in_flight(self, frame: Any, stamp: float) -> FlightResult:
         """Localize in flight mode (the caller holds the lock)."""
@@ -498,6 +541,17 @@ class LocalizationNode(Node):
             return RigidTransform.from_measured_pose(mount[:3], mount[3:])
         return (self.dataset.mocap.T_body_cam if self.dataset is not None
                 else RigidTransform.identity())
+
+
+def _in_process_undistorter(camchain: str, camera: str) -> Undistorter | None:
+    """The undistorter of ``camchain``'s ``camera`` (None without a camchain)."""
+    if not camchain:
+        return None
+    cameras = load_camchain(Path(camchain))
+    if camera not in cameras:
+        raise ParameterError('undistort_camera', f"'{camera}' is not in {camchain}; it has "
+                             f"{', '.join(cameras)}")
+    return Undistorter(cameras[camera].model)
 
 
 def _load_calibration(path: str) -> CovarianceCalibration | None:

@@ -6,8 +6,10 @@
   camera_visualisation_node drawing the cameras.
 
 With ``undistort_in_process``, image_undistort_node is left out and the localizing node
-undistorts the raw frames itself (its ``undistort_camchain``): one process and one transfer of
-each frame fewer. Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
+undistorts the raw frames itself (its ``undistort_camchain``): one process and one transfer
+of each frame fewer.
+
+Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
 depends on the dataset folder (bag, camchain, mocap transform, map) is set from it.
 """
 

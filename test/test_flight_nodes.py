@@ -156,14 +156,15 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
 
 def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
         rendered_flight, ros_context, spin_until, start_process, tmp_path):
-    """12 s of hover_rotate (three yaw turns), replayed at half speed, to the evaluator in
-    flight mode that takes the raw frames itself (no image_undistort_node): a pose for almost
-    every frame, most of them tracked, all of them right."""
+    """In-process undistortion in flight mode: a pose for almost every frame, all right.
+
+    12 s of hover_rotate (three yaw turns), replayed at half speed, to the evaluator in flight
+    mode that takes the raw frames itself (no image_undistort_node); most frames are tracked.
+    """
     import rclpy
 
-    from feature_localizer.msg import FrameStatistics
-
     from feature_localizer.core.ground_truth import heading_deg
+    from feature_localizer.msg import FrameStatistics
 
     dataset = rendered_flight('hover_rotate', 12.0)
     track = load_dataset(dataset).ground_truth().track

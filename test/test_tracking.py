@@ -115,9 +115,12 @@ def test_tracked_frames_are_as_right_as_detected_ones_and_reanchor_at_the_minimu
 
 
 def test_points_followed_through_a_turn_do_not_drift_from_their_map_pixels(scene):
-    """30 frames turning 3° a frame (90° in all): each is tracked from the anchor, warped by
-    the prediction (here the frame before's true homography, as a constant-position prior
-    would give), so a point's error stays one tracking error, however far the view turned."""
+    """30 frames turning 3° a frame (90° in all): no drift from the points' map pixels.
+
+    Each is tracked from the anchor, warped by the prediction (here the frame before's true
+    homography, as a constant-position prior would give), so a point's error stays one
+    tracking error, however far the view turned.
+    """
     def pose(k):
         return nadir_camera_pose(-0.3 + 0.004 * k, 0.1, scene.height_at_scale(1.5), 10.0 + 3.0 * k)
 

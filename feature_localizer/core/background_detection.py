@@ -37,7 +37,7 @@ class BackgroundDetection(Generic[Item, Result]):
         self._pending = (item, self._executor.submit(detect, item))
 
     def poll(self, wait: bool = False) -> tuple[Item, Result] | None:
-        """The item and result of a finished detection (waiting for it if ``wait``), or None.
+        """Return the item and result of a finished detection (waited for if ``wait``), or None.
 
         A detection that raised raises here, once.
         """

@@ -97,6 +97,10 @@ class TrackingConfig:
             raise ValueError('max_scale_step, max_turn_deg and max_gap_s must be > 0')
 
 
+#: Flight mode's tracking unless told otherwise (`FlightConfig`, `evaluation.run.evaluate`).
+DEFAULT_TRACKING = TrackingConfig()
+
+
 def is_trackable_step(T_last: RigidTransform, T_next: RigidTransform,
                       config: TrackingConfig) -> bool:
     """Whether a step from camera pose ``T_last`` to ``T_next`` is small enough to track."""

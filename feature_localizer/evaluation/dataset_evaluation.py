@@ -15,7 +15,7 @@ from pathlib import Path
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.prior import Prior
-from feature_localizer.core.tracking import TrackingConfig
+from feature_localizer.core.tracking import DEFAULT_TRACKING, TrackingConfig
 from feature_localizer.evaluation.report import (
     markdown_table,
     write_csv,
@@ -95,7 +95,7 @@ def evaluate_dataset(folder: str | os.PathLike[str], algorithms: Sequence[str], 
                      calibration: CovarianceCalibration | None = None, mode: str = 'frame',
                      sensors: bool = True,
                      initial_pose: Prior | None = None,
-                     tracking: TrackingConfig | None = TrackingConfig()) -> DatasetEvaluation:
+                     tracking: TrackingConfig | None = DEFAULT_TRACKING) -> DatasetEvaluation:
     """Evaluate each of ``algorithms`` on every ``every``-th frame of the dataset ``folder``.
 
     ``progress(algorithm)`` gives the progress callback of one algorithm's run; ``integrity``

@@ -27,7 +27,7 @@ from feature_localizer.core.pose_refinement import xyz_yaw_sigmas
 from feature_localizer.core.prior import Prior
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.sensor_priors import SensorBuffer
-from feature_localizer.core.tracking import TrackingConfig
+from feature_localizer.core.tracking import DEFAULT_TRACKING, TrackingConfig
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.evaluation.criteria import CHI2_3DOF_95, is_correct, is_false_fix
 from feature_localizer.io.bag_reader import BagReader
@@ -241,7 +241,7 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
              calibration: CovarianceCalibration | None = None, mode: str = 'frame',
              sensors: bool = True, initial_pose: Prior | None = None,
              cache_dir: Path | None = None,
-             tracking: TrackingConfig | None = TrackingConfig()) -> AlgorithmReport:
+             tracking: TrackingConfig | None = DEFAULT_TRACKING) -> AlgorithmReport:
     """Localize every ``every``-th frame of the dataset with ``algorithm``.
 
     ``integrity`` configures the checks a pose must pass (default: on, `IntegrityConfig`),

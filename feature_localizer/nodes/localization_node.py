@@ -399,7 +399,7 @@ class LocalizationNode(Node):
         self.publish_result(msg.header, algorithm, result, stats)
 
     def _undistorted(self, msg: Image) -> Image:
-        """The raw frame undistorted in-process, as image_undistort_node would publish it.
+        """Return the raw frame undistorted in-process, as image_undistort_node publishes it.
 
         Raises
         ------
@@ -544,7 +544,7 @@ class LocalizationNode(Node):
 
 
 def _in_process_undistorter(camchain: str, camera: str) -> Undistorter | None:
-    """The undistorter of ``camchain``'s ``camera`` (None without a camchain)."""
+    """Return the undistorter of ``camchain``'s ``camera`` (None without a camchain)."""
     if not camchain:
         return None
     cameras = load_camchain(Path(camchain))

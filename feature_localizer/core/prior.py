@@ -209,6 +209,11 @@ class MotionModel:
         Smallest σ of yaw and tilt.
     max_gap_s : float
         Fixes further apart than this give no velocity.
+    horizon_s : float
+        No prediction further than this after the last fix. Longer than ``max_gap_s``: a
+        frame that comes long after a slow fix (a global search takes about a second) is
+        still predicted, its uncertainty grown by the model, instead of searched globally
+        again, and again.
 
     """
 
@@ -219,6 +224,7 @@ class MotionModel:
     floor_yaw_deg: float = 1.0
     floor_tilt_deg: float = 2.0
     max_gap_s: float = 0.5
+    horizon_s: float = 1.5
 
 
 @dataclass(frozen=True)
@@ -267,7 +273,7 @@ class TrackPredictor:
         model = self.model
         last = self._fixes[-1]
         dt = stamp - last.stamp
-        if dt < 0 or dt > model.max_gap_s:
+        if dt < 0 or dt > model.horizon_s:
             return None
         velocity, yaw_rate = np.zeros(3), 0.0
         sigma_v, sigma_yaw_rate = 0.0, 0.0

@@ -13,6 +13,7 @@ drop_missing_include_dirs(std_msgs geometry_msgs builtin_interfaces)
 rosidl_generate_interfaces(${PROJECT_NAME}
   msg/DecomposedHomography.msg
   msg/FrameStatistics.msg
+  msg/FrameTiming.msg
   msg/LocalizationError.msg
   DEPENDENCIES std_msgs geometry_msgs
 )

@@ -38,3 +38,20 @@ float32 total_ms
 uint64 frames_dropped
 # Frames processed so far.
 uint64 frames_processed
+
+# The frame's way through the graph, as wall time on this machine (ms), from the moment
+# bag_replay_node published it (its FrameTiming on /frame_timing); NaN where a stage's timing
+# did not come (no replay or undistortion node timing frames, or not in time).
+# replay published → image_undistort_node published it undistorted (with in-process
+# undistortion: the decoding and undistortion in this node, a part of processing_ms)
+float32 undistort_ms
+# the last stage before this node published the frame → this node received it
+float32 delivery_ms
+# received → this node's worker took it (while it finished the frame before)
+float32 queue_ms
+# the worker took it → this message and the pose published (decoding, localizing: total_ms)
+float32 processing_ms
+# replay published → this message and the pose published: the latency the graph adds
+# beyond the camera (undistort_ms + delivery_ms + queue_ms + processing_ms, or without
+# undistort_ms when it is this node's)
+float32 latency_ms

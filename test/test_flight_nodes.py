@@ -200,3 +200,12 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
     errors = [float(row['position_error_rel_height']) for row in localized]
     errors = [e for e in errors if np.isfinite(e)]  # nan: a frame before the truth came
     assert len(errors) >= 0.8 * len(localized) and max(errors) < 0.02
+    # the latency, in wall time from the replay publishing each frame: undistortion here
+    timed = [s for s in stats if np.isfinite(s.latency_ms)]
+    assert len(timed) >= 0.8 * len(stats) > 0
+    for s in timed:
+        parts = (s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms)
+        assert all(p >= 0 for p in parts[1:]) and s.undistort_ms > 0, parts
+        assert s.processing_ms >= s.total_ms  # the pipeline's stages, and decoding
+        # the node's undistortion lies inside its processing; the rest adds up
+        assert abs(s.delivery_ms + s.queue_ms + s.processing_ms - s.latency_ms) < 0.01

@@ -79,3 +79,48 @@ def test_pose_stamped_cdr_matches_rclpy_serialization_for_every_frame_id_padding
     assert deserialize_message(serialize_pose_stamped(pose), PoseStamped) == msg
     with pytest.raises(ValueError, match='malformed'):
         parse_pose_stamped(serialize_message(msg)[:30])
+
+
+def test_a_serialized_frame_gives_its_stamp_and_the_stages_their_latencies():
+    import math
+
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Image
+
+    from feature_localizer.nodes import frame_timing
+
+    image = Image()
+    image.header.stamp.sec, image.header.stamp.nanosec = 1700000123, 456789
+    image.height, image.width, image.encoding, image.step = 2, 2, 'mono8', 2
+    image.data = bytes(4)
+    stamp = frame_timing.serialized_stamp(serialize_message(image))
+    assert stamp is not None and (stamp.sec, stamp.nanosec) == (1700000123, 456789)
+    assert frame_timing.serialized_stamp(b'\x00\x01') is None  # too short
+    assert frame_timing.serialized_stamp(b'\x07' * 16) is None  # not plain CDR
+
+    timings = frame_timing.FrameTimings()
+    for stage, wall in (('replay', 1_000_000_000), ('undistort', 1_004_000_000),
+                        ('unknown', 1_005_000_000)):
+        msg = frame_timing.timing_message(image.header, stage)
+        msg.wall.sec, msg.wall.nanosec = divmod(wall, 10**9)
+        timings.add(msg)
+    walls = timings.of(image.header.stamp)
+    assert walls == {'replay': 1_000_000_000, 'undistort': 1_004_000_000}
+    moments = frame_timing.FrameMoments(received_ns=1_005_000_000, taken_ns=1_007_000_000)
+    fields = frame_timing.latency_fields(walls, moments, published_ns=1_027_000_000)
+    assert fields == {'undistort_ms': 4.0, 'delivery_ms': 1.0, 'queue_ms': 2.0,
+                      'processing_ms': 20.0, 'latency_ms': 27.0}
+    # undistorted in this node: the replay's timing alone, and the node's own undistortion
+    here = frame_timing.FrameMoments(1_001_000_000, 1_001_000_000, undistorted_here_ms=3.0)
+    fields = frame_timing.latency_fields({'replay': 1_000_000_000}, here, 1_021_000_000)
+    assert fields['undistort_ms'] == 3.0 and fields['delivery_ms'] == 1.0
+    assert fields['latency_ms'] == 21.0
+    # no replay timing (a live camera): what needs it is unknown, the rest is measured
+    fields = frame_timing.latency_fields({}, moments, 1_027_000_000)
+    assert math.isnan(fields['latency_ms']) and math.isnan(fields['undistort_ms'])
+    assert fields['queue_ms'] == 2.0
+    for k in range(frame_timing.KEPT_FRAMES + 5):  # only the newest frames are kept
+        image.header.stamp.sec = k
+        timings.add(frame_timing.timing_message(image.header, 'replay'))
+    image.header.stamp.sec = 0
+    assert timings.of(image.header.stamp) == {}

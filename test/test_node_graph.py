@@ -146,6 +146,15 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         len(rows), got['stats'][-1].frames_processed, disagreement(got), graph.output())
     node.destroy_node()
 
+    # each frame's way through the graph in wall time, from the replay publishing it: the
+    # undistortion node, the delivery to the evaluator, its queue and its processing add up
+    timed = [s for s in got['stats'] if np.isfinite(s.latency_ms)]
+    assert len(timed) >= 0.8 * len(got['stats'])
+    for s in timed:
+        parts = (s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms)
+        assert all(p >= 0 for p in parts) and s.processing_ms >= s.total_ms
+        assert abs(sum(parts) - s.latency_ms) < 0.01
+
     # the algorithm in use before the switch was the parameter file's, and the switch held
     algorithms = [s.algorithm for s in got['stats']]
     assert algorithms[0] == 'ORB' and algorithms[-1] == 'AKAZE'

@@ -112,7 +112,7 @@ def test_the_wheel_holds_the_package_its_data_and_nothing_else(built_wheel):
     assert data == sorted(
         ['share/feature_localizer/package.xml', 'share/feature_localizer/bags/README.md']
         + [f'share/feature_localizer/{p}' for p in (
-            'msg/DecomposedHomography.msg', 'msg/FrameStatistics.msg',
+            'msg/DecomposedHomography.msg', 'msg/FrameStatistics.msg', 'msg/FrameTiming.msg',
             'msg/LocalizationError.msg')]
         + [f'share/feature_localizer/bags/{p.name}'
            for p in (Path(__file__).parents[1] / 'bags').glob('*.yaml')]

@@ -14,7 +14,7 @@ from rosbags.typesys.store import Typestore
 
 from feature_localizer.package_files import package_file
 
-PACKAGE_MESSAGES = ('DecomposedHomography', 'FrameStatistics', 'LocalizationError')
+PACKAGE_MESSAGES = ('DecomposedHomography', 'FrameStatistics', 'FrameTiming', 'LocalizationError')
 
 
 @cache

@@ -20,8 +20,11 @@ A damaged bag is played up to the damage, which is reported (log and ``~/done``)
 
 Topic names are the bag's; remap them as usual (``--ros-args -r /cam0/image_raw:=/cam/image``).
 Messages are published as the serialized bytes the bag stores (ROS 1 messages are converted to
-their ROS 2 types first), so replay neither decodes nor re-encodes images. When done, it logs
-and publishes a summary on ``~/done`` (``std_msgs/String``, transient local).
+their ROS 2 types first), so replay neither decodes nor re-encodes images. After each frame it
+publishes a ``FrameTiming`` on ``/frame_timing`` (the frame's stamp, read from its serialized
+header, and the wall time it went out), from which the localizing nodes measure the latency the
+graph adds. When done, it logs and publishes a summary on ``~/done`` (``std_msgs/String``,
+transient local).
 """
 
 from __future__ import annotations
@@ -36,11 +39,13 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import String
+from std_msgs.msg import Header, String
 
 from feature_localizer.io.bag_reader import BagReader, IMAGE_TYPES
 from feature_localizer.io.bag_recovery import BagDamagedError
 from feature_localizer.io.dataset import find_bag, is_dataset
+from feature_localizer.msg import FrameTiming
+from feature_localizer.nodes import frame_timing
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
 from feature_localizer.nodes.parameters import (
@@ -137,6 +142,11 @@ class BagReplayNode(Node):
                 kind, topic, QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE))
         self._clock_out = (self.create_publisher(Clock, '/clock', 10) if self.publish_clock
                            else None)
+        # when each frame went out, in wall time, for the graph's latency (FrameStatistics)
+        self._frame_topics = {topic for topic in self._players
+                              if available[topic].msgtype in IMAGE_TYPES}
+        self._timing_out = self.create_publisher(FrameTiming, frame_timing.TOPIC,
+                                                 frame_timing.QOS)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._done = self.create_publisher(String, '~/done', latched)
         self._stop = threading.Event()
@@ -223,7 +233,13 @@ class BagReplayNode(Node):
                     clock = Clock()
                     clock.clock.sec, clock.clock.nanosec = divmod(item.timestamp_ns, 10**9)
                     self._clock_out.publish(clock)
+                sent_ns = time.time_ns()
                 self._players[item.topic].publish(data)
+                if item.topic in self._frame_topics:
+                    stamp = frame_timing.serialized_stamp(data)
+                    if stamp is not None:
+                        self._timing_out.publish(frame_timing.timing_message(
+                            Header(stamp=stamp), 'replay', sent_ns))
                 self.health.count('messages played')
             return reader.damage
 

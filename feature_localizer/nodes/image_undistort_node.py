@@ -5,7 +5,8 @@ Subscribes ``image_raw`` (``sensor_msgs/Image``, or ``sensor_msgs/CompressedImag
 ``camera_info``; publishes ``image_rect`` (an ``Image``: the input's encoding for grey and
 RGB/BGR frames; ``mono8``/``bgr8``/``mono16``/``bgr16`` for compressed, Bayer and YUV frames,
 which are converted before they are resampled: `image_messages.resamplable_pixels`) and
-``camera_info_rect`` (the undistorted pinhole model).
+``camera_info_rect`` (the undistorted pinhole model), and for each frame a ``FrameTiming``
+(stage ``undistort``: when it went out, wall time) on ``/frame_timing``.
 
 Parameters: ``camchain_file`` (read-only; Kalibr camchain, or '' to use ``camera_info``),
 ``camera`` (read-only; camchain entry, default cam0), ``input_type`` (read-only),
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+import time
 from typing import Any
 
 from rclpy.node import Node
@@ -30,6 +32,8 @@ from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.undistortion import OUTPUT_POLICIES, Undistorter
 from feature_localizer.errors import ConfigError, FeatureLocalizerError
 from feature_localizer.io.image_messages import resamplable_pixels
+from feature_localizer.msg import FrameTiming
+from feature_localizer.nodes import frame_timing
 from feature_localizer.nodes.conversions import (
     camera_info_to_model,
     image_message,
@@ -78,6 +82,8 @@ class ImageUndistortNode(Node):
                                      qos_profile_sensor_data)
         self._image_out = self.create_publisher(Image, 'image_rect', 10)
         self._info_out = self.create_publisher(CameraInfo, 'camera_info_rect', 10)
+        self._timing_out = self.create_publisher(FrameTiming, frame_timing.TOPIC,
+                                                 frame_timing.QOS)
         compressed = self.parameters['input_type'] == 'CompressedImage'
         self.create_subscription(CompressedImage if compressed else Image, 'image_raw',
                                  self._on_image, qos_profile_sensor_data)
@@ -120,7 +126,10 @@ class ImageUndistortNode(Node):
                              f'{self.undistorter.input.width}×{self.undistorter.input.height}')
             return
         rectified = self.undistorter.undistort_image(pixels)
-        self._image_out.publish(image_message(rectified, encoding, msg.header))
+        out = image_message(rectified, encoding, msg.header)
+        sent_ns = time.time_ns()
+        self._image_out.publish(out)
+        self._timing_out.publish(frame_timing.timing_message(msg.header, 'undistort', sent_ns))
         self._info_out.publish(model_to_camera_info(self.undistorter.output, msg.header))
         self.health.count('frames out')
 

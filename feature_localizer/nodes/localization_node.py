@@ -36,6 +36,10 @@ to a second before the last one (out of order) or identical to the one before (a
 camera) is a counted skip; a stream that goes further back in time (a looping replay) drops
 the track. Loading the map (and, in flight mode, its
 feature pyramid, cached on disk) is logged with its time and the process's resident memory.
+
+Each ``~/stats`` message carries the frame's way through the graph in wall time (its latency
+fields), from the replay's and the undistortion's ``/frame_timing`` reports
+(`frame_timing.latency_fields`): NaN where none came, as without a replaying node.
 """
 
 from __future__ import annotations
@@ -83,12 +87,13 @@ from feature_localizer.errors import ConfigError, FeatureLocalizerError
 from feature_localizer.io.dataset import load_dataset, load_map_files
 from feature_localizer.io.image_messages import resamplable_pixels, to_opencv
 from feature_localizer.io.pose_messages import stamp_seconds
-from feature_localizer.msg import FrameStatistics
+from feature_localizer.msg import FrameStatistics, FrameTiming
 from feature_localizer.nodes.conversions import (
     camera_info_to_model,
     image_message,
     pose_to_rigid,
 )
+from feature_localizer.nodes import frame_timing
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.parameters import (
     NodeParameters,
@@ -228,7 +233,8 @@ class LocalizationNode(Node):
         self._lock = threading.Lock()           # guards the localizers and their settings
         self._sensors = SensorBuffer(self.T_body_cam, horizon_s=SENSOR_HORIZON_S)
         self._sensor_lock = threading.Lock()    # guards the sensor buffer
-        self._mailbox: bytes | None = None
+        self._mailbox: tuple[bytes, int] | None = None  # a frame, and when it came (ns)
+        self._timings = frame_timing.FrameTimings()
         self._mail = threading.Condition()
         self._stopping = False
 
@@ -246,6 +252,8 @@ class LocalizationNode(Node):
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initial_pose,
                                  10)
         self.create_subscription(Imu, 'imu', self._on_imu, qos_profile_sensor_data)
+        self.create_subscription(FrameTiming, frame_timing.TOPIC, self._timings.add,
+                                 frame_timing.QOS)
         self.create_subscription(Range, 'range', self._on_range, qos_profile_sensor_data)
         self._worker = threading.Thread(target=self._work, name='localizer', daemon=True)
         self._worker.start()
@@ -319,7 +327,7 @@ class LocalizationNode(Node):
         with self._mail:
             if self._mailbox is not None:
                 self.health.count('frames dropped')
-            self._mailbox = msg
+            self._mailbox = (msg, time.time_ns())
             self._mail.notify()
 
     def _work(self) -> None:
@@ -327,12 +335,14 @@ class LocalizationNode(Node):
             with self._mail:
                 while self._mailbox is None and not self._stopping:
                     self._mail.wait()
-                data = self._mailbox
-                if self._stopping or data is None:
+                mail = self._mailbox
+                if self._stopping or mail is None:
                     return
                 self._mailbox = None
+            data, received_ns = mail
+            taken_ns = time.time_ns()
             try:
-                self._process(deserialize_message(data, Image))
+                self._process(deserialize_message(data, Image), received_ns, taken_ns)
             except Exception as err:  # noqa: BLE001 - no frame may kill the node
                 self.health.skip('processing error', f'{type(err).__name__}: {err}')
 
@@ -359,9 +369,12 @@ class LocalizationNode(Node):
 
     # --- processing -------------------------------------------------------------------------
 
-    def _process(self, msg: Image) -> None:
+    def _process(self, msg: Image, received_ns: int, taken_ns: int) -> None:
         try:
             frame = to_opencv(msg if self.undistorter is None else self._undistorted(msg))
+            moments = frame_timing.FrameMoments(
+                received_ns, taken_ns,
+                None if self.undistorter is None else (time.time_ns() - taken_ns) / 1e6)
         except FeatureLocalizerError as err:
             self.health.skip('undecodable frame', str(err))
             return
@@ -386,7 +399,7 @@ class LocalizationNode(Node):
             self.health.count('frames localized')
         else:
             self.health.count('frames not localized')
-        stats = self._statistics(msg.header, algorithm, result, outcome)
+        stats = self._statistics(msg.header, algorithm, result, outcome, moments)
         self._stats.publish(stats)
         if result.footprint_xy is not None:
             polygon = PolygonStamped()
@@ -475,7 +488,8 @@ class LocalizationNode(Node):
         return self.localizer
 
     def _statistics(self, header: Header, algorithm: str, result: LocalizationResult,
-                    outcome: FlightResult | None) -> FrameStatistics:
+                    outcome: FlightResult | None,
+                    moments: frame_timing.FrameMoments) -> FrameStatistics:
         stats = FrameStatistics()
         stats.header = header
         stats.algorithm = algorithm
@@ -491,6 +505,9 @@ class LocalizationNode(Node):
             setattr(stats, f'{stage}_ms', float(result.timings_ms.get(stage, 0.0)))
         stats.frames_dropped = self.health.counter('frames dropped')
         stats.frames_processed = self.frames_processed
+        walls = self._timings.of(header.stamp)
+        for name, value in frame_timing.latency_fields(walls, moments, time.time_ns()).items():
+            setattr(stats, name, float(value))
         return stats
 
     def _annotated(self, header: Header, frame: Any, algorithm: str,

@@ -11,15 +11,16 @@
   two cores); beyond its capacity the graph drops frames. ``--undistortion`` runs the graph
   with image_undistort_node (``node``), with the localizing node undistorting in-process
   (``in_process``, one process and one transfer of each frame fewer), or both in turn.
-- Graph, not saturated (replay at ``--slow-rate``): per frame, the time from the replay
-  publishing the frame (its /clock tick, sent just before the frame) to the pose arriving here,
-  minus the localizer's own time for that frame (``~/stats`` total_ms): the latency the graph
-  adds.
+- Graph, not saturated (replay at ``--slow-rate``): per frame, the latency fields of
+  ``~/stats`` (wall time from the replay publishing the frame: undistortion, delivery, queue,
+  processing, and all of it to the pose), medians and 90th percentiles; and the latency less
+  the localizer's own pipeline time (total_ms): what the graph adds.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 import shutil
 import statistics
@@ -72,13 +73,12 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     CPU that the graph would otherwise have).
     """
     from geometry_msgs.msg import PoseStamped
-    from rosgraph_msgs.msg import Clock
 
     from feature_localizer.msg import FrameStatistics
 
     rclpy.init()
     node = rclpy.create_node('graph_benchmark')
-    seen: dict[str, list[tuple[int, float]]] = {'clock': [], 'pose': [], 'total_ms': []}
+    seen: dict[str, list] = {'pose': [], 'stats': []}
 
     def stamp(t) -> int:
         return t.sec * 10**9 + t.nanosec
@@ -86,10 +86,8 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', lambda m: seen['pose'].append(
         (stamp(m.header.stamp), time.perf_counter())), 1000)
     if latency:
-        node.create_subscription(Clock, '/clock', lambda m: seen['clock'].append(
-            (stamp(m.clock), time.perf_counter())), 1000)
-        node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', lambda m: seen[
-            'total_ms'].append((stamp(m.header.stamp), m.total_ms)), 1000)
+        node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', seen['stats'].append,
+                                 1000)
     frames_in = load_dataset(dataset).image_topic
     if not in_process:
         frames_in = frames_in.rsplit('/', 1)[0] + '/image_rect'
@@ -108,6 +106,15 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     node.destroy_node()
     rclpy.shutdown()
     return seen
+
+
+def _median_p90(values: list[float]) -> str:
+    """Median and 90th percentile of the finite values, and how many there were."""
+    finite = [v for v in values if math.isfinite(v)]
+    if len(finite) < 2:
+        return 'n/a'
+    return (f'{statistics.median(finite):.1f} / {statistics.quantiles(finite, n=10)[-1]:.1f} '
+            f'({len(finite)} frames)')
 
 
 def main() -> None:
@@ -144,17 +151,20 @@ def main() -> None:
                              'frames/s in (poses/s)', f'{graph_fps[rate]:.1f}'))
             rows.append((f'graph {how} at its best / offline',
                          f'{max(graph_fps.values()) / offline_fps:.2f}'))
-            slow = run_graph(dataset, args.algorithm, args.mode, args.slow_rate, True,
-                             in_process)
-            published, total_ms = dict(slow['clock']), dict(slow['total_ms'])
-            added = [1000 * (arrived - published[s]) - total_ms[s] for s, arrived in slow['pose']
-                     if s in published and s in total_ms]
-            rows.append((f'graph {how}: localizer time per frame at {args.slow_rate:g}×, '
-                         'median (ms)', f'{statistics.median(total_ms.values()):.1f}'))
-            rows.append((f'graph {how}: added latency at {args.slow_rate:g}×, median (ms)',
-                         f'{statistics.median(added):.1f}'))
-            rows.append((f'graph {how}: added latency at {args.slow_rate:g}×, 90th '
-                         'percentile (ms)', f'{statistics.quantiles(added, n=10)[-1]:.1f}'))
+            stats = [m for m in run_graph(dataset, args.algorithm, args.mode, args.slow_rate,
+                                          True, in_process)['stats']
+                     if math.isfinite(m.latency_ms)]
+            poses = sum(m.localized for m in stats)
+            rows.append((f'graph {how} at {args.slow_rate:g}×: poses / frames timed',
+                         f'{poses} / {len(stats)}'))
+            for name in ('undistort_ms', 'delivery_ms', 'queue_ms', 'processing_ms',
+                         'total_ms', 'latency_ms'):
+                values = [getattr(m, name) for m in stats]
+                rows.append((f'graph {how} at {args.slow_rate:g}×: {name}, median / 90th '
+                             'percentile', f'{_median_p90(values)}'))
+            rows.append((f'graph {how} at {args.slow_rate:g}×: latency less the pipeline, '
+                         'median / 90th percentile (ms)',
+                         _median_p90([m.latency_ms - m.total_ms for m in stats])))
     print(f'{args.algorithm}, {args.mode} mode, {args.seconds:g} s {args.scenario} bag, '
           f'{localized} frames localized offline')
     print('| measure | value |')

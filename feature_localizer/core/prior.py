@@ -224,7 +224,7 @@ class MotionModel:
     floor_yaw_deg: float = 1.0
     floor_tilt_deg: float = 2.0
     max_gap_s: float = 0.5
-    horizon_s: float = 1.5
+    horizon_s: float = 3.0
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 import math
 from pathlib import Path
+import time
 from typing import Any
 
 import numpy as np
@@ -271,11 +272,16 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
         flight.set_initial_pose(initial_pose)
     total = (inputs.frame_count + every - 1) // every
     records = []
+    # re-anchoring in the background races frames tracked meanwhile: they come at the camera's
+    # pace, as in the nodes, not as fast as the foreground could take them
+    pace = CameraPace() if tracking is not None and tracking.background and flight else None
     with BagReader(dataset.bag) as bag:
         for index, item in enumerate(bag.messages([dataset.image_topic], strict=False)):
             if index % every:
                 continue
             stamp = stamp_seconds(item.message.header)
+            if pace is not None:
+                pace.wait_for(stamp)
             outcome: FlightResult | None = None
             try:
                 frame = undistorter.undistort_image(to_opencv(item.message))
@@ -304,6 +310,23 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
                                          'reanchored_in_background': counts.reanchored,
                                          'background_reanchor_failed': counts.reanchor_failed,
                                          'refused': dict(counts.refused | hints.refused)})
+
+
+class CameraPace:
+    """Holds frames back until their time comes, by their stamps, at the camera's rate."""
+
+    def __init__(self) -> None:
+        self._start: tuple[float, float] | None = None  # first stamp, wall time then
+
+    def wait_for(self, stamp: float) -> None:
+        """Return when ``stamp`` is due (at once for the first, or one that is late)."""
+        now = time.monotonic()
+        if self._start is None or stamp < self._start[0]:
+            self._start = (stamp, now)
+            return
+        due = self._start[1] + (stamp - self._start[0])
+        if due > now:
+            time.sleep(due - now)
 
 
 #: Message types flight mode takes hints from.

@@ -55,7 +55,7 @@ def serialized_stamp(data: bytes) -> Time | None:
 
 def nanoseconds(stamp: Time) -> int:
     """Return a ``builtin_interfaces/Time`` in nanoseconds."""
-    return stamp.sec * 10**9 + stamp.nanosec
+    return int(stamp.sec) * 10**9 + int(stamp.nanosec)
 
 
 class FrameTimings:

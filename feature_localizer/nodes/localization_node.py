@@ -88,12 +88,12 @@ from feature_localizer.io.dataset import load_dataset, load_map_files
 from feature_localizer.io.image_messages import resamplable_pixels, to_opencv
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import FrameStatistics, FrameTiming
+from feature_localizer.nodes import frame_timing
 from feature_localizer.nodes.conversions import (
     camera_info_to_model,
     image_message,
     pose_to_rigid,
 )
-from feature_localizer.nodes import frame_timing
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.parameters import (
     NodeParameters,

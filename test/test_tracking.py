@@ -166,9 +166,12 @@ def test_a_shrunken_spread_asks_for_a_reanchor(scene):
     assert points.follow(frame) is not None
     points.keep_inliers(np.ones(100, bool), 0.8)  # the first tracked frame's spread
     assert points.follow(frame) is not None
-    points.keep_inliers(np.ones(100, bool), 0.6)  # 0.75 of it: still enough
+    points.keep_inliers(np.ones(100, bool), 0.72)  # 0.9 of it: nothing to do
+    assert not points.wants_anchor_soon
+    points.keep_inliers(np.ones(100, bool), 0.6)  # 0.75 of it: still enough, ...
     assert points.follow(frame) is not None
     assert not points.wants_anchor
+    assert points.wants_anchor_soon  # ... but past halfway: a background re-anchor starts
     points.keep_inliers(np.ones(100, bool), 0.5)  # 0.625 of it: a re-anchor is due
     assert points.wants_anchor
 

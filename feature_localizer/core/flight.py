@@ -348,9 +348,10 @@ class FlightLocalizer:
         anchoring fix's, whose error the tracked points carry.
 
         A re-anchor that falls due (`tracking.AnchoredPoints.wants_anchor`) detects the frame
-        instead, or with `TrackingConfig.background` starts its detection on a second thread
-        and tracks it still; the result anchors a later frame (`_take_background_anchor`),
-        and is waited for only when the points can no longer be followed without it.
+        instead; with `TrackingConfig.background`, one that will soon be due
+        (`wants_anchor_soon`) starts its detection on a second thread and tracks the frame
+        still; the result anchors a later frame (`_take_background_anchor`), and is waited
+        for only when the points can no longer be followed without it.
         """
         points = self._points
         if points is None or not points.active:
@@ -364,7 +365,7 @@ class FlightLocalizer:
             points.reset()
             self._background.cancel()
             return None
-        if points.wants_anchor and not self._background.pending:
+        if points.wants_anchor_soon and not self._background.pending:
             self._background.start(self._detect_item, (frame, prior))
         timer = StageTimer()
         gray = to_gray_uint8(frame)

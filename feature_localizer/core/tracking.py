@@ -136,6 +136,7 @@ class AnchoredPoints:
         self._since_anchor = 0
         self._first_spread: float | None = None
         self._due = False
+        self._soon = False
 
     @property
     def active(self) -> bool:
@@ -156,6 +157,18 @@ class AnchoredPoints:
         tracked while it is detected.
         """
         return self.active and (self._due or self._since_anchor >= self.config.reanchor_every)
+
+    @property
+    def wants_anchor_soon(self) -> bool:
+        """Whether a re-anchor will soon be due: a background re-anchor starts then.
+
+        Half of `TrackingConfig.reanchor_every` has passed, or the spread has fallen halfway
+        to `TrackingConfig.min_spread_share`: the detection's result is then there about when
+        the re-anchor falls due, instead of the frames meanwhile being tracked from a worn
+        anchor (a SIFT detection takes about ten frames of a 30 Hz camera).
+        """
+        return self.active and (self.wants_anchor or self._soon or self._since_anchor
+                                >= max(1, self.config.reanchor_every // 2))
 
     def anchor(self, gray: NDArray[np.uint8], frame_xy: FloatArray,
                frame_to_map: FloatArray) -> None:
@@ -183,6 +196,7 @@ class AnchoredPoints:
         self._since_anchor = 0
         self._first_spread = None
         self._due = False
+        self._soon = False
 
     def reset(self) -> None:
         """Drop the points (the next frame needs a detection)."""
@@ -196,6 +210,7 @@ class AnchoredPoints:
         self._since_anchor = 0
         self._first_spread = None
         self._due = False
+        self._soon = False
 
     def follow(self, gray: NDArray[np.uint8], predicted_to_map: FloatArray | None = None,
                ) -> tuple[FloatArray, FloatArray] | None:
@@ -262,7 +277,9 @@ class AnchoredPoints:
         if spread is not None:
             if self._first_spread is None:
                 self._first_spread = spread
-            self._due = self._due or spread < self.config.min_spread_share * self._first_spread
+            share = spread / self._first_spread if self._first_spread > 0 else 1.0
+            self._due = self._due or share < self.config.min_spread_share
+            self._soon = self._soon or share < (1.0 + self.config.min_spread_share) / 2
         self._anchor_xy = self._anchor_xy[mask]
         self._map_xy = self._map_xy[mask]
         self._frame_xy = self._frame_xy[mask]

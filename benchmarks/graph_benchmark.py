@@ -97,7 +97,7 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
         '--set', f'{EVALUATOR}:algorithm={algorithm}', '--set', f'{EVALUATOR}:mode={mode}',
         '--set', f"bag_replay_node:wait_for_topics=['{frames_in}', "
                  f"'/mav/pose_ground_truth', '/{EVALUATOR}/pose']",
-        *(['--undistort-in-process'] if in_process else [])],
+        *([] if in_process else ['--undistort-node'])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     executor = SingleThreadedExecutor()
     executor.add_node(node)

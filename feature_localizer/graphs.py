@@ -1,13 +1,15 @@
 """The thesis's two node graphs, defined once for the launch files and `feature-localizer launch`.
 
-- ``picture_align``: bag_replay_node → image_undistort_node → picture_align_node.
-- ``evaluator``: bag_replay_node → image_undistort_node → extractor_descriptor_evaluator_node,
+- ``picture_align``: bag_replay_node → (image_undistort_node →) picture_align_node.
+- ``evaluator``: bag_replay_node → (image_undistort_node →) extractor_descriptor_evaluator_node,
   with position_rotation_transform_node turning the bag's mocap poses into ground truth and
   camera_visualisation_node drawing the cameras.
 
-With ``undistort_in_process``, image_undistort_node is left out and the localizing node
-undistorts the raw frames itself (its ``undistort_camchain``): one process and one transfer
-of each frame fewer.
+The localizing node undistorts the raw frames itself (its ``undistort_camchain``, with
+image_undistort_node's code) when the bag's frames are ``sensor_msgs/Image``: one process and
+one transfer of each frame fewer, which on two cores is a pose for 96 % of a 30 Hz camera's
+frames against 92 % (docs/flight.md). ``undistort_in_process=False`` puts the thesis's
+image_undistort_node back between them, as it must for compressed frames.
 
 Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
 depends on the dataset folder (bag, camchain, mocap transform, map) is set from it.
@@ -38,8 +40,10 @@ def parameter_file(graph: str) -> str:
 
 
 def graph_nodes(graph: str, dataset: str | Path,
-                undistort_in_process: bool = False) -> list[NodeSpec]:
+                undistort_in_process: bool | None = None) -> list[NodeSpec]:
     """Return the nodes of ``graph`` (one of `GRAPHS`) for a dataset folder.
+
+    ``undistort_in_process``: None for in-process undistortion where the frames allow it.
 
     Raises
     ------
@@ -57,6 +61,8 @@ def graph_nodes(graph: str, dataset: str | Path,
     image_topic = folder.image_topic
     camera_ns = image_topic.rsplit('/', 1)[0]
     camchain = str(folder.root.resolve() / 'camchain.yaml')
+    if undistort_in_process is None:
+        undistort_in_process = frames.msgtype == 'sensor_msgs/msg/Image'
     if undistort_in_process and frames.msgtype != 'sensor_msgs/msg/Image':
         raise ValueError(f'undistorting in process takes sensor_msgs/Image frames; '
                          f'{image_topic} holds {frames.msgtype}')

@@ -18,11 +18,12 @@ def graph_launch_description(graph):
     def nodes(context):
         dataset = LaunchConfiguration('dataset').perform(context)
         params_file = LaunchConfiguration('params_file').perform(context)
-        in_process = LaunchConfiguration('undistort_in_process').perform(context)
+        separate = LaunchConfiguration('undistort_node').perform(context)
         return [Node(package='feature_localizer', executable=spec.executable,
                      name=spec.executable, parameters=[params_file, spec.parameters],
                      remappings=spec.remappings, output='screen')
-                for spec in graph_nodes(graph, dataset, in_process.lower() == 'true')]
+                for spec in graph_nodes(graph, dataset,
+                                        False if separate.lower() == 'true' else None)]
 
     return LaunchDescription([
         DeclareLaunchArgument('dataset', description='dataset folder (bag, camchain.yaml, '
@@ -30,8 +31,8 @@ def graph_launch_description(graph):
         DeclareLaunchArgument('params_file',
                               default_value=os.path.join(share, parameter_file(graph)),
                               description='node parameters'),
-        DeclareLaunchArgument('undistort_in_process', default_value='false',
-                              description='true: the localizing node undistorts the raw '
-                                          'frames (no image_undistort_node)'),
+        DeclareLaunchArgument('undistort_node', default_value='false',
+                              description='true: undistort in image_undistort_node, as the '
+                                          'thesis (default: in the localizing node)'),
         OpaqueFunction(function=nodes),
     ])

@@ -420,7 +420,8 @@ def test_a_graph_of_compressed_frames_is_localized(hover, ros_context, spin_unti
                 message = bag.build.compressed_image(h.stamp.sec * 10**9 + h.stamp.nanosec,
                                                      'cam0', image_to_array(message), 'png')
             bag.write(item.topic, item.timestamp_ns, message)
-    node, graph, _ = running_graph(dataset, ros_context, spin_until, start_process)
+    # compressed frames are undistorted by image_undistort_node: the graph puts it back
+    node, graph, _ = running_graph(dataset, ros_context, spin_until, start_process, nodes=5)
     poses = []
     node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', poses.append, 100)
     assert spin_until([node], lambda: len(poses) >= 10, 120), graph.output()
@@ -462,8 +463,11 @@ def node_pids(launcher: int) -> list[int]:
             .split()]
 
 
-def running_graph(dataset, ros_context, spin_until, start_process):
+def running_graph(dataset, ros_context, spin_until, start_process, *options, nodes=4):
     """Start the evaluator graph on a looping bag; return (test node, launcher, node pids).
+
+    ``options`` go to ``feature-localizer launch``; ``nodes`` is how many it must start (four:
+    the evaluator undistorts the frames; five with image_undistort_node).
 
     Returns once the evaluator has localized frames, i.e. the whole graph works.
     """
@@ -476,10 +480,10 @@ def running_graph(dataset, ros_context, spin_until, start_process):
     node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 10)
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
                           '--dataset', dataset, '--keep-running', '--set',
-                          'bag_replay_node:loop=true')
+                          'bag_replay_node:loop=true', *options)
     assert spin_until([node], lambda: len(stats) >= 3, 120), graph.output()
     children = node_pids(graph.process.pid)
-    assert len(children) == 5
+    assert len(children) == nodes
     return node, graph, children
 
 
@@ -557,7 +561,8 @@ def test_nodes_report_their_health_on_diagnostics_while_a_graph_runs(
         hover, ros_context, spin_until, start_process):
     from diagnostic_msgs.msg import DiagnosticArray
 
-    node, graph, _ = running_graph(hover, ros_context, spin_until, start_process)
+    node, graph, _ = running_graph(hover, ros_context, spin_until, start_process,
+                                   '--undistort-node', nodes=5)  # the thesis's whole graph
     reporters: dict[str, dict[str, str]] = {}
 
     def take(array):

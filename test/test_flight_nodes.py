@@ -179,7 +179,7 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
     results_csv = tmp_path / 'results.csv'
     frames_topic = load_dataset(dataset).image_topic
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
-                          '--dataset', dataset, '--undistort-in-process',
+                          '--dataset', dataset,  # undistorted in the evaluator: the default
                           '--set', f'{EVALUATOR}:mode=flight',
                           '--set', f'{EVALUATOR}:initial_pose={initial}',
                           '--set', f'{EVALUATOR}:results_csv={results_csv}',

@@ -120,9 +120,10 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         qos = qos_profile_sensor_data if key == 'matches' else 100
         node.create_subscription(kind, topic, got[key].append, qos)
     results_csv = tmp_path / 'results.csv'
+    # the thesis's graph, with image_undistort_node (test_flight_nodes: without it)
     graph = start_process(feature_localizer_command(), 'launch', 'evaluator', '--dataset',
                           hover_dataset, '--set', f'{EVALUATOR}:results_csv={results_csv}',
-                          '--linger', '3')
+                          '--linger', '3', '--undistort-node')
 
     assert spin_until([node], lambda: len(got['decomposed']) >= 20, 90), graph.output()
     # ~/matches is best effort (a slow viewer must never stall the node): on a busy machine

@@ -285,7 +285,7 @@ def test_ctrl_c_on_the_launcher_stops_every_node_cleanly(small_dataset, ros_cont
     children = [int(pid) for pid in
                 Path(f'/proc/{graph.process.pid}/task/{graph.process.pid}/children')
                 .read_text().split()]
-    assert len(children) == 3
+    assert len(children) == 2  # the replay, and picture_align undistorting in-process
     assert graph.interrupt(60) == 0, graph.output()
     node.destroy_node()
     assert 'interrupted (SIGINT), every node stopped' in graph.output()[0]

@@ -55,9 +55,10 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help='override one parameter of one node (repeatable)')
     parser.add_argument('--linger', type=non_negative, default=2.0, metavar='S',
                         help='seconds to keep the graph up after the bag is played')
-    parser.add_argument('--undistort-in-process', action='store_true',
-                        help='leave image_undistort_node out: the localizing node undistorts '
-                             'the raw frames itself (one process and one transfer fewer)')
+    parser.add_argument('--undistort-node', action='store_true',
+                        help='undistort in image_undistort_node, as the thesis (default: the '
+                             'localizing node undistorts raw sensor_msgs/Image frames itself, '
+                             'one process and one transfer fewer)')
     parser.add_argument('--keep-running', action='store_true',
                         help='do not end the graph when the bag is played')
     parser.set_defaults(run=run)
@@ -67,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the subcommand; returns the exit status (1 if a node failed)."""
     require_ros('feature-localizer launch')
     try:
-        specs = graph_nodes(args.graph, args.dataset, args.undistort_in_process)
+        specs = graph_nodes(args.graph, args.dataset,
+                            False if args.undistort_node else None)
     except ValueError as err:
         raise CommandError(str(err)) from None
     params_file = Path(args.params_file) if args.params_file else _package_params(args.graph)

@@ -7,8 +7,8 @@
 
 The localizing node undistorts the raw frames itself (its ``undistort_camchain``, with
 image_undistort_node's code) when the bag's frames are ``sensor_msgs/Image``: one process and
-one transfer of each frame fewer, which on two cores is a pose for 96 % of a 30 Hz camera's
-frames against 92 % (docs/flight.md). ``undistort_in_process=False`` puts the thesis's
+one transfer of each frame fewer, which on two cores takes a third off the latency the graph
+adds beyond the localizer's own time (docs/performance.md). ``undistort_in_process=False`` puts the thesis's
 image_undistort_node back between them, as it must for compressed frames.
 
 Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what

@@ -7,9 +7,9 @@
 
 The localizing node undistorts the raw frames itself (its ``undistort_camchain``, with
 image_undistort_node's code) when the bag's frames are ``sensor_msgs/Image``: one process and
-one transfer of each frame fewer, which on two cores takes a third off the latency the graph
-adds beyond the localizer's own time (docs/performance.md). ``undistort_in_process=False`` puts the thesis's
-image_undistort_node back between them, as it must for compressed frames.
+one transfer of each frame fewer, which on two cores takes a third off the latency the
+graph adds beyond the localizer's own time (docs/performance.md). ``undistort_in_process=False``
+puts the thesis's image_undistort_node back between them, as it must for compressed frames.
 
 Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
 depends on the dataset folder (bag, camchain, mocap transform, map) is set from it.

@@ -201,7 +201,8 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
     errors = [e for e in errors if np.isfinite(e)]  # nan: a frame before the truth came
     assert len(errors) >= 0.8 * len(localized) and max(errors) < 0.02
     # the latency, in wall time from the replay publishing each frame: undistortion here
-    timed = [s for s in stats if np.isfinite(s.latency_ms)]
+    timed = [s for s in stats if np.all(np.isfinite(
+        [s.latency_ms, s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms]))]
     assert len(timed) >= 0.8 * len(stats) > 0
     for s in timed:
         parts = (s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms)

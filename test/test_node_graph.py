@@ -149,12 +149,16 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
 
     # each frame's way through the graph in wall time, from the replay publishing it: the
     # undistortion node, the delivery to the evaluator, its queue and its processing add up
-    timed = [s for s in got['stats'] if np.isfinite(s.latency_ms)]
+    # (the undistortion's report may reach the evaluator only after it published the frame's
+    # statistics: that frame's undistort and delivery times are then NaN)
+    def parts(s):
+        return (s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms)
+
+    timed = [s for s in got['stats'] if np.all(np.isfinite([*parts(s), s.latency_ms]))]
     assert len(timed) >= 0.8 * len(got['stats'])
     for s in timed:
-        parts = (s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms)
-        assert all(p >= 0 for p in parts) and s.processing_ms >= s.total_ms
-        assert abs(sum(parts) - s.latency_ms) < 0.01
+        assert all(p >= 0 for p in parts(s)) and s.processing_ms >= s.total_ms
+        assert abs(sum(parts(s)) - s.latency_ms) < 0.01
 
     # the algorithm in use before the switch was the parameter file's, and the switch held
     algorithms = [s.algorithm for s in got['stats']]

@@ -78,7 +78,8 @@ def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
     assert spin_until([node], lambda: frames_played() >= 300 and stats
                       and stats[-1].frames_processed >= 50, 120), graph.output()
     nodes = {process_name(pid): pid for pid in children(graph.process.pid)}
-    assert len(nodes) == 5, nodes
+    # replay, evaluator (undistorting the frames itself), mocap transform, visualisation
+    assert len(nodes) == 4 and 'image_undistort_node' not in nodes, nodes
     early = {name: resident_kib(pid) for name, pid in nodes.items()}
     processed_early = stats[-1].frames_processed
     assert spin_until([node], lambda: frames_played() >= 2000, 120), graph.output()

@@ -365,7 +365,8 @@ class FlightLocalizer:
             points.reset()
             self._background.cancel()
             return None
-        if points.wants_anchor_soon and not self._background.pending:
+        if (points.config.background and points.wants_anchor_soon
+                and not self._background.pending):
             self._background.start(self._detect_item, (frame, prior))
         timer = StageTimer()
         gray = to_gray_uint8(frame)

@@ -56,7 +56,7 @@ from feature_localizer.core.map_index import (
 )
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
 from feature_localizer.core.prior import innovation, MotionModel, Prior, PriorError, TrackPredictor
-from feature_localizer.core.rigid_transform import FloatArray
+from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 from feature_localizer.core.tracking import AnchoredPoints, is_trackable_step, TrackingConfig
 
 #: The modes a frame can be localized in (`FlightResult.mode`): ``track`` from the points of
@@ -413,10 +413,8 @@ class FlightLocalizer:
                 or result.T_world_cam is None or result.covariance is None):
             points.reset()
             return
-        localizer = self.localizer
-        fix_to_map = localizer.map_view.homography_from(result.T_world_cam,
-                                                        localizer.frame_camera.K)
-        points.anchor(to_gray_uint8(frame), frame_xy[inliers], fix_to_map)
+        points.anchor(to_gray_uint8(frame), frame_xy[inliers],
+                      self._homography_at(result.T_world_cam))
         self._anchor_covariance = result.covariance.covariance
 
     def _detect_item(self, item: tuple[ImageArray, Prior]) -> FlightResult:
@@ -509,7 +507,11 @@ class FlightLocalizer:
 
     def _predicted_homography(self, prior: Prior) -> FloatArray:
         """Frame pixels → map pixels, if the camera were where the prior says."""
-        return self.localizer.map_view.homography_from(prior.T_world_cam,
+        return self._homography_at(prior.T_world_cam)
+
+    def _homography_at(self, T_world_cam: RigidTransform) -> FloatArray:
+        """Frame pixels → map pixels for the frame camera at ``T_world_cam``."""
+        return self.localizer.map_view.homography_from(T_world_cam,
                                                        self.localizer.frame_camera.K)
 
     def _margin_map_px(self, prior: Prior) -> float:

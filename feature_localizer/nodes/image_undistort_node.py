@@ -27,10 +27,10 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
-from feature_localizer.core.calibration_files import load_camchain
+from feature_localizer.core.calibration_files import load_camera
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.undistortion import OUTPUT_POLICIES, Undistorter
-from feature_localizer.errors import ConfigError, FeatureLocalizerError
+from feature_localizer.errors import FeatureLocalizerError
 from feature_localizer.io.image_messages import resamplable_pixels
 from feature_localizer.msg import FrameTiming
 from feature_localizer.nodes import frame_timing
@@ -73,10 +73,7 @@ class ImageUndistortNode(Node):
         self.model: CameraModel | None = None
         self.undistorter: Undistorter | None = None
         if camchain:
-            cameras = load_camchain(Path(camchain))
-            if camera not in cameras:
-                raise ConfigError(camchain, camera, f"missing; the file has {', '.join(cameras)}")
-            self._set_model(cameras[camera].model)
+            self._set_model(load_camera(Path(camchain), camera))
         else:
             self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info,
                                      qos_profile_sensor_data)

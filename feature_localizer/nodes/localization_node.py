@@ -59,7 +59,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import CameraInfo, Image, Imu, Range
 from std_msgs.msg import Header
 
-from feature_localizer.core.calibration_files import load_camchain
+from feature_localizer.core.calibration_files import load_camera
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.covariance_calibration import (
     CovarianceCalibration,
@@ -424,10 +424,6 @@ class LocalizationNode(Node):
         """
         assert self.undistorter is not None
         pixels, encoding = resamplable_pixels(msg)
-        height, width = pixels.shape[:2]
-        if (width, height) != self.undistorter.input.size:
-            raise ValueError(f'frame is {width}×{height}, the calibration '
-                             f'{self.undistorter.input.width}×{self.undistorter.input.height}')
         return image_message(self.undistorter.undistort_image(pixels), encoding, msg.header)
 
     def _localize_in_flight(self, frame: Any, stamp: float) -> FlightResult:
@@ -564,11 +560,7 @@ def _in_process_undistorter(camchain: str, camera: str) -> Undistorter | None:
     """Return the undistorter of ``camchain``'s ``camera`` (None without a camchain)."""
     if not camchain:
         return None
-    cameras = load_camchain(Path(camchain))
-    if camera not in cameras:
-        raise ParameterError('undistort_camera', f"'{camera}' is not in {camchain}; it has "
-                             f"{', '.join(cameras)}")
-    return Undistorter(cameras[camera].model)
+    return Undistorter(load_camera(Path(camchain), camera))
 
 
 def _load_calibration(path: str) -> CovarianceCalibration | None:

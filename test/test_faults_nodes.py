@@ -209,6 +209,154 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
         assert 'Traceback' not in process.output()[1], process.output()[1]
 
 
+def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
+        hover, ros_context, spin_until, start_process):
+    """Ground truth flowing all along, but seconds behind the frames (as on a busy machine).
+
+    Before: a frame's error went out without its truth ``truth_wait`` after the frame, though
+    the truth was on its way.
+    """
+    import rclpy
+
+    from feature_localizer.msg import FrameStatistics, LocalizationError
+
+    node = rclpy.create_node('evaluator_truth_behind', context=ros_context)
+    stats, errors = [], []
+    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 100)
+    node.create_subscription(LocalizationError, f'/{EVALUATOR}/error', errors.append, 100)
+    feed = FlightFeed(node, hover)
+    evaluator = start_process(
+        installed_executable(EVALUATOR), '--ros-args', '-p', f'dataset:={hover}',
+        '-p', 'truth_wait:=1.5', '-r', 'image_rect:=/cam0/image_rect',
+        '-r', 'camera_info_rect:=/cam0/camera_info_rect')
+    assert spin_until([node], feed.matched, 60), evaluator.output()
+    samples = iter(feed.truth)
+    for _ in range(12):  # the first 0.1 s: the truth has begun to flow
+        feed.pose(*next(samples))
+    stamps = []
+    for index in range(20, 25):  # 1.0-1.2 s into the flight
+        stamp = feed.frame(index)
+        stamps.append(stamp)
+
+        def processed(stamp=stamp, index=index) -> bool:
+            if stamp not in {stamp_of(s) for s in stats}:
+                feed.frame(index)  # again: the camera model may have come after it
+            return stamp in {stamp_of(s) for s in stats}
+
+        assert spin_until([node], processed, 60), evaluator.output()
+
+    def dribbled() -> bool:
+        """Send the next ground-truth sample (one per spin: 120 of them take seconds)."""
+        sample = next(samples, None)
+        if sample is not None:
+            feed.pose(*sample)
+        return len(errors) >= len(stamps)
+
+    assert spin_until([node], dribbled, 120), evaluator.output()
+    assert sorted(stamp_of(e) for e in errors) == pytest.approx(stamps)
+    assert max(e.position_rel_height for e in errors) < 0.01
+    assert evaluator.interrupt() == 0
+    assert 'localized without ground truth' not in evaluator.output()[1]
+
+
+class HeldLock:
+    """Holds a lock on a thread of its own, as a node's worker does through a frame.
+
+    Until `release`, or for at most ``limit_s`` (code that waits for the lock then goes on, and
+    the test fails rather than hangs).
+    """
+
+    def __init__(self, lock, limit_s: float) -> None:
+        import threading
+
+        self._lock, self._release = lock, threading.Event()
+        acquired = threading.Event()
+        self._thread = threading.Thread(target=self._hold, args=(limit_s, acquired))
+        self._thread.start()
+        assert acquired.wait(10), 'the lock was not free'
+
+    def _hold(self, limit_s: float, acquired) -> None:
+        with self._lock:
+            acquired.set()
+            self._release.wait(limit_s)
+
+    @property
+    def held(self) -> bool:
+        """Whether the lock is still held (neither released nor past the limit)."""
+        return self._thread.is_alive()
+
+    def release(self) -> None:
+        """Let go of the lock (the frame is done)."""
+        self._release.set()
+        self._thread.join()
+
+
+def test_the_evaluator_takes_truth_camera_models_and_parameters_while_a_frame_is_localized(
+        hover, ros_context, spin_until):
+    """The evaluator, in this process, its worker's lock held as through a long frame.
+
+    Before: a camera model coming in waited for the frame being localized, and with it the
+    node's whole executor: on a busy machine, the ground truth fell 9 s behind the frames and
+    1 of 28 localized frames got its error (a CI failure of test_node_graph).
+    """
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Header
+
+    from feature_localizer.msg import FrameStatistics
+    from feature_localizer.nodes.conversions import model_to_camera_info
+    from feature_localizer.nodes.extractor_descriptor_evaluator_node import (
+        ExtractorDescriptorEvaluatorNode,
+    )
+
+    evaluator = ExtractorDescriptorEvaluatorNode(
+        context=ros_context, parameter_overrides=[Parameter('dataset', value=str(hover))],
+        cli_args=['--ros-args', '-r', 'image_rect:=/cam0/image_rect',
+                  '-r', 'camera_info_rect:=/cam0/camera_info_rect'])
+    executor = SingleThreadedExecutor(context=ros_context)  # the node's own, as when it runs
+    executor.add_node(evaluator)
+    spinning = threading.Thread(target=executor.spin, daemon=True)
+    spinning.start()
+    try:
+        node = rclpy.create_node('evaluator_feed', context=ros_context)
+        stats = []
+        node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 100)
+        feed = FlightFeed(node, hover)
+        assert spin_until([node], feed.matched, 60)
+        client = parameter_client(node, EVALUATOR, spin_until)
+        busy = HeldLock(evaluator._lock, limit_s=60)
+        reply = client.set_parameters([Parameter('algorithm', value='AKAZE')])
+        samples = iter(feed.truth)
+
+        def truth_taken() -> bool:
+            """Send a camera model and the next ground truth; whether all came in."""
+            feed.infos.publish(model_to_camera_info(feed.model, Header(frame_id='cam0')))
+            sample = next(samples, None)
+            if sample is not None:
+                feed.pose(*sample)
+            return len(evaluator.truth) >= 100 and reply.done()
+
+        assert spin_until([node], truth_taken, 60)
+        assert busy.held, 'the executor waited for the frame being localized'
+        assert reply.result().results[0].successful
+        busy.release()
+
+        def processed_with_akaze() -> bool:
+            """Send frame 0 (again: its camera model may come after it); whether AKAZE ran."""
+            feed.frame(0)
+            return any(s.algorithm == 'AKAZE' for s in stats)
+
+        # the worker takes the new camera model and algorithm with its next frame
+        assert spin_until([node], processed_with_akaze, 60)
+    finally:
+        executor.shutdown()
+        spinning.join()
+        evaluator.destroy_node()
+
+
 # --- parameters: one path at start-up and live ---------------------------------------------
 
 START_UP_REFUSALS = [

@@ -23,9 +23,10 @@ Everything `LocalizationNode` does (``~/stats``, ``~/matches``, ``~/footprint``)
   later.
 
 Ground truth travels through another node and may come after the frame it belongs to: a
-frame's error and CSV row wait until the ground truth reaches the frame's stamp, at most
-``truth_wait`` seconds (wall clock, counted from when ground truth began to flow if that was
-later), then go out with what there is (the CSV's truth and error columns empty if none).
+frame's error and CSV row wait until the ground truth reaches the frame's stamp. While ground
+truth keeps coming, they wait for it (it is behind, not lost: a busy machine); once none has
+come for ``truth_wait`` seconds (wall clock), and the frame has waited as long, they go out with
+what there is (the CSV's truth and error columns empty if none).
 Before the first ground truth has arrived, frames wait without a deadline (at most
 `MAX_AWAITING` of them; the oldest goes out beyond that): the ground-truth subscription may be
 matched seconds after the first frames on a busy machine, and the history kept for late joiners
@@ -75,7 +76,7 @@ from feature_localizer.nodes.parameters import (
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'extractor_descriptor_evaluator_node'
-#: Frames that may wait for ground truth before any has arrived (20 s at 30 Hz).
+#: Frames that may wait for ground truth (20 s at 30 Hz); the oldest goes out beyond that.
 MAX_AWAITING = 600
 #: Seconds without ground truth before the node reports it silent.
 TRUTH_SILENT_AFTER_S = 3.0
@@ -103,8 +104,8 @@ PARAMETERS = (
                   read_only=True, check=non_empty),
     ParameterSpec('results_csv', '', "file to write one row per processed frame to ('' for "
                   'none)', read_only=True),
-    ParameterSpec('truth_wait', 2.0, "longest wait, in seconds, for the ground truth of a "
-                  "frame's stamp before its error and CSV row go out without it", low=0.0,
+    ParameterSpec('truth_wait', 2.0, 'seconds without ground truth (and at least as long '
+                  "waited) before a frame's error and CSV row go out without it", low=0.0,
                   high=3600.0),
 )
 
@@ -126,15 +127,15 @@ class _Awaiting:
 class ExtractorDescriptorEvaluatorNode(LocalizationNode):
     """Publishes the decomposition and the metric pose of every localized frame."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME, PARAMETERS)
+    def __init__(self, **options: Any) -> None:
+        super().__init__(NODE_NAME, PARAMETERS, **options)
         self.world_frame = self.parameters['world_frame']
         self.map_frame = self.parameters['map_frame']
         self._csv_file, self._csv = _open_csv(self.parameters['results_csv'])
         self.truth = PoseBuffer(horizon_s=30.0)
         self._truth_lock = threading.Lock()  # guards truth, the frames awaiting it, the CSV
         self._awaiting: deque[_Awaiting] = deque()
-        self._truth_since: float | None = None  # wall time of the first ground truth
+        self._truth_heard: float | None = None  # wall time of the last ground truth taken
         self.health.expect('truth', TRUTH_SILENT_AFTER_S,
                            'ground truth on mav/pose_ground_truth')
         reliable = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -176,8 +177,7 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             self.health.skip(BROKEN_TRUTH, str(err))
             return
         with self._truth_lock:
-            if self._truth_since is None:
-                self._truth_since = time.monotonic()
+            self._truth_heard = time.monotonic()
             late = self.truth.late
             jump = self.truth.append(pose.stamp_s, T)
             if self.truth.late > late:
@@ -197,10 +197,12 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         while self._awaiting:
             item = self._awaiting[0]
             latest = self.truth.latest_stamp
-            if latest is None or self._truth_since is None:  # none yet: no deadline
-                waited_out = len(self._awaiting) > MAX_AWAITING
-            else:
-                deadline = max(item.deadline, self._truth_since + self.parameters['truth_wait'])
+            if len(self._awaiting) > MAX_AWAITING:
+                waited_out = True
+            elif latest is None or self._truth_heard is None:  # none yet: no deadline
+                waited_out = False
+            else:  # the truth has passed the frame, or has been silent as long as it waited
+                deadline = max(item.deadline, self._truth_heard + self.parameters['truth_wait'])
                 waited_out = latest >= item.stamp or now >= deadline
             if not (flush or waited_out):
                 return

@@ -12,7 +12,9 @@ camchain cam1) or from ``map_image`` + ``map_camchain`` (its cam1) + ``map_pose`
 Frames are handed, still serialized, to one worker thread through a one-frame mailbox: when
 matching is slower than the camera, the frame waiting in the mailbox is replaced by the newer
 one and counted as dropped, so nothing queues up, memory stays flat, and a dropped frame costs
-no decoding. ``algorithm`` (and ``max_features``,
+no decoding. No callback of the node's executor waits for the worker: a new camera model or
+setting is a request the worker takes before its next frame, so ground truth, sensors and
+parameter services are served while a frame is localized. ``algorithm`` (and ``max_features``,
 ``ratio``) can be set while running; an unknown algorithm is refused with the list of known
 ones and the old one stays in use. A frame that cannot be used (undecodable, of another size
 than its camera model, before any camera model) is skipped and counted by reason on
@@ -45,6 +47,7 @@ fields), from the replay's and the undistortion's ``/frame_timing`` reports
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 import threading
 import time
@@ -192,6 +195,21 @@ PARAMETERS = (
 SENSOR_HORIZON_S = 2.0
 
 
+@dataclass
+class _Requests:
+    """What the executor's callbacks ask of the worker; it takes them before its next frame.
+
+    No callback waits for the worker: localizing a frame may take a second on a busy machine,
+    and every subscription of the node (ground truth at the mocap rate among them) would wait
+    with it.
+    """
+
+    frame_model: CameraModel | None = None  # a new camera model (the localizer is rebuilt)
+    integrity: IntegrityConfig | None = None
+    rebuild_localizer: bool = False         # algorithm, max_features or ratio changed
+    rebuild_flight: bool = False            # mode, tracking or reanchor_every changed
+
+
 class LocalizationNode(Node):
     """Localizes each undistorted frame against the map, in a worker thread."""
 
@@ -200,8 +218,13 @@ class LocalizationNode(Node):
     #: such a node has nothing to finish.
     _constructed = False
 
-    def __init__(self, name: str, parameters: Sequence[ParameterSpec] = ()) -> None:
-        super().__init__(name)
+    def __init__(self, name: str, parameters: Sequence[ParameterSpec] = (),
+                 **options: Any) -> None:
+        """Build the node; ``options`` go to rclpy's ``Node``.
+
+        Such as context, parameter_overrides and cli_args: to run it in a process of one's own.
+        """
+        super().__init__(name, **options)
         self.parameters = NodeParameters(self, (*PARAMETERS, *parameters), self._apply)
         p = self.parameters
         started = time.perf_counter()
@@ -230,7 +253,10 @@ class LocalizationNode(Node):
         self.localizer: Localizer | None = None
         self.flight: FlightLocalizer | None = None
         self._initial: Prior | None = initial_pose_prior(p['initial_pose'])
-        self._lock = threading.Lock()           # guards the localizers and their settings
+        self._lock = threading.Lock()           # the worker's, while it uses the localizers
+        self._requests = _Requests()
+        self._request_lock = threading.Lock()   # guards _requests and _initial (held briefly)
+        self._model_heard: CameraModel | None = None  # the last usable camera_info_rect
         self._sensors = SensorBuffer(self.T_body_cam, horizon_s=SENSOR_HORIZON_S)
         self._sensor_lock = threading.Lock()    # guards the sensor buffer
         self._mailbox: tuple[bytes, int] | None = None  # a frame, and when it came (ns)
@@ -289,9 +315,9 @@ class LocalizationNode(Node):
             self.health.skip('unusable camera_info_rect',
                              'it has distortion: give this node undistorted frames')
             return
-        with self._lock:
-            if self.frame_model is None or not model.same_as(self.frame_model):
-                self.frame_model, self.localizer = model, None
+        if self._model_heard is None or not model.same_as(self._model_heard):
+            self._model_heard = model
+            self._request(frame_model=model)
 
     def _on_initial_pose(self, msg: PoseWithCovarianceStamped) -> None:
         try:
@@ -302,7 +328,7 @@ class LocalizationNode(Node):
             self.health.skip('unusable initialpose', str(err))
             return
         self.get_logger().info(f'initial pose {prior.describe()}')
-        with self._lock:
+        with self._request_lock:
             self._initial = prior
 
     def _on_imu(self, msg: Imu) -> None:
@@ -329,6 +355,25 @@ class LocalizationNode(Node):
                 self.health.count('frames dropped')
             self._mailbox = (msg, time.time_ns())
             self._mail.notify()
+
+    def _request(self, **changes: Any) -> None:
+        """Ask the worker for changes (`_Requests` fields), in effect from its next frame."""
+        with self._request_lock:
+            for name, value in changes.items():
+                setattr(self._requests, name, value)
+
+    def _take_requests(self) -> None:
+        """Apply what the callbacks asked for since the last frame (the worker, locked)."""
+        with self._request_lock:
+            asked, self._requests = self._requests, _Requests()
+        if asked.frame_model is not None:
+            self.frame_model, self.localizer = asked.frame_model, None
+        if asked.integrity is not None and self.localizer is not None:
+            self.localizer.integrity = asked.integrity
+        if asked.rebuild_localizer:
+            self.localizer = None  # rebuilt, map features included, for this frame
+        if asked.rebuild_flight:
+            self._drop_flight()  # rebuilt for this frame in flight mode
 
     def _work(self) -> None:
         while True:
@@ -382,6 +427,7 @@ class LocalizationNode(Node):
             self.health.skip('wrong frame size', str(err))
             return
         with self._lock:
+            self._take_requests()
             localizer = self._localizer_for(frame)
             if localizer is None:
                 return
@@ -429,8 +475,9 @@ class LocalizationNode(Node):
     def _localize_in_flight(self, frame: Any, stamp: float) -> FlightResult:
         """Localize in flight mode (the caller holds the lock)."""
         assert self.flight is not None
-        if self._initial is not None:
+        with self._request_lock:
             prior, self._initial = self._initial, None
+        if prior is not None:
             try:
                 self.flight.set_initial_pose(prior)
             except PriorError as err:
@@ -522,17 +569,14 @@ class LocalizationNode(Node):
     def _apply(self, changed: dict[str, Any]) -> None:
         if 'integrity_checks' in changed:
             checks = IntegrityConfig(enabled=changed['integrity_checks'])
-            with self._lock:
-                if self.localizer is not None:
-                    self.localizer.integrity = checks
+            self._request(integrity=checks)
             self.get_logger().info(f"integrity checks {'on' if checks.enabled else 'off'}")
         if 'initial_pose' in changed:
             prior = initial_pose_prior(changed['initial_pose'])  # checked before it was set
-            with self._lock:
+            with self._request_lock:
                 self._initial = prior
         if {'mode', 'tracking', 'reanchor_every'} & set(changed):
-            with self._lock:
-                self._drop_flight()  # built before the next frame in flight mode
+            self._request(rebuild_flight=True)
             p = self.parameters
             self.health.show('mode', p['mode'])
             self.get_logger().info(f"mode {p['mode']} (tracking "
@@ -540,8 +584,7 @@ class LocalizationNode(Node):
                                    f"every {p['reanchor_every']} frames)")
         if not {'algorithm', 'max_features', 'ratio'} & set(changed):
             return
-        with self._lock:
-            self.localizer = None  # rebuilt, map features included, before the next frame
+        self._request(rebuild_localizer=True)
         p = self.parameters
         self.health.show('algorithm', p['algorithm'])
         self.get_logger().info(f"algorithm {p['algorithm']} (max_features "

@@ -9,6 +9,7 @@ as `feature_localizer.nodes.localization_node` describes.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from feature_localizer.nodes.localization_node import LocalizationNode
 from feature_localizer.nodes.node_runner import run_node
@@ -19,8 +20,8 @@ NODE_NAME = 'picture_align_node'
 class PictureAlignNode(LocalizationNode):
     """Aligns each frame with the map (no decomposition outputs)."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **options: Any) -> None:
+        super().__init__(NODE_NAME, **options)
         self._constructed = True
 
 

@@ -1,7 +1,7 @@
 """The node graph against the core pipeline on the same bag: throughput and added latency.
 
     scripts/with_env python benchmarks/graph_benchmark.py [--seconds 30] [--algorithm ORB]
-        [--scenario hover_rotate] [--mode frame] [--undistortion both]
+        [--scenario hover_rotate] [--mode frame] [--undistortion both] [--long-run 300]
 
 - Offline: read the bag's frames, undistort, localize (the core `Localizer`, as the evaluator
   node runs it) in one process: frames per second.
@@ -11,10 +11,17 @@
   two cores); beyond its capacity the graph drops frames. ``--undistortion`` runs the graph
   with image_undistort_node (``node``), with the localizing node undistorting in-process
   (``in_process``, one process and one transfer of each frame fewer), or both in turn.
+- Graph, paced: replay as fast as the graph takes frames (bag_replay_node ``pace_topic``: the
+  evaluator's ``~/stats``, two frames out at a time), so that nothing is dropped and the
+  graph's throughput over the offline rate is what running as a graph costs.
 - Graph, not saturated (replay at ``--slow-rate``): per frame, the latency fields of
   ``~/stats`` (wall time from the replay publishing the frame: undistortion, delivery, queue,
   processing, and all of it to the pose), medians and 90th percentiles; and the latency less
   the localizer's own pipeline time (total_ms): what the graph adds.
+- ``--long-run S``: the bag looped at 1× for S seconds (in-process undistortion): the frames
+  replayed, the poses, and the evaluator's resident memory from its ``/diagnostics`` (after
+  the first minute, at the end, the largest, and its slope over the run after the first
+  minute).
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import argparse
 import math
 from pathlib import Path
 import shutil
+import signal
 import statistics
 import subprocess
 import tempfile
@@ -66,28 +74,45 @@ def offline(dataset: Path, algorithm: str, mode: str) -> tuple[float, int, float
 
 
 def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bool,
-              in_process: bool) -> dict[str, list[tuple[int, float]]]:
+              in_process: bool, sets: tuple[str, ...] = (),
+              seconds: float | None = None) -> dict[str, list]:
     """Run the evaluator graph once; wall-clock arrival times here, per stamp and topic.
 
-    Only with ``latency`` are /clock and the statistics taken too (they cost this process
-    CPU that the graph would otherwise have).
+    Only with ``latency`` are the statistics taken too (they cost this process CPU that the
+    graph would otherwise have). ``sets`` are more ``--set`` values; with ``seconds`` the
+    graph is stopped (Ctrl-C) after that long, and the frames replayed and the evaluator's
+    resident memory are taken too.
     """
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
 
-    from feature_localizer.msg import FrameStatistics
+    from feature_localizer.msg import FrameStatistics, FrameTiming
+    from feature_localizer.nodes import frame_timing
+    from feature_localizer.nodes.health import RESIDENT_MEMORY
 
     rclpy.init()
     node = rclpy.create_node('graph_benchmark')
-    seen: dict[str, list] = {'pose': [], 'stats': []}
+    seen: dict[str, list] = {'pose': [], 'stats': [], 'replayed': [], 'memory': []}
 
     def stamp(t) -> int:
         return t.sec * 10**9 + t.nanosec
+
+    def memory(array: DiagnosticArray) -> None:
+        for status in array.status:
+            if status.hardware_id == EVALUATOR:
+                seen['memory'] += [(time.perf_counter(), float(v.value)) for v in status.values
+                                   if v.key == RESIDENT_MEMORY]
 
     node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', lambda m: seen['pose'].append(
         (stamp(m.header.stamp), time.perf_counter())), 1000)
     if latency:
         node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', seen['stats'].append,
                                  1000)
+    if seconds is not None:
+        node.create_subscription(DiagnosticArray, '/diagnostics', memory, 100)
+        node.create_subscription(FrameTiming, frame_timing.TOPIC, lambda m: seen[
+            'replayed'].append(stamp(m.header.stamp)) if m.stage == 'replay' else None,
+            frame_timing.QOS)
     frames_in = load_dataset(dataset).image_topic
     if not in_process:
         frames_in = frames_in.rsplit('/', 1)[0] + '/image_rect'
@@ -97,12 +122,17 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
         '--set', f'{EVALUATOR}:algorithm={algorithm}', '--set', f'{EVALUATOR}:mode={mode}',
         '--set', f"bag_replay_node:wait_for_topics=['{frames_in}', "
                  f"'/mav/pose_ground_truth', '/{EVALUATOR}/pose']",
+        *[arg for value in sets for arg in ('--set', value)],
         *([] if in_process else ['--undistort-node'])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
+    stop_at = None if seconds is None else time.monotonic() + seconds
     while graph.poll() is None:
         executor.spin_once(timeout_sec=0.05)
+        if stop_at is not None and time.monotonic() > stop_at:
+            graph.send_signal(signal.SIGINT)
+            stop_at = None
     node.destroy_node()
     rclpy.shutdown()
     return seen
@@ -129,7 +159,12 @@ def main() -> None:
     parser.add_argument('--rates', type=float, nargs='+', default=[1.0, 1.25, 1.5, 2.0, 3.0],
                         help='replay rates to measure the graph at')
     parser.add_argument('--slow-rate', type=float, default=0.5)
+    parser.add_argument('--long-run', type=float, default=None, metavar='SECONDS',
+                        help='instead: loop the bag at 1x this long; poses and memory')
     args = parser.parse_args()
+    if args.long_run is not None:
+        long_run(args)
+        return
     variants = {'node': [False], 'in_process': [True], 'both': [False, True]}[args.undistortion]
     rows: list[tuple[str, str]] = []
     with tempfile.TemporaryDirectory() as scratch:
@@ -151,6 +186,12 @@ def main() -> None:
                              'frames/s in (poses/s)', f'{graph_fps[rate]:.1f}'))
             rows.append((f'graph {how} at its best / offline',
                          f'{max(graph_fps.values()) / offline_fps:.2f}'))
+            paced = run_graph(dataset, args.algorithm, args.mode, 1.0, False, in_process,
+                              (f'bag_replay_node:pace_topic=/{EVALUATOR}/stats',))['pose']
+            paced_fps = (len(paced) - 1) / (paced[-1][1] - paced[0][1])
+            rows.append((f'graph {how}, replay paced by the graph (poses/s; poses)',
+                         f'{paced_fps:.1f}; {len(paced)}'))
+            rows.append((f'graph {how}, paced / offline', f'{paced_fps / offline_fps:.2f}'))
             stats = [m for m in run_graph(dataset, args.algorithm, args.mode, args.slow_rate,
                                           True, in_process)['stats']
                      if math.isfinite(m.latency_ms)]
@@ -170,6 +211,32 @@ def main() -> None:
     print('| measure | value |')
     print('| --- | ---: |')
     for name, value in rows:
+        print(f'| {name} | {value} |')
+
+
+def long_run(args: argparse.Namespace) -> None:
+    """Loop the bag at 1× for ``args.long_run`` seconds: poses, frames, resident memory."""
+    with tempfile.TemporaryDirectory() as scratch:
+        dataset = Path(scratch) / args.scenario
+        write_flight(load_scenario(args.scenario, duration_s=args.seconds), dataset)
+        seen = run_graph(dataset, args.algorithm, args.mode, 1.0, False, True,
+                         ('bag_replay_node:loop=true',), args.long_run)
+    replayed, poses, memory = seen['replayed'], seen['pose'], seen['memory']
+    start = memory[0][0]
+    settled = [(t - start, mib) for t, mib in memory if t - start >= 60.0]
+    slope = (statistics.linear_regression([t for t, _ in settled], [m for _, m in settled])
+             .slope * 60.0 if len(settled) > 2 else math.nan)
+    print(f'{args.algorithm}, {args.mode} mode, {args.seconds:g} s {args.scenario} bag looped '
+          f'at 1× for {args.long_run:g} s, undistorting in-process')
+    print('| measure | value |')
+    print('| --- | ---: |')
+    for name, value in (
+            ('frames replayed', f'{len(replayed)}'),
+            ('poses', f'{len(poses)} ({len(poses) / max(len(replayed), 1):.1%})'),
+            ('evaluator resident memory after 1 min / at the end / largest (MiB)',
+             f'{settled[0][1]:.1f} / {memory[-1][1]:.1f} / {max(m for _, m in memory):.1f}'
+             if settled else 'n/a'),
+            ('its slope after the first minute (MiB/min)', f'{slope:.2f}')):
         print(f'| {name} | {value} |')
 
 

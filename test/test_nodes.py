@@ -217,6 +217,37 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     assert all(len(f.polygon.points) == 5 for f in footprints)
 
 
+def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context, spin_until,
+                                                    start_process):
+    """SIFT takes longer than the 20 Hz camera's frame period: at the bag's times it drops."""
+    import shutil
+
+    import rclpy
+
+    from feature_localizer.io.bag_reader import BagReader
+    from feature_localizer.io.dataset import load_dataset
+    from feature_localizer.msg import FrameStatistics
+
+    folder = load_dataset(small_dataset)
+    with BagReader(folder.bag) as bag:
+        frames = sum(1 for _ in bag.messages([folder.image_topic]))
+    node = rclpy.create_node('paced_replay_test', context=ros_context)
+    stats = []
+    node.create_subscription(FrameStatistics, '/picture_align_node/stats', stats.append, 100)
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'picture_align',
+                          '--dataset', small_dataset, '--set',
+                          'picture_align_node:algorithm=SIFT', '--set',
+                          'bag_replay_node:pace_topic=/picture_align_node/stats', '--set',
+                          'bag_replay_node:pace_ahead=1', '--linger', '2')
+    # the counters are cumulative: the last report says what the node did with every frame
+    assert spin_until([node], lambda: stats and stats[-1].frames_processed == frames, 300), (
+        len(stats), graph.output())
+    assert graph.wait(60) == 0, graph.output()
+    node.destroy_node()
+    assert stats[-1].frames_dropped == 0
+    assert 'frames not reported' not in graph.output()[1]
+
+
 @pytest.mark.parametrize(('arguments', 'complaint'), [
     (['-p', 'dataset:=/nonexistent/dataset'], '/nonexistent/dataset: not a dataset folder'),
     (['-p', 'algorithm:=HARRIS'], "unknown feature algorithm 'HARRIS'"),

@@ -15,6 +15,12 @@ Parameters (read-only unless marked live):
   with (DDS has connected the two, so the first message reaches it), not merely one the graph
   knows of.
 - ``exit_when_done``: end the process when the bag is played (default true).
+- ``pace_topic``: play the frames as fast as the graph takes them instead of at their times: a
+  ``FrameStatistics`` topic (a localizing node's ``~/stats``); at most ``pace_ahead`` frames
+  (default 2: one being localized, one waiting) are out beyond the newest one it has
+  reported, and one it has not reported within ``pace_timeout`` seconds (default 5) is given
+  up on, counted and warned about. Other topics play in bag order between the frames; ``rate``
+  has no effect. Replay waits for the topic's publisher before it starts. '' (default): off.
 
 A damaged bag is played up to the damage, which is reported (log and ``~/done``).
 
@@ -29,6 +35,7 @@ transient local).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 import importlib
 from pathlib import Path
@@ -44,7 +51,7 @@ from std_msgs.msg import Header, String
 from feature_localizer.io.bag_reader import BagReader, IMAGE_TYPES
 from feature_localizer.io.bag_recovery import BagDamagedError
 from feature_localizer.io.dataset import find_bag, is_dataset
-from feature_localizer.msg import FrameTiming
+from feature_localizer.msg import FrameStatistics, FrameTiming
 from feature_localizer.nodes import frame_timing
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
@@ -81,7 +88,63 @@ PARAMETERS = (
                   read_only=True, low=0.0, check=finite),
     ParameterSpec('exit_when_done', True, 'end the process when the bag is played',
                   read_only=True),
+    ParameterSpec('pace_topic', '', 'FrameStatistics topic of the node that takes the frames: '
+                  "play them as fast as it reports them ('' to play at the bag's times)",
+                  read_only=True),
+    ParameterSpec('pace_ahead', 2, 'with pace_topic: frames out beyond the newest reported',
+                  read_only=True, low=1, high=100),
+    ParameterSpec('pace_timeout', 5.0, 'with pace_topic: seconds to wait for a report before '
+                  'giving up on a frame', read_only=True, low=0.0, check=positive),
 )
+
+
+class FramePacer:
+    """Holds the frames back until the graph has taken those before them (``pace_topic``).
+
+    A report (a ``FrameStatistics`` stamp) acknowledges every frame sent up to its stamp, so a
+    frame the localizing node dropped is acknowledged by the next one it processed. Safe to
+    use from the replay thread (`wait_turn`, `sent`) and the executor (`reported`).
+    """
+
+    def __init__(self, ahead: int, timeout_s: float) -> None:
+        self.ahead, self.timeout_s = ahead, timeout_s
+        self._outstanding: deque[int] = deque()  # stamps (ns) of frames sent, not reported
+        self._changed = threading.Condition()
+        #: Frames given up on: not reported within the timeout.
+        self.given_up = 0
+
+    def reported(self, stamp_ns: int) -> None:
+        """Take the report of the frame stamped ``stamp_ns``: it and those before are done."""
+        with self._changed:
+            while self._outstanding and self._outstanding[0] <= stamp_ns:
+                self._outstanding.popleft()
+            self._changed.notify_all()
+
+    def sent(self, stamp_ns: int) -> None:
+        """Note that the frame stamped ``stamp_ns`` went out."""
+        with self._changed:
+            self._outstanding.append(stamp_ns)
+
+    def restart(self) -> None:
+        """Forget the frames out (the bag starts again: its stamps go back)."""
+        with self._changed:
+            self._outstanding.clear()
+
+    def wait_turn(self, stop: threading.Event) -> bool:
+        """Wait until another frame may go out; False if one was given up on meanwhile."""
+        gave_up, oldest, deadline = False, None, 0.0
+        with self._changed:
+            while len(self._outstanding) >= self.ahead and not stop.is_set():
+                if self._outstanding[0] != oldest:  # a new oldest frame: its wait begins
+                    oldest, deadline = self._outstanding[0], time.monotonic() + self.timeout_s
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    self._outstanding.popleft()
+                    self.given_up += 1
+                    gave_up = True
+                    continue
+                self._changed.wait(min(left, SLEEP_SLICE_S))  # a stop is seen within a slice
+        return not gave_up
 
 
 def message_class(msgtype: str) -> Any:
@@ -149,6 +212,11 @@ class BagReplayNode(Node):
                                                  frame_timing.QOS)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self._done = self.create_publisher(String, '~/done', latched)
+        self._pacer: FramePacer | None = None
+        if p['pace_topic']:
+            self._pacer = FramePacer(p['pace_ahead'], p['pace_timeout'])
+            self._pace_in = self.create_subscription(FrameStatistics, p['pace_topic'],
+                                                     self._on_report, 50)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
@@ -181,6 +249,8 @@ class BagReplayNode(Node):
         deadline = time.monotonic() + self.wait_timeout
         while not self._stop.is_set():
             waiting = [t for t in self.wait_for_topics if not self._subscribed(t)]
+            if self._pacer is not None and self._pace_in.get_publisher_count() == 0:
+                waiting.append(f"{self.parameters['pace_topic']} (its publisher)")
             if not waiting:
                 return
             if time.monotonic() > deadline:
@@ -194,6 +264,8 @@ class BagReplayNode(Node):
         try:
             self._wait_for_subscribers()
             while not self._stop.is_set():
+                if self._pacer is not None:
+                    self._pacer.restart()
                 damage = self._play_once()
                 if not self.loop or damage is not None:
                     break
@@ -220,12 +292,17 @@ class BagReplayNode(Node):
             for item, data in reader.serialized_messages(list(self._players), strict=False):
                 if item.timestamp_ns < first_ns:
                     continue
-                if self.parameters['rate'] != rate:  # a live change: from here, new speed
-                    wall_start = time.monotonic()
-                    first_ns, rate = bag_clock_ns, self.parameters['rate']
-                due = wall_start + (item.timestamp_ns - first_ns) / 1e9 / rate
-                while not self._stop.is_set() and (left := due - time.monotonic()) > 0:
-                    time.sleep(min(left, SLEEP_SLICE_S))
+                frame = item.topic in self._frame_topics
+                if self._pacer is not None:
+                    if frame:
+                        self._wait_for_turn(self._pacer)
+                else:
+                    if self.parameters['rate'] != rate:  # a live change: from here, new speed
+                        wall_start = time.monotonic()
+                        first_ns, rate = bag_clock_ns, self.parameters['rate']
+                    due = wall_start + (item.timestamp_ns - first_ns) / 1e9 / rate
+                    while not self._stop.is_set() and (left := due - time.monotonic()) > 0:
+                        time.sleep(min(left, SLEEP_SLICE_S))
                 if self._stop.is_set():
                     return None
                 bag_clock_ns = item.timestamp_ns
@@ -235,13 +312,26 @@ class BagReplayNode(Node):
                     self._clock_out.publish(clock)
                 sent_ns = time.time_ns()
                 self._players[item.topic].publish(data)
-                if item.topic in self._frame_topics:
+                if frame:
                     stamp = frame_timing.serialized_stamp(data)
                     if stamp is not None:
                         self._timing_out.publish(frame_timing.timing_message(
                             Header(stamp=stamp), 'replay', sent_ns))
+                        if self._pacer is not None:
+                            self._pacer.sent(stamp.sec * 10**9 + stamp.nanosec)
                 self.health.count('messages played')
             return reader.damage
+
+
+    def _on_report(self, msg: FrameStatistics) -> None:
+        if self._pacer is not None:
+            self._pacer.reported(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+
+    def _wait_for_turn(self, pacer: FramePacer) -> None:
+        if not pacer.wait_turn(self._stop):
+            self.health.skip('frames not reported', f'no report on '
+                             f"{self.parameters['pace_topic']} within {pacer.timeout_s:g} s; "
+                             'playing on')
 
 
 def main(args: Sequence[str] | None = None) -> int:

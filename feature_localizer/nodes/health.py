@@ -4,8 +4,9 @@ Every node keeps one `NodeHealth`: counters (frames in, out, ...), skips counted
 last reason, and the inputs it expects to hear from regularly. Once a second it publishes a
 ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` with one ``DiagnosticStatus`` (name and
 hardware id: the node; level OK, or WARN while an expected input is silent or something was
-skipped since the last report; the counters as key-value pairs), as ``diagnostic_updater``
-publishes it for C++ nodes, so ``rqt_runtime_monitor`` and the diagnostic aggregator show it.
+skipped since the last report; the counters, and the process's resident memory, as key-value
+pairs), as ``diagnostic_updater`` publishes it for C++ nodes, so ``rqt_runtime_monitor`` and the
+diagnostic aggregator show it.
 
 Skips are also logged, at most once per `WARN_PERIOD_S` for each kind; an input that falls silent
 is logged once when it does, and once when it comes back.
@@ -20,10 +21,14 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
+from feature_localizer.resources import resident_mib
+
 #: Seconds between two log warnings about skips of the same kind.
 WARN_PERIOD_S = 5.0
 #: Seconds between two reports on /diagnostics.
 REPORT_PERIOD_S = 1.0
+#: Key of the process's resident memory in each report.
+RESIDENT_MEMORY = 'resident memory (MiB)'
 
 
 @dataclass
@@ -129,6 +134,7 @@ class NodeHealth:
                        for k, v in self._skips.items()]
             values += [KeyValue(key=k, value=v) for k, v in self._values.items()]
             values.append(KeyValue(key='last problem', value=self.last_problem))
+        values.append(KeyValue(key=RESIDENT_MEMORY, value=f'{resident_mib():.1f}'))
         for message in newly_silent:
             self._node.get_logger().warning(message)
         problems = list(silent)

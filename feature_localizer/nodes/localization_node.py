@@ -3,10 +3,9 @@
 Subscribes ``image_rect`` (undistorted frames, sensor-data QoS) and ``camera_info_rect`` (their
 pinhole model), or with ``undistort_camchain`` the raw ``image_raw`` only, undistorted in this
 process by image_undistort_node's `undistortion.Undistorter` (one process and one transfer of
-each frame fewer); publishes ``~/stats`` (`FrameStatistics`), ``~/matches`` (the annotated image,
-only while someone subscribes;
-best-effort QoS) and ``~/footprint`` (``PolygonStamped``: the five footprint
-points in map pixels, z = 0). The map comes from ``dataset`` (map.png, map_pose.yaml and
+each frame fewer); publishes ``~/stats`` (`FrameStatistics`, the last of what a frame brings),
+``~/matches`` (the annotated image, only while someone subscribes; best-effort QoS) and
+``~/footprint`` (``PolygonStamped``: the five footprint points in map pixels, z = 0). The map comes from ``dataset`` (map.png, map_pose.yaml and
 camchain cam1) or from ``map_image`` + ``map_camchain`` (its cam1) + ``map_pose``.
 
 Frames are handed, still serialized, to one worker thread through a one-frame mailbox: when
@@ -299,7 +298,7 @@ class LocalizationNode(Node):
                        stats: FrameStatistics) -> None:
         """Publish what this node adds for a frame ``algorithm`` processed (nothing here).
 
-        ``stats`` is what went out on ``~/stats`` for it (its mode and prior among them).
+        ``stats`` is what goes out on ``~/stats`` for it next (its mode and prior among them).
         """
 
     # --- input ------------------------------------------------------------------------------
@@ -446,7 +445,6 @@ class LocalizationNode(Node):
         else:
             self.health.count('frames not localized')
         stats = self._statistics(msg.header, algorithm, result, outcome, moments)
-        self._stats.publish(stats)
         if result.footprint_xy is not None:
             polygon = PolygonStamped()
             polygon.header = msg.header
@@ -456,6 +454,7 @@ class LocalizationNode(Node):
         if self._matches.get_subscription_count() > 0:
             self._matches.publish(self._annotated(msg.header, frame, algorithm, result))
         self.publish_result(msg.header, algorithm, result, stats)
+        self._stats.publish(stats)  # last: the frame is done (a paced replay sends the next)
 
     def _undistorted(self, msg: Image) -> Image:
         """Return the raw frame undistorted in-process, as image_undistort_node publishes it.

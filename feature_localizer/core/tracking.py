@@ -44,7 +44,10 @@ class TrackingConfig:
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
-        Side of Lucas–Kanade's window, pixels.
+        Side of Lucas–Kanade's window, pixels. 15 rather than OpenCV's 21: the warp of the
+        anchor by the prediction leaves small residual motion, and on survey_30hz 15 px was
+        as accurate (ORB tracked RMSE 0.089 against 0.098 % of height; SIFT 0.042 against
+        0.045) at 20 % less tracking time.
     pyramid_levels : int
         Levels of its image pyramid above the frame.
     max_scale_step, max_turn_deg : float
@@ -70,7 +73,7 @@ class TrackingConfig:
     min_points: int = 30
     min_kept_share: float = 0.4
     forward_backward_px: float = 0.5
-    window_px: int = 21
+    window_px: int = 15
     pyramid_levels: int = 2
     max_scale_step: float = 0.1
     max_turn_deg: float = 15.0

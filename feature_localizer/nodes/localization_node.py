@@ -5,8 +5,9 @@ pinhole model), or with ``undistort_camchain`` the raw ``image_raw`` only, undis
 process by image_undistort_node's `undistortion.Undistorter` (one process and one transfer of
 each frame fewer); publishes ``~/stats`` (`FrameStatistics`, the last of what a frame brings),
 ``~/matches`` (the annotated image, only while someone subscribes; best-effort QoS) and
-``~/footprint`` (``PolygonStamped``: the five footprint points in map pixels, z = 0). The map comes from ``dataset`` (map.png, map_pose.yaml and
-camchain cam1) or from ``map_image`` + ``map_camchain`` (its cam1) + ``map_pose``.
+``~/footprint`` (``PolygonStamped``: the five footprint points in map pixels, z = 0). The map
+comes from ``dataset`` (map.png, map_pose.yaml and camchain cam1) or from ``map_image`` +
+``map_camchain`` (its cam1) + ``map_pose``.
 
 Frames are handed, still serialized, to one worker thread through a one-frame mailbox: when
 matching is slower than the camera, the frame waiting in the mailbox is replaced by the newer

@@ -10,6 +10,13 @@ start-up at once, quietly. A node that ends by itself (the replay, once the bag 
 its ``exit_requested`` event (a `threading.Event` attribute) instead of shutting the context
 down from its own thread.
 
+The executor is rclpy's ``EventsExecutor`` (its wait and dispatch in C++; experimental in the
+rclpy of Jazzy, 7.1, and of Kilted): at the mocap rate the ``SingleThreadedExecutor``, which
+builds a wait set in Python for every callback, cost the evaluator's main thread 29 % of a core
+against 9 %, the transform node 22 % against 13 %, on this two-core machine where the worker
+needs every cycle. ``FEATURE_LOCALIZER_EXECUTOR=single`` (or an rclpy without it) runs the
+``SingleThreadedExecutor``.
+
 Nothing a node published last is lost on the way out: the node's ``finish()`` (if it has one)
 stops its threads and publishes what is still pending, then every reliable publisher waits
 (at most `DELIVERY_TIMEOUT_S` in all) until its subscribers have acknowledged everything, and
@@ -20,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+import os
 import signal
 import sys
 import threading
@@ -29,7 +37,7 @@ from types import FrameType
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
@@ -42,6 +50,8 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 SPIN_SLICE_S = 0.1
 #: Longest wait at shutdown for subscribers to acknowledge the last messages, all publishers.
 DELIVERY_TIMEOUT_S = 2.0
+#: Environment variable choosing the executor: ``events`` (default) or ``single``.
+EXECUTOR_VARIABLE = 'FEATURE_LOCALIZER_EXECUTOR'
 
 
 class _StartInterruptedError(Exception):
@@ -89,7 +99,7 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
     """
     request = StopRequest()
     node: Node | None = None
-    executor: SingleThreadedExecutor | None = None
+    executor: Executor | None = None
     with stop_signals_handled(request):
         try:
             rclpy.init(args=None if args is None else list(args),
@@ -102,7 +112,7 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
         try:
             node = make_node()
             request.starting = False
-            executor = SingleThreadedExecutor()
+            executor = new_executor()
             executor.add_node(node)
             node_done: threading.Event = getattr(node, 'exit_requested', threading.Event())
             while not (request.event.is_set() or node_done.is_set()) and ok():
@@ -121,6 +131,27 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
                 finish_and_destroy(node)
             try_shutdown()
     return 0
+
+
+def new_executor() -> Executor:
+    """Return the executor a node spins in (module docstring): events, unless told single.
+
+    Raises
+    ------
+    FeatureLocalizerError
+        If the environment names another.
+
+    """
+    choice = os.environ.get(EXECUTOR_VARIABLE, 'events')
+    if choice not in ('events', 'single'):
+        raise FeatureLocalizerError(f'{EXECUTOR_VARIABLE}={choice!r}: must be events or single')
+    if choice == 'events':
+        try:
+            from rclpy.experimental.events_executor import EventsExecutor
+        except ImportError:  # an rclpy without it
+            return SingleThreadedExecutor()
+        return EventsExecutor()
+    return SingleThreadedExecutor()
 
 
 def finish_and_destroy(node: Node) -> None:

@@ -62,7 +62,10 @@ class TrackingConfig:
         on, and the pose's accuracy with them) asks for a re-anchor at the next frame.
     max_gap_s : float
         A frame more than this after the last fix (a gap in the stream, or every n-th
-        frame evaluated) is detected, not tracked.
+        frame evaluated) is detected, not tracked. 1 s, not less: in a node the frame after
+        a slow detection comes as long after it (a prior-aided SIFT detection took 0.7 s in
+        the graph on a busy two-core machine); at 0.5 s that frame was detected too, and
+        the next, and no frame was tracked again (40 poses of 901 at 1×).
     background : bool
         Re-anchor on a second thread while the old anchor's points are still followed
         (`flight.FlightLocalizer`), instead of detecting the frame a re-anchor falls due on.
@@ -79,7 +82,7 @@ class TrackingConfig:
     max_turn_deg: float = 15.0
     max_points: int = 300
     min_spread_share: float = 0.7
-    max_gap_s: float = 0.5
+    max_gap_s: float = 1.0
     background: bool = False
 
     def __post_init__(self) -> None:

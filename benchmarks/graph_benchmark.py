@@ -94,25 +94,24 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     node = rclpy.create_node('graph_benchmark')
     seen: dict[str, list] = {'pose': [], 'stats': [], 'replayed': [], 'memory': []}
 
-    def stamp(t) -> int:
-        return t.sec * 10**9 + t.nanosec
-
     def memory(array: DiagnosticArray) -> None:
         for status in array.status:
             if status.hardware_id == EVALUATOR:
                 seen['memory'] += [(time.perf_counter(), float(v.value)) for v in status.values
                                    if v.key == RESIDENT_MEMORY]
 
+    def replayed(timing: FrameTiming) -> None:
+        if timing.stage == 'replay':
+            seen['replayed'].append(frame_timing.nanoseconds(timing.header.stamp))
+
     node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', lambda m: seen['pose'].append(
-        (stamp(m.header.stamp), time.perf_counter())), 1000)
+        (frame_timing.nanoseconds(m.header.stamp), time.perf_counter())), 1000)
     if latency:
         node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', seen['stats'].append,
                                  1000)
     if seconds is not None:
         node.create_subscription(DiagnosticArray, '/diagnostics', memory, 100)
-        node.create_subscription(FrameTiming, frame_timing.TOPIC, lambda m: seen[
-            'replayed'].append(stamp(m.header.stamp)) if m.stage == 'replay' else None,
-            frame_timing.QOS)
+        node.create_subscription(FrameTiming, frame_timing.TOPIC, replayed, frame_timing.QOS)
     frames_in = load_dataset(dataset).image_topic
     if not in_process:
         frames_in = frames_in.rsplit('/', 1)[0] + '/image_rect'

@@ -318,14 +318,14 @@ class BagReplayNode(Node):
                         self._timing_out.publish(frame_timing.timing_message(
                             Header(stamp=stamp), 'replay', sent_ns))
                         if self._pacer is not None:
-                            self._pacer.sent(stamp.sec * 10**9 + stamp.nanosec)
+                            self._pacer.sent(frame_timing.nanoseconds(stamp))
                 self.health.count('messages played')
             return reader.damage
 
 
     def _on_report(self, msg: FrameStatistics) -> None:
         if self._pacer is not None:
-            self._pacer.reported(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+            self._pacer.reported(frame_timing.nanoseconds(msg.header.stamp))
 
     def _wait_for_turn(self, pacer: FramePacer) -> None:
         if not pacer.wait_turn(self._stop):

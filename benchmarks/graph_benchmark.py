@@ -11,8 +11,9 @@
   two cores); beyond its capacity the graph drops frames. ``--undistortion`` runs the graph
   with image_undistort_node (``node``), with the localizing node undistorting in-process
   (``in_process``, one process and one transfer of each frame fewer), or both in turn.
-- Graph, paced: replay as fast as the graph takes frames (bag_replay_node ``pace_topic``: the
-  evaluator's ``~/stats``, two frames out at a time), so that nothing is dropped and the
+- Graph, paced: replay as fast as the graph takes frames (``launch --paced``: bag_replay_node's
+  ``pace_topic`` is the evaluator's ``~/stats``, two frames out at a time, every frame delivered
+  reliably), so that nothing is dropped and the
   graph's throughput over the offline rate is what running as a graph costs.
 - Graph, not saturated (replay at ``--slow-rate``): per frame, the latency fields of
   ``~/stats`` (wall time from the replay publishing the frame: undistortion, delivery, queue,
@@ -74,12 +75,12 @@ def offline(dataset: Path, algorithm: str, mode: str) -> tuple[float, int, float
 
 
 def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bool,
-              in_process: bool, sets: tuple[str, ...] = (),
+              in_process: bool, launch_options: tuple[str, ...] = (),
               seconds: float | None = None) -> dict[str, list]:
     """Run the evaluator graph once; wall-clock arrival times here, per stamp and topic.
 
     Only with ``latency`` are the statistics taken too (they cost this process CPU that the
-    graph would otherwise have). ``sets`` are more ``--set`` values; with ``seconds`` the
+    graph would otherwise have). ``launch_options`` go to ``launch`` too; with ``seconds`` the
     graph is stopped (Ctrl-C) after that long, and the frames replayed and the evaluator's
     resident memory are taken too.
     """
@@ -121,7 +122,7 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
         '--set', f'{EVALUATOR}:algorithm={algorithm}', '--set', f'{EVALUATOR}:mode={mode}',
         '--set', f"bag_replay_node:wait_for_topics=['{frames_in}', "
                  f"'/mav/pose_ground_truth', '/{EVALUATOR}/pose']",
-        *[arg for value in sets for arg in ('--set', value)],
+        *launch_options,
         *([] if in_process else ['--undistort-node'])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     executor = SingleThreadedExecutor()
@@ -186,7 +187,7 @@ def main() -> None:
             rows.append((f'graph {how} at its best / offline',
                          f'{max(graph_fps.values()) / offline_fps:.2f}'))
             paced = run_graph(dataset, args.algorithm, args.mode, 1.0, False, in_process,
-                              (f'bag_replay_node:pace_topic=/{EVALUATOR}/stats',))['pose']
+                              ('--paced',))['pose']
             paced_fps = (len(paced) - 1) / (paced[-1][1] - paced[0][1])
             rows.append((f'graph {how}, replay paced by the graph (poses/s; poses)',
                          f'{paced_fps:.1f}; {len(paced)}'))
@@ -219,7 +220,7 @@ def long_run(args: argparse.Namespace) -> None:
         dataset = Path(scratch) / args.scenario
         write_flight(load_scenario(args.scenario, duration_s=args.seconds), dataset)
         seen = run_graph(dataset, args.algorithm, args.mode, 1.0, False, True,
-                         ('bag_replay_node:loop=true',), args.long_run)
+                         ('--set', 'bag_replay_node:loop=true'), args.long_run)
     replayed, poses, memory = seen['replayed'], seen['pose'], seen['memory']
     start = memory[0][0]
     settled = [(t - start, mib) for t, mib in memory if t - start >= 60.0]

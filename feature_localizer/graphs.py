@@ -11,6 +11,10 @@ one transfer of each frame fewer, which on two cores takes a third off the laten
 graph adds beyond the localizer's own time (docs/performance.md). ``undistort_in_process=False``
 puts the thesis's image_undistort_node back between them, as it must for compressed frames.
 
+``paced`` plays the frames as fast as the localizing node takes them (bag_replay_node's
+``pace_topic`` on the node's ``~/stats``) rather than at the camera's rate, and makes every
+subscription to the frames reliable, so that none is lost on its way (``image_reliability``).
+
 Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
 depends on the dataset folder (bag, camchain, mocap transform, map) is set from it.
 """
@@ -39,11 +43,12 @@ def parameter_file(graph: str) -> str:
     return f'config/{graph}.yaml'
 
 
-def graph_nodes(graph: str, dataset: str | Path,
-                undistort_in_process: bool | None = None) -> list[NodeSpec]:
+def graph_nodes(graph: str, dataset: str | Path, undistort_in_process: bool | None = None,
+                paced: bool = False) -> list[NodeSpec]:
     """Return the nodes of ``graph`` (one of `GRAPHS`) for a dataset folder.
 
     ``undistort_in_process``: None for in-process undistortion where the frames allow it.
+    ``paced``: the replay paced by the localizing node, frames delivered reliably.
 
     Raises
     ------
@@ -70,22 +75,28 @@ def graph_nodes(graph: str, dataset: str | Path,
             ('camera_info_rect', f'{camera_ns}/camera_info_rect')]
     # the replay starts once the graph's inputs have subscribers, so no frame is lost
     wait_for = [image_topic] if undistort_in_process else [image_topic, f'{camera_ns}/image_rect']
+    localizing_node = ('picture_align_node' if graph == 'picture_align'
+                       else 'extractor_descriptor_evaluator_node')
     replay = NodeSpec('bag_replay_node', {'bag': root, 'wait_for_topics': wait_for})
+    frames_in: dict[str, str | list[str]] = {}
+    if paced:
+        replay.parameters['pace_topic'] = f'/{localizing_node}/stats'
+        frames_in['image_reliability'] = 'reliable'
     front: list[NodeSpec] = []
-    localizing: dict[str, str | list[str]] = {'dataset': root}
+    localizing: dict[str, str | list[str]] = {'dataset': root, **frames_in}
     if undistort_in_process:
         localizing['undistort_camchain'] = camchain
         rect = [('image_raw', image_topic)]
     else:
         front = [NodeSpec('image_undistort_node',
                           {'camchain_file': camchain,
-                           'input_type': frames.msgtype.rsplit('/', 1)[-1]},
+                           'input_type': frames.msgtype.rsplit('/', 1)[-1], **frames_in},
                           [('image_raw', image_topic),
                            ('camera_info', f'{camera_ns}/camera_info'), *rect])]
     if graph == 'picture_align':
-        return [NodeSpec('picture_align_node', localizing, rect), *front, replay]
+        return [NodeSpec(localizing_node, localizing, rect), *front, replay]
     folder.mocap_stream()  # the evaluator graph needs ground truth: checked likewise
-    evaluator = NodeSpec('extractor_descriptor_evaluator_node', localizing, rect)
+    evaluator = NodeSpec(localizing_node, localizing, rect)
     # the replay publishes reliably: take every mocap sample, none dropped when busy
     transform = NodeSpec('position_rotation_transform_node',
                          {'transform_file': str(folder.root.resolve() / 'mocap.yaml'),

@@ -19,11 +19,13 @@ def graph_launch_description(graph):
         dataset = LaunchConfiguration('dataset').perform(context)
         params_file = LaunchConfiguration('params_file').perform(context)
         separate = LaunchConfiguration('undistort_node').perform(context)
+        paced = LaunchConfiguration('paced').perform(context)
         return [Node(package='feature_localizer', executable=spec.executable,
                      name=spec.executable, parameters=[params_file, spec.parameters],
                      remappings=spec.remappings, output='screen')
                 for spec in graph_nodes(graph, dataset,
-                                        False if separate.lower() == 'true' else None)]
+                                        False if separate.lower() == 'true' else None,
+                                        paced.lower() == 'true')]
 
     return LaunchDescription([
         DeclareLaunchArgument('dataset', description='dataset folder (bag, camchain.yaml, '
@@ -34,5 +36,8 @@ def graph_launch_description(graph):
         DeclareLaunchArgument('undistort_node', default_value='false',
                               description='true: undistort in image_undistort_node, as the '
                                           'thesis (default: in the localizing node)'),
+        DeclareLaunchArgument('paced', default_value='false',
+                              description="true: replay the frames as fast as the localizing "
+                                          "node takes them, not at the camera's rate"),
         OpaqueFunction(function=nodes),
     ])

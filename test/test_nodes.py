@@ -217,12 +217,45 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     assert all(len(f.polygon.points) == 5 for f in footprints)
 
 
+def test_a_paced_replay_names_a_best_effort_frame_subscriber_and_plays_on_its_reports(
+        tmp_path, ros_context, spin_until, start_process):
+    import rclpy
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Image
+
+    from feature_localizer.msg import FrameStatistics
+
+    bag = tmp_path / 'flight.bag'
+    with BagWriter(bag, 'ros1') as writer:
+        for i in range(3):
+            stamp = 5 * 10**9 + i * 50_000_000
+            writer.write('/cam0/image_raw', stamp, writer.build.image(
+                stamp, 'cam0', np.full((120, 160), i, np.uint8), 'mono8'))
+    node = rclpy.create_node('lossy_test', context=ros_context)
+    reports = node.create_publisher(FrameStatistics, '/lossy_test/stats', 10)
+
+    def report(image):  # acknowledge each frame, as a localizing node's ~/stats does
+        reports.publish(FrameStatistics(header=image.header))
+
+    node.create_subscription(Image, '/cam0/image_raw', report, qos_profile_sensor_data)
+    replay = start_process(
+        installed_executable('bag_replay_node'), '--ros-args', '-p', f'bag:={bag}',
+        '-p', 'pace_topic:=/lossy_test/stats', '-p', "wait_for_topics:=['/cam0/image_raw']")
+    assert spin_until([node], lambda: replay.process.poll() is not None, 60), replay.output()
+    assert replay.wait() == 0
+    err = replay.output()[1]
+    assert ('/cam0/image_raw has 1 best-effort subscriber(s): a frame one misses is given '
+            'up') in err, err
+    assert 'played 3 messages of 1 topics' in err and 'frames not reported' not in err, err
+
+
 def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context, spin_until,
                                                     start_process):
     """SIFT takes longer than the 20 Hz camera's frame period: at the bag's times it drops."""
     import shutil
 
     import rclpy
+    from rclpy.qos import ReliabilityPolicy
 
     from feature_localizer.io.bag_reader import BagReader
     from feature_localizer.io.dataset import load_dataset
@@ -235,10 +268,16 @@ def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context
     stats = []
     node.create_subscription(FrameStatistics, '/picture_align_node/stats', stats.append, 100)
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'picture_align',
-                          '--dataset', small_dataset, '--set',
+                          '--dataset', small_dataset, '--paced', '--set',
                           'picture_align_node:algorithm=SIFT', '--set',
-                          'bag_replay_node:pace_topic=/picture_align_node/stats', '--set',
                           'bag_replay_node:pace_ahead=1', '--linger', '2')
+
+    def frames_taken_reliably():
+        return [info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                for info in node.get_subscriptions_info_by_topic(folder.image_topic)] == [True]
+
+    # a best-effort subscriber can lose a frame for good (one in 61, on a busy machine)
+    assert spin_until([node], frames_taken_reliably, 60), graph.output()
     # the counters are cumulative: the last report says what the node did with every frame
     assert spin_until([node], lambda: stats and stats[-1].frames_processed == frames, 300), (
         len(stats), graph.output())
@@ -246,6 +285,32 @@ def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context
     node.destroy_node()
     assert stats[-1].frames_dropped == 0
     assert 'frames not reported' not in graph.output()[1]
+    assert 'best-effort subscriber' not in graph.output()[1]
+
+
+@pytest.mark.parametrize('undistort_in_process', [True, False])
+@pytest.mark.parametrize('graph', ['picture_align', 'evaluator'])
+def test_a_paced_graph_takes_its_frames_reliably(small_dataset, graph, undistort_in_process):
+    from feature_localizer.graphs import graph_nodes
+
+    plain = {spec.executable: spec for spec in graph_nodes(graph, small_dataset,
+                                                           undistort_in_process)}
+    paced = {spec.executable: spec for spec in graph_nodes(graph, small_dataset,
+                                                           undistort_in_process, paced=True)}
+    localizing = ('picture_align_node' if graph == 'picture_align'
+                  else 'extractor_descriptor_evaluator_node')
+    frames_in = {localizing} if undistort_in_process else {localizing, 'image_undistort_node'}
+    assert paced.keys() == plain.keys() and frames_in <= paced.keys()
+    assert paced['bag_replay_node'].parameters['pace_topic'] == f'/{localizing}/stats'
+    assert 'pace_topic' not in plain['bag_replay_node'].parameters
+    for name, spec in paced.items():
+        changed = {key: value for key, value in spec.parameters.items()
+                   if plain[name].parameters.get(key) != value}
+        expected = ({'image_reliability': 'reliable'} if name in frames_in
+                    else {'pace_topic': f'/{localizing}/stats'} if name == 'bag_replay_node'
+                    else {})
+        assert changed == expected, name
+        assert spec.remappings == plain[name].remappings
 
 
 @pytest.mark.parametrize(('arguments', 'complaint'), [

@@ -59,6 +59,10 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help='undistort in image_undistort_node, as the thesis (default: the '
                              'localizing node undistorts raw sensor_msgs/Image frames itself, '
                              'one process and one transfer fewer)')
+    parser.add_argument('--paced', action='store_true',
+                        help='play the frames as fast as the localizing node takes them (its '
+                             '~/stats paces the replay, frames delivered reliably) instead of '
+                             "at the camera's rate")
     parser.add_argument('--keep-running', action='store_true',
                         help='do not end the graph when the bag is played')
     parser.set_defaults(run=run)
@@ -69,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     require_ros('feature-localizer launch')
     try:
         specs = graph_nodes(args.graph, args.dataset,
-                            False if args.undistort_node else None)
+                            False if args.undistort_node else None, args.paced)
     except ValueError as err:
         raise CommandError(str(err)) from None
     params_file = Path(args.params_file) if args.params_file else _package_params(args.graph)

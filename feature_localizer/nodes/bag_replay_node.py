@@ -20,7 +20,9 @@ Parameters (read-only unless marked live):
   (default 2: one being localized, one waiting) are out beyond the newest one it has
   reported, and one it has not reported within ``pace_timeout`` seconds (default 5) is given
   up on, counted and warned about. Other topics play in bag order between the frames; ``rate``
-  has no effect. Replay waits for the topic's publisher before it starts. '' (default): off.
+  has no effect. Replay waits for the topic's publisher before it starts, and warns of a
+  best-effort frame subscriber (a frame it misses is not sent again; ``launch --paced`` makes
+  them reliable). '' (default): off.
 
 A damaged bag is played up to the damage, which is reported (log and ``~/done``).
 
@@ -259,10 +261,22 @@ class BagReplayNode(Node):
                 return
             time.sleep(SLEEP_SLICE_S)
 
+    def _warn_of_lossy_frame_subscribers(self) -> None:
+        """Paced, warn of best-effort frame subscribers: a frame one misses is lost for good."""
+        for topic in sorted(self._frame_topics):
+            lossy = sum(info.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                        for info in self.get_subscriptions_info_by_topic(topic))
+            if lossy:
+                self.get_logger().warning(
+                    f'{topic} has {lossy} best-effort subscriber(s): a frame one misses is '
+                    'given up after pace_timeout; make them reliable (image_reliability)')
+
     def _play(self) -> None:
         damage = None
         try:
             self._wait_for_subscribers()
+            if self._pacer is not None:
+                self._warn_of_lossy_frame_subscribers()
             while not self._stop.is_set():
                 if self._pacer is not None:
                     self._pacer.restart()

@@ -42,6 +42,7 @@ from feature_localizer.nodes.conversions import (
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
 from feature_localizer.nodes.parameters import NodeParameters, non_empty, one_of, ParameterSpec
+from feature_localizer.nodes.qos import image_input_qos, reliability_parameter
 
 NODE_NAME = 'image_undistort_node'
 INPUT_TYPES = ('Image', 'CompressedImage')
@@ -58,6 +59,8 @@ PARAMETERS = (
                   check=one_of(OUTPUT_POLICIES)),
     ParameterSpec('alpha', 0.0, 'with policy optimal: 0 keeps only valid pixels, 1 every input '
                   'pixel', low=0.0, high=1.0),
+    reliability_parameter('image_reliability', 'image_raw',
+                          'every frame sent is undistorted, as a paced replay needs'),
 )
 
 
@@ -83,7 +86,8 @@ class ImageUndistortNode(Node):
                                                  frame_timing.QOS)
         compressed = self.parameters['input_type'] == 'CompressedImage'
         self.create_subscription(CompressedImage if compressed else Image, 'image_raw',
-                                 self._on_image, qos_profile_sensor_data)
+                                 self._on_image,
+                                 image_input_qos(self.parameters['image_reliability']))
 
     @property
     def undistorted(self) -> int:

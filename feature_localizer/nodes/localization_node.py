@@ -105,6 +105,7 @@ from feature_localizer.nodes.parameters import (
     ParameterSpec,
     raising,
 )
+from feature_localizer.nodes.qos import image_input_qos, reliability_parameter
 from feature_localizer.resources import resident_mib
 
 #: Seconds without a frame (or a camera model) before the node reports the input silent.
@@ -187,6 +188,8 @@ PARAMETERS = (
                   'camera_info_rect from that node)', read_only=True),
     ParameterSpec('undistort_camera', 'cam0', 'entry of undistort_camchain', read_only=True,
                   check=non_empty),
+    reliability_parameter('image_reliability', 'frame (image_raw or image_rect)',
+                          'every frame sent reaches the node, as a paced replay needs'),
     ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "
                   "qz, qw] (m; [] for the dataset mocap.yaml's T_body_cam, else identity)",
                   read_only=True, check=_mount, kind=Parameter.Type.DOUBLE_ARRAY),
@@ -273,8 +276,8 @@ class LocalizationNode(Node):
                                      qos_profile_sensor_data)
         # raw: a frame is deserialized only if the worker takes it, not when it is dropped
         self.create_subscription(Image, 'image_rect' if self.undistorter is None
-                                 else 'image_raw', self._on_image, qos_profile_sensor_data,
-                                 raw=True)
+                                 else 'image_raw', self._on_image,
+                                 image_input_qos(self.parameters['image_reliability']), raw=True)
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initial_pose,
                                  10)
         self.create_subscription(Imu, 'imu', self._on_imu, qos_profile_sensor_data)

@@ -22,11 +22,10 @@ from feature_localizer.io.pose_messages import pose_of_message
 from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
 from feature_localizer.nodes.parameters import NodeParameters, non_empty, one_of, ParameterSpec
-from feature_localizer.nodes.qos import GROUND_TRUTH_QOS, mocap_input_qos
+from feature_localizer.nodes.qos import GROUND_TRUTH_QOS, mocap_input_qos, reliability_parameter
 
 NODE_NAME = 'position_rotation_transform_node'
 INPUT_TYPES = ('PoseStamped', 'TransformStamped')
-RELIABILITIES = ('best_effort', 'reliable')
 #: Seconds without a mocap pose before the node reports its input silent.
 SILENT_AFTER_S = 2.0
 BROKEN = 'broken mocap pose'
@@ -39,10 +38,7 @@ PARAMETERS = (
                   f"{' or '.join(INPUT_TYPES)}", read_only=True, check=one_of(INPUT_TYPES)),
     ParameterSpec('frame_id', 'map', 'frame_id of the published poses (the world frame; '
                   'REP 105: map)', check=non_empty),
-    ParameterSpec('input_reliability', 'best_effort', 'QoS reliability of the mocap '
-                  'subscription: best_effort (matches every publisher, may drop samples when '
-                  'busy) or reliable (loses none; needs a reliable publisher)', read_only=True,
-                  check=one_of(RELIABILITIES)),
+    reliability_parameter('input_reliability', 'mocap', 'loses none'),
 )
 
 

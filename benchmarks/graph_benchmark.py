@@ -28,6 +28,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 from pathlib import Path
 import shutil
@@ -138,6 +139,24 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     return seen
 
 
+def _per_loop(stamps: list[int]) -> list[int]:
+    """Lengths of the runs of rising stamps: items per loop of a looped bag."""
+    runs = [1] if stamps else []
+    for before, stamp in itertools.pairwise(stamps):
+        if stamp < before:
+            runs.append(0)
+        runs[-1] += 1
+    return runs
+
+
+def _slope_per_minute(samples: list[tuple[float, float]]) -> float:
+    """Least-squares slope of (seconds, MiB) samples, MiB per minute (NaN for too few)."""
+    if len(samples) < 3:
+        return math.nan
+    return statistics.linear_regression([t for t, _ in samples],
+                                        [m for _, m in samples]).slope * 60.0
+
+
 def _median_p90(values: list[float]) -> str:
     """Median and 90th percentile of the finite values, and how many there were."""
     finite = [v for v in values if math.isfinite(v)]
@@ -224,8 +243,7 @@ def long_run(args: argparse.Namespace) -> None:
     replayed, poses, memory = seen['replayed'], seen['pose'], seen['memory']
     start = memory[0][0]
     settled = [(t - start, mib) for t, mib in memory if t - start >= 60.0]
-    slope = (statistics.linear_regression([t for t, _ in settled], [m for _, m in settled])
-             .slope * 60.0 if len(settled) > 2 else math.nan)
+    late = [(t, mib) for t, mib in settled if t >= (settled[0][0] + settled[-1][0]) / 2.0]
     print(f'{args.algorithm}, {args.mode} mode, {args.seconds:g} s {args.scenario} bag looped '
           f'at 1× for {args.long_run:g} s, undistorting in-process')
     print('| measure | value |')
@@ -233,10 +251,13 @@ def long_run(args: argparse.Namespace) -> None:
     for name, value in (
             ('frames replayed', f'{len(replayed)}'),
             ('poses', f'{len(poses)} ({len(poses) / max(len(replayed), 1):.1%})'),
+            ('poses per loop of the bag, in order',
+             ', '.join(str(n) for n in _per_loop([stamp for stamp, _ in poses]))),
             ('evaluator resident memory after 1 min / at the end / largest (MiB)',
              f'{settled[0][1]:.1f} / {memory[-1][1]:.1f} / {max(m for _, m in memory):.1f}'
              if settled else 'n/a'),
-            ('its slope after the first minute (MiB/min)', f'{slope:.2f}')):
+            ('its slope after the first minute; over the last half of that (MiB/min)',
+             f'{_slope_per_minute(settled):.2f}; {_slope_per_minute(late):.2f}')):
         print(f'| {name} | {value} |')
 
 

@@ -17,6 +17,8 @@ from feature_localizer.core.pose_refinement import (
     pose_covariance,
     PoseCovariance,
     refine_on_plane,
+    reprojection_jacobian,
+    reprojection_residuals,
 )
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.evaluation.criteria import CHI2_3DOF_95
@@ -60,6 +62,26 @@ def test_errors_scatter_as_the_covariance_says(noise_px):
     np.testing.assert_allclose(empirical, predicted, rtol=0.2)
     assert 2.4 < np.mean(nees) < 3.6
     assert 0.91 < np.mean(np.array(nees) <= CHI2_3DOF_95) < 0.99
+
+
+def test_the_jacobian_is_the_residuals_derivative_in_world_position_and_world_axis_turns():
+    """Central differences of the residuals: position + δp, orientation exp([δθ]×)·R."""
+    rng = np.random.default_rng(3)
+    T, world, pixels = scene(rng, tilt=0.3)
+    step = 1e-6
+    numerical = np.empty((2 * len(world), 6))
+    for k in range(6):
+        moved = []
+        for sign in (1.0, -1.0):
+            delta = np.zeros(6)
+            delta[k] = sign * step
+            turn = cv2.Rodrigues(delta[3:].reshape(3, 1))[0]
+            moved.append(reprojection_residuals(RigidTransform(turn @ T.R, T.t + delta[:3]),
+                                                pixels, world, K))
+        numerical[:, k] = (moved[0] - moved[1]) / (2 * step)
+    analytic = reprojection_jacobian(T, world, K)
+    assert analytic.shape == numerical.shape
+    np.testing.assert_allclose(analytic, numerical, rtol=1e-5, atol=1e-4)
 
 
 def test_rotation_block_is_about_the_world_axes_in_radians():

@@ -66,10 +66,6 @@ def refine_on_plane(T_world_cam: RigidTransform, frame_xy: FloatArray, world_xyz
                           np.asarray(tvec, np.float64).reshape(3)).inverse()
 
 
-#: Step of the numerical Jacobian: metres of position, radians of rotation.
-_JACOBIAN_STEP = 1e-6
-
-
 @dataclass(frozen=True)
 class PoseCovariance:
     """Uncertainty of a refined pose: covariance and the residuals it was scaled by.
@@ -148,15 +144,7 @@ def pose_covariance(T_world_cam: RigidTransform, frame_xy: FloatArray, world_xyz
     """
     residuals = reprojection_residuals(T_world_cam, frame_xy, world_xyz, K_frame)
     n = len(frame_xy)
-    jacobian = np.empty((2 * n, 6))
-    for k in range(6):
-        step = np.zeros(6)
-        step[k] = _JACOBIAN_STEP
-        plus = reprojection_residuals(_perturbed(T_world_cam, step), frame_xy, world_xyz,
-                                      K_frame)
-        minus = reprojection_residuals(_perturbed(T_world_cam, -step), frame_xy, world_xyz,
-                                       K_frame)
-        jacobian[:, k] = (plus - minus) / (2 * _JACOBIAN_STEP)
+    jacobian = reprojection_jacobian(T_world_cam, world_xyz, K_frame)
     rms = float(np.sqrt(np.mean(residuals ** 2))) if n else float('nan')
     dof = 2 * n - 6
     if dof < 2:
@@ -170,11 +158,31 @@ def pose_covariance(T_world_cam: RigidTransform, frame_xy: FloatArray, world_xyz
     return PoseCovariance((covariance + covariance.T) / 2, rms, n)
 
 
-def _perturbed(T_world_cam: RigidTransform, delta: FloatArray) -> RigidTransform:
-    """Move a pose by ``delta``: position + delta[:3], then a rotation delta[3:] (world axes)."""
-    rotation, _ = cv2.Rodrigues(np.asarray(delta[3:], np.float64).reshape(3, 1))
-    return RigidTransform(np.asarray(rotation, np.float64) @ T_world_cam.R,
-                          T_world_cam.t + delta[:3])
+def reprojection_jacobian(T_world_cam: RigidTransform, world_xyz: FloatArray,
+                          K_frame: FloatArray) -> FloatArray:
+    """Jacobian (2N × 6) of `reprojection_residuals` in this module's pose parameters.
+
+    With R, t the camera's orientation and position in the world, a world point X is at
+    c = Rᵀ(X − t) in the camera and projects to (p₀/p₂, p₁/p₂), p = K c. The position moves by
+    δp: ∂c/∂δp = −Rᵀ; the orientation turns to exp([δθ]×)·R: c = Rᵀ exp(−[δθ]×)(X − t), so
+    ∂c/∂δθ = Rᵀ [X − t]×; and ∂u/∂c = [[1/p₂, 0, −p₀/p₂²], [0, 1/p₂, −p₁/p₂²]] K.
+    """
+    R, t, K = T_world_cam.R, T_world_cam.t, np.asarray(K_frame, np.float64)
+    d = np.asarray(world_xyz, np.float64) - t  # (N, 3)
+    p = (d @ R) @ K.T  # K Rᵀ (X − t), one row per point
+    inverse_z = 1.0 / p[:, 2]
+    du_dp = np.zeros((len(d), 2, 3))
+    du_dp[:, 0, 0] = du_dp[:, 1, 1] = inverse_z
+    du_dp[:, :, 2] = -p[:, :2] * inverse_z[:, None] ** 2
+    du_dc = du_dp @ K  # (N, 2, 3)
+    skew = np.zeros((len(d), 3, 3))
+    skew[:, 0, 1], skew[:, 0, 2] = -d[:, 2], d[:, 1]
+    skew[:, 1, 0], skew[:, 1, 2] = d[:, 2], -d[:, 0]
+    skew[:, 2, 0], skew[:, 2, 1] = -d[:, 1], d[:, 0]
+    jacobian = np.empty((len(d), 2, 6))
+    jacobian[:, :, :3] = du_dc @ -R.T
+    jacobian[:, :, 3:] = du_dc @ (R.T @ skew)
+    return jacobian.reshape(-1, 6)
 
 
 def attached_frame_covariance(T_world_cam: RigidTransform, covariance: FloatArray,

@@ -14,7 +14,12 @@ from feature_localizer.core.footprint import apply_homography
 from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.prior import nadir_camera_pose
-from feature_localizer.core.tracking import AnchoredPoints, spread_subset, TrackingConfig
+from feature_localizer.core.tracking import (
+    AnchoredPoints,
+    image_shift,
+    spread_subset,
+    TrackingConfig,
+)
 from feature_localizer.evaluation.criteria import is_correct, is_false_fix
 from feature_localizer.evaluation.experiments import sample_image, Scene
 
@@ -54,6 +59,43 @@ def test_followed_points_stay_on_their_map_pixels_and_a_reanchor_comes_when_due(
     assert points.follow(scene.renderer.render(_pose(scene, 2))) is not None
     assert points.wants_anchor  # 2 frames: a re-anchor is due, though the points still follow
     assert points.follow(scene.renderer.render(_pose(scene, 3))) is not None
+
+
+def test_image_shift_measures_a_known_translation_and_refuses_noise(scene):
+    frame = scene.renderer.render(_pose(scene, 0))
+    height, width = frame.shape
+    before = frame[40:height - 40, 80:width - 80]
+    after = frame[40 + 24:height - 40 + 24, 80 - 52:width - 80 - 52]  # content moved (+52, −24)
+    dx, dy = image_shift(before, after)
+    assert dx == pytest.approx(52.0, abs=1.0) and dy == pytest.approx(-24.0, abs=1.0)
+    rng = np.random.default_rng(5)
+    noise = [rng.integers(0, 256, before.shape, dtype=np.uint8) for _ in range(2)]
+    assert image_shift(*noise) is None
+
+
+def test_a_prediction_off_by_more_than_lucas_kanade_reaches_is_followed_after_its_shift(scene):
+    """The frame after a slow detection: the MAV moved on 80 px, and the prior did not know."""
+    first = _pose(scene, 0)
+    rng = np.random.default_rng(11)
+    frame_xy = rng.uniform([60, 60], [690, 420], size=(300, 2))
+    H0 = scene.map_view.homography_from(first, scene.camera.K)
+    config = TrackingConfig()
+    metres_per_px = scene.height_at_scale(1.5) / scene.camera.K[0, 0]
+    moved = nadir_camera_pose(first.t[0] + 80 * metres_per_px, first.t[1], first.t[2], 30.0)
+    later = scene.renderer.render(moved)
+    shift = np.median(np.linalg.norm(
+        _true_frame_xy(scene, moved, apply_homography(H0, frame_xy)) - frame_xy, axis=1))
+    points = AnchoredPoints(config)
+    assert shift > 2 * points.reach_px  # beyond what the pyramid recovers from
+    points.anchor(scene.renderer.render(first), frame_xy, H0)
+    assert points.follow(later, H0) is None  # predicted where it was: lost
+    points.anchor(scene.renderer.render(first), frame_xy, H0)
+    followed = points.follow(later, H0, search_px=3 * shift)
+    assert followed is not None
+    tracked_xy, tracked_map_xy = followed
+    assert len(tracked_xy) > 0.6 * len(frame_xy)
+    error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, moved, tracked_map_xy), axis=1)
+    assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5
 
 
 def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):

@@ -372,11 +372,12 @@ class FlightLocalizer:
         gray = to_gray_uint8(frame)
         localizer = self.localizer
         predicted = self._predicted_homography(prior)
-        followed = points.follow(gray, predicted)
+        search_px = self._search_frame_px(prior)
+        followed = points.follow(gray, predicted, search_px)
         if followed is None and self._background.pending:
             self._take_background_anchor(wait=True)  # the track cannot go on without it
             if points.active:
-                followed = points.follow(gray, predicted)
+                followed = points.follow(gray, predicted, search_px)
         timer.lap('detect')
         if followed is None:
             return None
@@ -396,6 +397,16 @@ class FlightLocalizer:
             return None
         points.keep_inliers(estimate.inlier_mask, outcome.result.spread)
         return outcome
+
+    def _search_frame_px(self, prior: Prior) -> float:
+        """How far the prior's prediction of the frame may be off: 3 σ of position, frame px.
+
+        Small after two close fixes; large when the last two were far apart (a slow
+        detection: no velocity is known, `prior.MotionModel.max_gap_s`), which is when the
+        tracker measures the shift first (`tracking.AnchoredPoints.follow`).
+        """
+        focal = float(np.mean(np.diag(self.localizer.frame_camera.K)[:2]))
+        return 3.0 * prior.sigma_xy_m / prior.height_m * focal
 
     def _anchor(self, frame: ImageArray, outcome: FlightResult) -> None:
         """Anchor the track on a prior-aided fix's inliers.

@@ -218,15 +218,25 @@ class AnchoredPoints:
         self._due = False
         self._soon = False
 
+    @property
+    def reach_px(self) -> float:
+        """How far off a prediction Lucas–Kanade recovers from, frame pixels.
+
+        Half its window at the pyramid's top level.
+        """
+        return self.config.window_px / 2 * 2 ** self.config.pyramid_levels
+
     def follow(self, gray: NDArray[np.uint8], predicted_to_map: FloatArray | None = None,
-               ) -> tuple[FloatArray, FloatArray] | None:
+               search_px: float = 0.0) -> tuple[FloatArray, FloatArray] | None:
         """Track the points into ``gray``; their frame pixels there and their map pixels.
 
         ``predicted_to_map`` (``gray``'s pixels → map pixels, as a prior predicts it) warps
         the anchor towards ``gray`` before tracking; without it, the last tracked frame's
-        homography does. None (and the points dropped) when they cannot be followed: no
-        points, a frame of another size, too few or too small a share left. A re-anchor that
-        is only due (`wants_anchor`) does not stop them.
+        homography does. ``search_px``: how far off the prediction may be, frame pixels
+        (3 σ); beyond `reach_px`, the shift left between the warped anchor and ``gray`` is
+        measured first (`image_shift`) and taken out. None (and the points dropped) when they
+        cannot be followed: no points, a frame of another size, too few or too small a share
+        left. A re-anchor that is only due (`wants_anchor`) does not stop them.
         """
         config = self.config
         anchor = self._anchor_gray
@@ -238,6 +248,14 @@ class AnchoredPoints:
                  else np.linalg.solve(predicted_to_map, self._anchor_to_map))
         warped = cv2.warpPerspective(anchor, guess, (width, height),
                                      flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if search_px > self.reach_px:
+            shift = image_shift(warped, gray)
+            if shift is not None:
+                guess = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]], [0.0, 0.0, 1.0]]
+                                 ) @ guess
+                warped = cv2.warpPerspective(anchor, guess, (width, height),
+                                             flags=cv2.INTER_LINEAR,
+                                             borderMode=cv2.BORDER_REPLICATE)
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
         window = (config.window_px, config.window_px)
         criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
@@ -289,6 +307,32 @@ class AnchoredPoints:
         self._anchor_xy = self._anchor_xy[mask]
         self._map_xy = self._map_xy[mask]
         self._frame_xy = self._frame_xy[mask]
+
+
+#: Fewest of phase correlation's peak response (of 1) that `image_shift` takes as a shift.
+MIN_SHIFT_RESPONSE = 0.05
+
+
+def image_shift(before: NDArray[np.uint8], after: NDArray[np.uint8],
+                halvings: int = 2) -> tuple[float, float] | None:
+    """Return the translation (pixels) carrying ``before``'s content to where ``after`` has it.
+
+    Phase correlation (Kuglin & Hines 1975, "The phase correlation image alignment method"):
+    the peak of the inverse transform of the normalised cross-power spectrum, on both images
+    halved ``halvings`` times (a shift up to a quarter of the image, and cheap: 0.5 ms at
+    160 × 120), under a Hann window against the edges' leakage. None when the peak is too
+    weak to be a shift (`MIN_SHIFT_RESPONSE`).
+    """
+    small = [np.asarray(before), np.asarray(after)]
+    for _ in range(halvings):
+        small = [cv2.pyrDown(image) for image in small]
+    height, width = small[0].shape[:2]
+    window = cv2.createHanningWindow((width, height), cv2.CV_32F)
+    (dx, dy), response = cv2.phaseCorrelate(small[0].astype(np.float32),
+                                            small[1].astype(np.float32), window)
+    if not response >= MIN_SHIFT_RESPONSE:
+        return None
+    return dx * 2 ** halvings, dy * 2 ** halvings
 
 
 def spread_subset(xy: FloatArray, size: tuple[int, int], limit: int,

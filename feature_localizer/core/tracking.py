@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.footprint import apply_homography
+from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
 
@@ -224,7 +225,7 @@ class AnchoredPoints:
 
         Half its window at the pyramid's top level.
         """
-        return self.config.window_px / 2 * 2 ** self.config.pyramid_levels
+        return float(self.config.window_px / 2 * 2 ** self.config.pyramid_levels)
 
     def follow(self, gray: NDArray[np.uint8], predicted_to_map: FloatArray | None = None,
                search_px: float = 0.0) -> tuple[FloatArray, FloatArray] | None:
@@ -313,7 +314,7 @@ class AnchoredPoints:
 MIN_SHIFT_RESPONSE = 0.05
 
 
-def image_shift(before: NDArray[np.uint8], after: NDArray[np.uint8],
+def image_shift(before: ImageArray, after: ImageArray,
                 halvings: int = 2) -> tuple[float, float] | None:
     """Return the translation (pixels) carrying ``before``'s content to where ``after`` has it.
 
@@ -323,7 +324,7 @@ def image_shift(before: NDArray[np.uint8], after: NDArray[np.uint8],
     160 × 120), under a Hann window against the edges' leakage. None when the peak is too
     weak to be a shift (`MIN_SHIFT_RESPONSE`).
     """
-    small = [np.asarray(before), np.asarray(after)]
+    small: list[ImageArray] = [before, after]
     for _ in range(halvings):
         small = [cv2.pyrDown(image) for image in small]
     height, width = small[0].shape[:2]

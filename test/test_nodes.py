@@ -217,8 +217,8 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     assert all(len(f.polygon.points) == 5 for f in footprints)
 
 
-def test_a_paced_replay_names_a_best_effort_frame_subscriber_and_plays_on_its_reports(
-        tmp_path, ros_context, spin_until, start_process):
+def test_a_paced_replay_warns_of_a_best_effort_frame_subscriber(tmp_path, ros_context,
+                                                                 spin_until, start_process):
     import rclpy
     from rclpy.qos import qos_profile_sensor_data
     from sensor_msgs.msg import Image
@@ -238,15 +238,17 @@ def test_a_paced_replay_names_a_best_effort_frame_subscriber_and_plays_on_its_re
         reports.publish(FrameStatistics(header=image.header))
 
     node.create_subscription(Image, '/cam0/image_raw', report, qos_profile_sensor_data)
+    # a frame this subscriber misses is given up after 1 s: the replay ends either way
     replay = start_process(
         installed_executable('bag_replay_node'), '--ros-args', '-p', f'bag:={bag}',
-        '-p', 'pace_topic:=/lossy_test/stats', '-p', "wait_for_topics:=['/cam0/image_raw']")
+        '-p', 'pace_topic:=/lossy_test/stats', '-p', 'pace_timeout:=1.0',
+        '-p', "wait_for_topics:=['/cam0/image_raw']")
     assert spin_until([node], lambda: replay.process.poll() is not None, 60), replay.output()
     assert replay.wait() == 0
     err = replay.output()[1]
     assert ('/cam0/image_raw has 1 best-effort subscriber(s): a frame one misses is given '
             'up') in err, err
-    assert 'played 3 messages of 1 topics' in err and 'frames not reported' not in err, err
+    assert 'played 3 messages of 1 topics' in err, err
 
 
 def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context, spin_until,

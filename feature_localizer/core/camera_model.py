@@ -85,6 +85,11 @@ class CameraModel:
         return self.width, self.height
 
     @property
+    def mean_focal_px(self) -> float:
+        """Mean of the focal lengths fx and fy, pixels."""
+        return float(np.mean(np.diag(self.K)[:2]))
+
+    @property
     def is_distorted(self) -> bool:
         """Whether any distortion coefficient is non-zero."""
         return bool(np.any(self.distortion_coeffs != 0.0))

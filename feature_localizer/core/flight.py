@@ -405,8 +405,8 @@ class FlightLocalizer:
         detection: no velocity is known, `prior.MotionModel.max_gap_s`), which is when the
         tracker measures the shift first (`tracking.AnchoredPoints.follow`).
         """
-        focal = float(np.mean(np.diag(self.localizer.frame_camera.K)[:2]))
-        return 3.0 * prior.sigma_xy_m / prior.height_m * focal
+        return (3.0 * prior.sigma_xy_m / prior.height_m
+                * self.localizer.frame_camera.mean_focal_px)
 
     def _anchor(self, frame: ImageArray, outcome: FlightResult) -> None:
         """Anchor the track on a prior-aided fix's inliers.
@@ -529,7 +529,7 @@ class FlightLocalizer:
         """Return the window's margin: ``window_sigmas`` of the prior's uncertainty, map px."""
         camera = self.localizer.frame_camera
         half_fov = math.atan(math.hypot(camera.width, camera.height) / 2
-                             / float(np.mean(np.diag(camera.K)[:2])))
+                             / camera.mean_focal_px)
         reach = prior.height_m * math.tan(min(half_fov + math.radians(prior.tilt_deg), 1.4))
         sigma_m = math.sqrt(prior.sigma_xy_m ** 2 + (reach * math.radians(prior.sigma_yaw_deg))
                             ** 2 + (reach * prior.sigma_z_m / prior.height_m) ** 2
@@ -686,7 +686,7 @@ class FlightLocalizer:
         if hints.R_world_cam is not None:
             tilt = math.acos(float(np.clip(-hints.R_world_cam[2, 2], -1.0, 1.0)))
         frame_gsd = (hints.height_m / max(math.cos(tilt), 0.2)
-                     / float(np.mean(np.diag(self.localizer.frame_camera.K)[:2])))
+                     / self.localizer.frame_camera.mean_focal_px)
         return [frame_gsd / self.localizer.map_view.gsd_m]
 
     def _global_matcher(self, level: MapLevel) -> DescriptorMatcher:

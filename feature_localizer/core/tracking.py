@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+from typing import Any
 
 import cv2
 import numpy as np
@@ -247,16 +248,19 @@ class AnchoredPoints:
         height, width = gray.shape
         guess = (self._to_last if predicted_to_map is None
                  else np.linalg.solve(predicted_to_map, self._anchor_to_map))
-        warped = cv2.warpPerspective(anchor, guess, (width, height),
-                                     flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+        def warp(anchor_to_frame: NDArray[np.floating[Any]]) -> NDArray[np.uint8]:
+            return np.asarray(cv2.warpPerspective(anchor, anchor_to_frame, (width, height),
+                                                  flags=cv2.INTER_LINEAR,
+                                                  borderMode=cv2.BORDER_REPLICATE), np.uint8)
+
+        warped = warp(guess)
         if search_px > self.reach_px:
             shift = image_shift(warped, gray)
             if shift is not None:
                 guess = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]], [0.0, 0.0, 1.0]]
                                  ) @ guess
-                warped = cv2.warpPerspective(anchor, guess, (width, height),
-                                             flags=cv2.INTER_LINEAR,
-                                             borderMode=cv2.BORDER_REPLICATE)
+                warped = warp(guess)
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
         window = (config.window_px, config.window_px)
         criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)

@@ -85,7 +85,7 @@ class Scene:
 
     def height_at_scale(self, scale: float) -> float:
         """Height of a nadir view whose GSD is ``scale`` times the map's."""
-        return scale * self.map_view.gsd_m * float(np.mean(np.diag(self.camera.K)[:2]))
+        return scale * self.map_view.gsd_m * self.camera.mean_focal_px
 
     def coverage(self, T_world_cam: RigidTransform) -> float:
         """Share of a view's pixels that see the map."""

@@ -183,6 +183,15 @@ class Started:
         """Return what the process wrote so far: (stdout, stderr)."""
         return self.stdout_path.read_text(), self.stderr_path.read_text()
 
+    def log(self) -> str:
+        """Return what the process wrote so far, as one text (an assertion's message).
+
+        Text, not the `output` tuple: pytest shortens a message that is not a string to 240
+        characters, which cuts off what a crashed node printed last.
+        """
+        out, err = self.output()
+        return f'--- stdout of {self.process.args[0]}\n{out}--- stderr\n{err}'
+
     def interrupt(self, timeout_s: float = 30.0) -> int:
         """Send Ctrl-C (SIGINT) and wait for the process to end; its exit status."""
         self.process.send_signal(signal.SIGINT)

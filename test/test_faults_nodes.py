@@ -147,7 +147,7 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
     visualisation = start_process(
         installed_executable('camera_visualisation_node'), '--ros-args', '-p',
         f'dataset:={hover}', '-r', f'estimated_pose:=/{EVALUATOR}/pose')
-    assert spin_until([node], feed.matched, 60), evaluator.output()
+    assert spin_until([node], feed.matched, 60), evaluator.log()
 
     def send(indices, shift_s=0.0):
         """Publish frames one at a time, each once the one before has been processed.
@@ -167,19 +167,19 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
                     feed.frame(index, shift_s)
                 return stamp in {stamp_of(s) for s in stats} - seen
 
-            assert spin_until([node], processed, 60), evaluator.output()
+            assert spin_until([node], processed, 60), evaluator.log()
         return stamps
 
     first = send(range(5))  # no ground truth yet: their errors must wait for it
     assert errors == []
     feed.ground_truth(extra={40: 'nan', 80: 'zero', 120: 'ahead', 160: 'nan'})
-    assert spin_until([node], lambda: len(errors) >= 5, 60), evaluator.output()
+    assert spin_until([node], lambda: len(errors) >= 5, 60), evaluator.log()
     later = send(range(5, 10))
-    assert spin_until([node], lambda: len(errors) >= 10, 60), evaluator.output()
+    assert spin_until([node], lambda: len(errors) >= 10, 60), evaluator.log()
     # the stream goes back 50 s and stays there (as a looping replay's clock would)
     feed.ground_truth(shift_s=-50.0)
     restarted = send(range(10, 15), shift_s=-50.0)
-    assert spin_until([node], lambda: len(errors) >= 15, 60), evaluator.output()
+    assert spin_until([node], lambda: len(errors) >= 15, 60), evaluator.log()
     assert spin_until([node], lambda: skips_reported(
         diagnostics, EVALUATOR, 'broken ground-truth pose') >= 3, 30)
     # the visualisation decodes only the newest ground truth, at its next tick: make the newest
@@ -190,7 +190,7 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
         feed.pose(stamp - 50.0 + 0.001, T, 'zero')
         return skips_reported(diagnostics, 'camera_visualisation_node', 'broken pose') >= 1
 
-    assert spin_until([node], broken_seen_by_visualisation, 30), visualisation.output()
+    assert spin_until([node], broken_seen_by_visualisation, 30), visualisation.log()
     assert evaluator.process.poll() is None and visualisation.process.poll() is None
     assert evaluator.interrupt() == 0 and visualisation.interrupt() == 0
     node.destroy_node()
@@ -229,7 +229,7 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
         installed_executable(EVALUATOR), '--ros-args', '-p', f'dataset:={hover}',
         '-p', 'truth_wait:=1.5', '-r', 'image_rect:=/cam0/image_rect',
         '-r', 'camera_info_rect:=/cam0/camera_info_rect')
-    assert spin_until([node], feed.matched, 60), evaluator.output()
+    assert spin_until([node], feed.matched, 60), evaluator.log()
     samples = iter(feed.truth)
     for _ in range(12):  # the first 0.1 s: the truth has begun to flow
         feed.pose(*next(samples))
@@ -243,7 +243,7 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
                 feed.frame(index)  # again: the camera model may have come after it
             return stamp in {stamp_of(s) for s in stats}
 
-        assert spin_until([node], processed, 60), evaluator.output()
+        assert spin_until([node], processed, 60), evaluator.log()
 
     def dribbled() -> bool:
         """Send the next ground-truth sample (one per spin: 120 of them take seconds)."""
@@ -252,7 +252,7 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
             feed.pose(*sample)
         return len(errors) >= len(stamps)
 
-    assert spin_until([node], dribbled, 120), evaluator.output()
+    assert spin_until([node], dribbled, 120), evaluator.log()
     assert sorted(stamp_of(e) for e in errors) == pytest.approx(stamps)
     assert max(e.position_rel_height for e in errors) < 0.01
     assert evaluator.interrupt() == 0
@@ -396,7 +396,7 @@ def test_a_bad_start_up_value_ends_the_node_with_one_line_naming_it(
     for value in values:
         arguments += ['-p', value]
     process = start_process(installed_executable(executable), '--ros-args', *arguments)
-    assert process.wait(60) == 1, process.output()
+    assert process.wait(60) == 1, process.log()
     stderr = process.output()[1]
     assert complaint in stderr, stderr
     assert 'Traceback' not in stderr, stderr
@@ -544,7 +544,7 @@ def test_a_node_without_input_says_so_on_diagnostics(hover, ros_context, spin_un
                    and 'no camera model on camera_info_rect for' in s.message
                    for a in diagnostics for s in a.status)
 
-    assert spin_until([node], warned, 60), align.output()
+    assert spin_until([node], warned, 60), align.log()
     assert align.interrupt() == 0
     node.destroy_node()
     assert 'no frame on image_rect for' in align.output()[1]
@@ -572,7 +572,7 @@ def test_a_graph_of_compressed_frames_is_localized(hover, ros_context, spin_unti
     node, graph, _ = running_graph(dataset, ros_context, spin_until, start_process, nodes=5)
     poses = []
     node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', poses.append, 100)
-    assert spin_until([node], lambda: len(poses) >= 10, 120), graph.output()
+    assert spin_until([node], lambda: len(poses) >= 10, 120), graph.log()
     assert graph.interrupt(60) == 0
     node.destroy_node()
     assert 'Traceback' not in graph.output()[1]
@@ -629,7 +629,7 @@ def running_graph(dataset, ros_context, spin_until, start_process, *options, nod
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
                           '--dataset', dataset, '--keep-running', '--set',
                           'bag_replay_node:loop=true', *options)
-    assert spin_until([node], lambda: len(stats) >= 3, 120), graph.output()
+    assert spin_until([node], lambda: len(stats) >= 3, 120), graph.log()
     children = node_pids(graph.process.pid)
     assert len(children) == nodes
     return node, graph, children
@@ -701,7 +701,7 @@ def test_a_node_interrupted_while_it_starts_ends_quietly(hover, start_process, e
 
     assert wait_for(loading_rclpy, 60)
     process.process.send_signal(signal.SIGINT)
-    assert process.wait(60) == 0, process.output()
+    assert process.wait(60) == 0, process.log()
     assert 'Traceback' not in process.output()[1], process.output()[1]
 
 
@@ -728,7 +728,7 @@ def test_nodes_report_their_health_on_diagnostics_while_a_graph_runs(
                 and int(reporters['position_rotation_transform_node'].get('poses out', 0)) > 0
                 and int(reporters['bag_replay_node'].get('messages played', 0)) > 0)
 
-    assert spin_until([node], all_busy, 120), (graph.output(), reporters)
+    assert spin_until([node], all_busy, 120), f'{reporters}\n{graph.log()}'
     assert reporters[EVALUATOR]['algorithm'] == 'ORB'
     assert graph.interrupt(60) == 0
     node.destroy_node()

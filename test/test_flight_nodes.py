@@ -65,7 +65,7 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
     def prior_fixes() -> int:  # detected with a prior, or tracked from such a detection
         return sum(s.mode in ('prior', 'track') and s.localized for s in stats)
 
-    assert spin_until([node], lambda: prior_fixes() >= 5, 120), graph.output()
+    assert spin_until([node], lambda: prior_fixes() >= 5, 120), graph.log()
 
     # bad sensor samples and a broken initial pose: each a counted skip, nothing else changes
     bad_imu = Imu()
@@ -85,7 +85,7 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
         return all(skips(diagnostics, kind) >= 1 for kind in
                    ('unusable imu', 'unusable range', 'unusable initialpose'))
 
-    assert spin_until([node], all_skipped, 60), graph.output()
+    assert spin_until([node], all_skipped, 60), graph.log()
 
     # an initial pose far from the truth: its window finds no fix, the localizer drops it and
     # searches the whole map again, never reporting the wrong place
@@ -126,8 +126,8 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
     switched = client.set_parameters([Parameter('mode', value='frame')])
     assert spin_until([node], switched.done, 30) and switched.result().results[0].successful
     assert spin_until([node], lambda: any(s.mode == 'frame' for s in stats), 60)
-    assert spin_until([node], lambda: graph.process.poll() is not None, 180), graph.output()
-    assert graph.wait() == 0, graph.output()
+    assert spin_until([node], lambda: graph.process.poll() is not None, 180), graph.log()
+    assert graph.wait() == 0, graph.log()
     node.destroy_node()
 
     # every processed frame, from the results file (the stats topic may miss the first ones)
@@ -187,8 +187,8 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
                           '--set', f"bag_replay_node:wait_for_topics=['{frames_topic}', "
                                    f"'/mav/pose_ground_truth', '/{EVALUATOR}/stats']",
                           '--linger', '3')
-    assert spin_until([node], lambda: graph.process.poll() is not None, 240), graph.output()
-    assert graph.wait() == 0, graph.output()
+    assert spin_until([node], lambda: graph.process.poll() is not None, 240), graph.log()
+    assert graph.wait() == 0, graph.log()
     node.destroy_node()
     started = next(line for line in graph.output()[0].splitlines() if ': started ' in line)
     assert EVALUATOR in started and 'image_undistort_node' not in started

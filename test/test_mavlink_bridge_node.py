@@ -98,7 +98,7 @@ def test_poses_go_out_as_odometry_in_local_frd_once_the_autopilot_is_heard(bridg
     # the bridge's own heartbeat arrives; without the autopilot's, poses are held back
     assert spin_until([node], lambda: take() or any(
         m.get_type() == 'HEARTBEAT' and m.type == mav.MAV_TYPE_ONBOARD_CONTROLLER
-        for m in received), 30), process.output()
+        for m in received), 30), process.log()
     assert spin_until([node], lambda: publisher.publish(pose_message(10.0, T, covariance))
                       or skipped(diagnostics, 'no autopilot heartbeat') > 0, 30)
     take()
@@ -114,7 +114,7 @@ def test_poses_go_out_as_odometry_in_local_frd_once_the_autopilot_is_heard(bridg
         return [m for m in received if m.get_type() == 'ODOMETRY' and m.time_usec == stamp_us]
 
     assert spin_until([node], lambda: heartbeat_and_pose(20.5, covariance)
-                      or odometry(20_480_000), 30), process.output()
+                      or odometry(20_480_000), 30), process.log()
     sent = odometry(20_480_000)[0]  # time_usec: the stamp less latency_s
     expected = pose_to_mavlink(T, 'local_frd')
     assert (sent.frame_id, sent.child_frame_id) == (mav.MAV_FRAME_LOCAL_FRD,
@@ -170,7 +170,7 @@ def test_vision_position_estimate_when_asked_live(bridge, spin_until):
     def estimates() -> list:
         return [m for m in received if m.get_type() == 'VISION_POSITION_ESTIMATE']
 
-    assert spin_until([node], lambda: heartbeat_and_pose() or estimates(), 30), process.output()
+    assert spin_until([node], lambda: heartbeat_and_pose() or estimates(), 30), process.log()
     sent = estimates()[0]
     expected = pose_to_mavlink(T, 'local_frd')
     np.testing.assert_allclose([sent.x, sent.y, sent.z], expected.t, atol=1e-6)

@@ -129,12 +129,12 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     # one beside `make main` 32 of the 241 frames were posed (ORB, then AKAZE), so it waits for
     # 20 poses rather than counting on more
     assert spin_until([node], lambda: len(got['decomposed']) >= 20 and len(got['pose']) >= 20,
-                      90), graph.output()
+                      90), graph.log()
     # ~/matches is best effort (a slow viewer must never stall the node): on a busy machine
     # many of its 1 MB images are lost on the way, so wait, while the bag plays, for one whose
     # footprint has come too
     assert spin_until([node], lambda: annotated_with_footprint(got) is not None, 90), (
-        len(got['matches']), len(got['footprint']), graph.output())
+        f"matches {len(got['matches'])}, footprints {len(got['footprint'])}\n{graph.log()}")
     refused = set_parameter(node, spin_until, 'algorithm', 'NOT_AN_ALGORITHM')
     assert not refused.successful and 'SIFT' in refused.reason and 'ORB' in refused.reason
     assert set_parameter(node, spin_until, 'algorithm', 'AKAZE').successful
@@ -142,13 +142,14 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     assert spin_until([node], lambda: sum(s.algorithm == 'AKAZE' and s.localized
                                           for s in got['stats']) >= 3, 60)
     # keep taking messages until the bag is played and the graph has ended by itself
-    assert spin_until([node], lambda: graph.process.poll() is not None, 120), graph.output()
-    assert graph.wait() == 0, graph.output()
+    assert spin_until([node], lambda: graph.process.poll() is not None, 120), graph.log()
+    assert graph.wait() == 0, graph.log()
     rows = list(csv.DictReader(results_csv.read_text().splitlines()))  # complete: it has ended
     # what the nodes sent last may still be on its way into this test's subscriptions
     assert spin_until([node], lambda: got['stats'] and got['stats'][-1].frames_processed
                       == len(rows) and poses_and_errors_agree(got), 30), (
-        len(rows), got['stats'][-1].frames_processed, disagreement(got), graph.output())
+        f"rows {len(rows)}, processed {got['stats'][-1].frames_processed}, "
+        f'disagreement {disagreement(got)}\n{graph.log()}')
     node.destroy_node()
 
     # each frame's way through the graph in wall time, from the replay publishing it: the

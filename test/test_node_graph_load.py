@@ -76,18 +76,18 @@ def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
         return int((clock[-1] - start_s) * 20) if clock else 0
 
     assert spin_until([node], lambda: frames_played() >= 300 and stats
-                      and stats[-1].frames_processed >= 50, 120), graph.output()
+                      and stats[-1].frames_processed >= 50, 120), graph.log()
     nodes = {process_name(pid): pid for pid in children(graph.process.pid)}
     # replay, evaluator (undistorting the frames itself), mocap transform, visualisation
     assert len(nodes) == 4 and 'image_undistort_node' not in nodes, nodes
     early = {name: resident_kib(pid) for name, pid in nodes.items()}
     processed_early = stats[-1].frames_processed
-    assert spin_until([node], lambda: frames_played() >= 2000, 120), graph.output()
+    assert spin_until([node], lambda: frames_played() >= 2000, 120), graph.log()
     late = {name: resident_kib(pid) for name, pid in nodes.items()}  # all still alive
-    assert spin_until([node], lambda: graph.process.poll() is not None, 60), graph.output()
+    assert spin_until([node], lambda: graph.process.poll() is not None, 60), graph.log()
     node.destroy_node()
 
-    assert graph.wait() == 0, graph.output()  # the graph ended because the bag was played
+    assert graph.wait() == 0, graph.log()  # the graph ended because the bag was played
     assert 'exited with status' not in graph.output()[1]
     for name, kib in late.items():
         assert kib <= 1.10 * early[name], (name, early[name], kib)

@@ -59,7 +59,7 @@ def test_replay_of_a_ros1_bag_plays_the_chosen_topics_from_the_offset_with_clock
         '-p', "wait_for_topics:=['/cam0/image_raw', '/clock']", '-p', 'exit_when_done:=false')
     # ~/done is another topic: it may be taken before the last frames; wait for all of them
     assert spin_until([node], lambda: len(done) == 1 and len(images) >= 10
-                      and len(clocks) >= 10, 60), replay.output()
+                      and len(clocks) >= 10, 60), replay.log()
     # 0.5 s of 1 s skipped: frames 10..19, bit-exact, in order, each after its /clock
     assert [stamp_ns(m) for m in images] == [5 * 10**9 + i * 50_000_000 for i in range(10, 20)]
     for msg, frame in zip(images, frames[10:], strict=True):
@@ -100,7 +100,7 @@ def started_undistort_node(name, ros_context, spin_until, start_process):
     undistort = start_process(installed_executable('image_undistort_node'))
     assert spin_until([node], lambda: images.get_subscription_count() > 0
                       and camera_info.get_subscription_count() > 0
-                      and node.count_publishers('image_rect') > 0), undistort.output()
+                      and node.count_publishers('image_rect') > 0), undistort.log()
     return node, images, camera_info, rectified, undistort
 
 
@@ -128,7 +128,7 @@ def test_undistort_node_follows_camera_info_and_skips_frames_of_the_wrong_size(
 
     # until the model has arrived frames are skipped; send until one comes back
     assert spin_until([node], lambda: send(np.zeros((60, 80), np.uint8)) or send(frame)
-                      or (len(rectified) > 0 and len(infos) > 0), 30), undistort.output()
+                      or (len(rectified) > 0 and len(infos) > 0), 30), undistort.log()
     expected = Undistorter(CAMERA).undistort_image(frame)
     assert np.array_equal(image_to_array(rectified[-1]), expected)
     assert list(infos[-1].d) == [] or not any(infos[-1].d)
@@ -173,7 +173,7 @@ def test_undistort_node_converts_bayer_and_nv12_frames_before_it_resamples_them(
             images.publish(image_message(stored, encoding, header))
 
         assert spin_until([node], lambda second=second: send() or any(
-            m.header.stamp.sec == second for m in rectified), 30), undistort.output()
+            m.header.stamp.sec == second for m in rectified), 30), undistort.log()
         out = next(m for m in rectified if m.header.stamp.sec == second)
         assert out.encoding == 'bgr8' and (out.height, out.width) == (120, 160), encoding
         assert np.array_equal(image_to_array(out), undistorter.undistort_image(bgr)), encoding
@@ -200,8 +200,8 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
                           'picture_align_node:algorithm=SIFT', '--set',
                           'bag_replay_node:loop=true', '--keep-running')
     assert spin_until([node], lambda: len(stats) >= 12 and len(footprints) >= 10, 120), \
-        graph.output()
-    assert graph.interrupt(60) == 0, graph.output()
+        graph.log()
+    assert graph.interrupt(60) == 0, graph.log()
     node.destroy_node()
     assert all(s.algorithm == 'SIFT' for s in stats)
     localized = [s for s in stats if s.localized]
@@ -243,7 +243,7 @@ def test_a_paced_replay_warns_of_a_best_effort_frame_subscriber(tmp_path, ros_co
         installed_executable('bag_replay_node'), '--ros-args', '-p', f'bag:={bag}',
         '-p', 'pace_topic:=/lossy_test/stats', '-p', 'pace_timeout:=1.0',
         '-p', "wait_for_topics:=['/cam0/image_raw']")
-    assert spin_until([node], lambda: replay.process.poll() is not None, 60), replay.output()
+    assert spin_until([node], lambda: replay.process.poll() is not None, 60), replay.log()
     assert replay.wait() == 0
     err = replay.output()[1]
     assert ('/cam0/image_raw has 1 best-effort subscriber(s): a frame one misses is given '
@@ -279,11 +279,11 @@ def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context
                 for info in node.get_subscriptions_info_by_topic(folder.image_topic)] == [True]
 
     # a best-effort subscriber can lose a frame for good (one in 61, on a busy machine)
-    assert spin_until([node], frames_taken_reliably, 60), graph.output()
+    assert spin_until([node], frames_taken_reliably, 60), graph.log()
     # the counters are cumulative: the last report says what the node did with every frame
     assert spin_until([node], lambda: stats and stats[-1].frames_processed == frames, 300), (
-        len(stats), graph.output())
-    assert graph.wait(60) == 0, graph.output()
+        f'{len(stats)} reports\n{graph.log()}')
+    assert graph.wait(60) == 0, graph.log()
     node.destroy_node()
     assert stats[-1].frames_dropped == 0
     assert 'frames not reported' not in graph.output()[1]
@@ -334,7 +334,7 @@ def test_picture_align_node_refuses_bad_start_up_input_with_one_clear_line(
         arguments = ['-p', f'dataset:={small_dataset}', *arguments]
     node = start_process(installed_executable('picture_align_node'), '--ros-args', *arguments)
     assert node.wait(60) == 1
-    assert complaint in node.output()[1], node.output()
+    assert complaint in node.output()[1], node.log()
     assert 'Traceback' not in node.output()[1]
 
 
@@ -349,8 +349,8 @@ def test_evaluator_refuses_a_broken_camera_mount(small_dataset, start_process, v
                          '--ros-args', '-p', f'dataset:={small_dataset}', '-p',
                          f'T_body_cam:={value}')
     assert node.wait(60) == 1
-    assert "parameter 'T_body_cam': " in node.output()[1], node.output()
-    assert complaint in node.output()[1], node.output()
+    assert "parameter 'T_body_cam': " in node.output()[1], node.log()
+    assert complaint in node.output()[1], node.log()
 
 
 def test_missing_map_image_is_named(small_dataset, tmp_path, start_process):
@@ -379,13 +379,34 @@ def test_ctrl_c_on_the_launcher_stops_every_node_cleanly(small_dataset, ros_cont
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'picture_align',
                           '--dataset', small_dataset, '--keep-running', '--set',
                           'bag_replay_node:loop=true')
-    assert spin_until([node], lambda: len(stats) >= 3, 90), graph.output()
+    assert spin_until([node], lambda: len(stats) >= 3, 90), graph.log()
     children = [int(pid) for pid in
                 Path(f'/proc/{graph.process.pid}/task/{graph.process.pid}/children')
                 .read_text().split()]
     assert len(children) == 2  # the replay, and picture_align undistorting in-process
-    assert graph.interrupt(60) == 0, graph.output()
+    assert graph.interrupt(60) == 0, graph.log()
     node.destroy_node()
     assert 'interrupted (SIGINT), every node stopped' in graph.output()[0]
     assert not [pid for pid in children if Path(f'/proc/{pid}').exists()]
     assert 'Traceback' not in graph.output()[1]
+
+
+@pytest.mark.parametrize('executor', ['events', 'single'])
+def test_a_node_that_crashes_in_native_code_names_where_its_threads_were(
+        small_dataset, ros_context, spin_until, start_process, monkeypatch, executor):
+    import signal
+
+    import rclpy
+
+    monkeypatch.setenv('FEATURE_LOCALIZER_EXECUTOR', executor)
+    node = rclpy.create_node('crash_test', context=ros_context)
+    aligner = start_process(installed_executable('picture_align_node'), '--ros-args', '-p',
+                            f'dataset:={small_dataset}')
+    assert spin_until([node], lambda: 'picture_align_node' in node.get_node_names(), 60), (
+        aligner.log())
+    aligner.process.send_signal(signal.SIGSEGV)  # what a fault in OpenCV or DDS raises
+    assert aligner.wait(30) == -signal.SIGSEGV
+    node.destroy_node()
+    err = aligner.output()[1]
+    assert 'Fatal Python error: Segmentation fault' in err, err
+    assert 'node_runner.py' in err  # the main thread's stack, where it was spinning

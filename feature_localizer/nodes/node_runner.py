@@ -21,12 +21,17 @@ Nothing a node published last is lost on the way out: the node's ``finish()`` (i
 stops its threads and publishes what is still pending, then every reliable publisher waits
 (at most `DELIVERY_TIMEOUT_S` in all) until its subscribers have acknowledged everything, and
 only then is the node destroyed. A DDS writer destroyed at once drops what is unacknowledged.
+
+A node that crashes in native code (a segmentation fault in OpenCV, DDS or the executor) prints
+the Python stack of each of its threads to stderr first (`faulthandler`), so the launcher's
+output says where it died.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+import faulthandler
 import os
 import signal
 import sys
@@ -97,6 +102,7 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
         The process exit status.
 
     """
+    faulthandler.enable(all_threads=True)
     request = StopRequest()
     node: Node | None = None
     executor: Executor | None = None

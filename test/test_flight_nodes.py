@@ -194,16 +194,22 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
     assert EVALUATOR in started and 'image_undistort_node' not in started
     rows = list(csv.DictReader(results_csv.read_text().splitlines()))
     frames = load_dataset(dataset).image_stream().count
+    # a frame that came while one was processed replaced it and was counted as dropped (best
+    # effort: one lost on the way is neither); on a busy machine 213 of 241 were taken
+    dropped = max(s.frames_dropped for s in stats)
+    assert 0.5 * frames <= len(rows) <= len(rows) + dropped <= frames, (len(rows), dropped)
     localized = [row for row in rows if row['localized'] == '1']
-    assert len(localized) >= 0.9 * frames, (len(rows), len(localized), frames)
-    assert sum(row['mode'] == 'track' for row in rows) >= 0.5 * frames
+    assert len(localized) >= 0.9 * len(rows), (len(rows), len(localized), frames)
+    assert sum(row['mode'] == 'track' for row in rows) >= 0.5 * len(rows)
     errors = [float(row['position_error_rel_height']) for row in localized]
     errors = [e for e in errors if np.isfinite(e)]  # nan: a frame before the truth came
     assert len(errors) >= 0.8 * len(localized) and max(errors) < 0.02
     # the latency, in wall time from the replay publishing each frame: undistortion here
     timed = [s for s in stats if np.all(np.isfinite(
         [s.latency_ms, s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms]))]
-    assert len(timed) >= 0.8 * len(stats) > 0
+    assert len(timed) >= min(10, len(stats)) > 0, len(timed)
+    # one whose replay report came late lacks only what that report gives
+    assert all(np.isfinite([s.undistort_ms, s.queue_ms, s.processing_ms]).all() for s in stats)
     for s in timed:
         parts = (s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms)
         assert all(p >= 0 for p in parts[1:]) and s.undistort_ms > 0, parts

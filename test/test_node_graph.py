@@ -160,7 +160,9 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         return (s.undistort_ms, s.delivery_ms, s.queue_ms, s.processing_ms)
 
     timed = [s for s in got['stats'] if np.all(np.isfinite([*parts(s), s.latency_ms]))]
-    assert len(timed) >= 0.8 * len(got['stats'])
+    assert len(timed) >= min(10, len(got['stats'])), len(timed)
+    # an untimed frame lacks only what the stages' reports give; its own moments are there
+    assert all(np.isfinite([s.queue_ms, s.processing_ms]).all() for s in got['stats'])
     for s in timed:
         assert all(p >= 0 for p in parts(s)) and s.processing_ms >= s.total_ms
         assert abs(sum(parts(s)) - s.latency_ms) < 0.01

@@ -28,11 +28,11 @@ A damaged bag is played up to the damage, which is reported (log and ``~/done``)
 
 Topic names are the bag's; remap them as usual (``--ros-args -r /cam0/image_raw:=/cam/image``).
 Messages are published as the serialized bytes the bag stores (ROS 1 messages are converted to
-their ROS 2 types first), so replay neither decodes nor re-encodes images. After each frame it
-publishes a ``FrameTiming`` on ``/frame_timing`` (the frame's stamp, read from its serialized
-header, and the wall time it went out), from which the localizing nodes measure the latency the
-graph adds. When done, it logs and publishes a summary on ``~/done`` (``std_msgs/String``,
-transient local).
+their ROS 2 types first), so replay neither decodes nor re-encodes images. Just before each
+frame it publishes a ``FrameTiming`` on ``/frame_timing`` (the frame's stamp, read from its
+serialized header, and the wall time it went out), from which the localizing nodes measure the
+latency the graph adds. When done, it logs and publishes a summary on ``~/done``
+(``std_msgs/String``, transient local).
 """
 
 from __future__ import annotations
@@ -324,15 +324,13 @@ class BagReplayNode(Node):
                     clock = Clock()
                     clock.clock.sec, clock.clock.nanosec = divmod(item.timestamp_ns, 10**9)
                     self._clock_out.publish(clock)
-                sent_ns = time.time_ns()
+                stamp = frame_timing.serialized_stamp(data) if frame else None
+                if stamp is not None:  # the timing first, on the wire before the frame
+                    self._timing_out.publish(frame_timing.timing_message(Header(stamp=stamp),
+                                                                         'replay'))
                 self._players[item.topic].publish(data)
-                if frame:
-                    stamp = frame_timing.serialized_stamp(data)
-                    if stamp is not None:
-                        self._timing_out.publish(frame_timing.timing_message(
-                            Header(stamp=stamp), 'replay', sent_ns))
-                        if self._pacer is not None:
-                            self._pacer.sent(frame_timing.nanoseconds(stamp))
+                if stamp is not None and self._pacer is not None:
+                    self._pacer.sent(frame_timing.nanoseconds(stamp))
                 self.health.count('messages played')
             return reader.damage
 

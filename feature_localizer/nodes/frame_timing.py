@@ -29,16 +29,15 @@ STAGES = ('replay', 'undistort')
 KEPT_FRAMES = 300
 
 
-def timing_message(header: Header, stage: str, wall_ns: int | None = None) -> FrameTiming:
-    """Return the timing of ``stage`` passing on the frame of ``header`` at ``wall_ns``.
+def timing_message(header: Header, stage: str) -> FrameTiming:
+    """Return the timing of ``stage`` passing on the frame of ``header`` now.
 
-    ``wall_ns`` (default: now) is the system clock when the stage began to publish the frame:
-    a subscriber may have it before the publishing call returns.
+    A stage sends it just before the frame (wall time, system clock), so that it is there
+    when the frame is done downstream.
     """
     msg = FrameTiming()
     msg.header, msg.stage = header, stage
-    msg.wall.sec, msg.wall.nanosec = divmod(time.time_ns() if wall_ns is None else wall_ns,
-                                            10**9)
+    msg.wall.sec, msg.wall.nanosec = divmod(time.time_ns(), 10**9)
     return msg
 
 

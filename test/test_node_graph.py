@@ -117,7 +117,8 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         (Odometry, f'/{EVALUATOR}/body_odometry', 'body_odometry'),
     ]
     for kind, topic, key in subscriptions:
-        qos = qos_profile_sensor_data if key == 'matches' else 100
+        # deep queues: a test process slowed by a busy machine must not drop a pose of its own
+        qos = qos_profile_sensor_data if key == 'matches' else 1000
         node.create_subscription(kind, topic, got[key].append, qos)
     results_csv = tmp_path / 'results.csv'
     # the thesis's graph, with image_undistort_node (test_flight_nodes: without it)

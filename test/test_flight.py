@@ -408,3 +408,41 @@ def test_magnified_features_are_placed_in_the_images_own_pixels():
     assert np.median([kp.size for kp in part.keypoints]) < np.median(
         [kp.size for kp in algorithm.detect_and_compute(cv2.resize(image[40:160, 60:220], None,
                                                                    fx=2, fy=2)).keypoints])
+
+
+def test_the_global_search_stops_at_the_first_candidate_with_enough_inliers(scene, monkeypatch,
+                                                                             tmp_path):
+    """Without a height hint every scale is a candidate; a strong fix ends the search early."""
+    import feature_localizer.core.flight as flight_module
+
+    truth = nadir_camera_pose(0.1, -0.05, scene.height_at_scale(1.0), 30.0)
+    frame = scene.renderer.render(truth)
+
+    def search(enough: int) -> tuple[object, list[int]]:
+        monkeypatch.setattr(flight_module, 'GLOBAL_ENOUGH_INLIERS', enough)
+        flight = FlightLocalizer(Localizer(scene.map_view, scene.camera, 'ORB'),
+                                 cache_dir=tmp_path)
+        inliers: list[int] = []
+        solved = flight._solved
+
+        def counted(*args, **kwargs):
+            outcome = solved(*args, **kwargs)
+            inliers.append(outcome.result.inliers if outcome.localized else 0)
+            return outcome
+
+        monkeypatch.setattr(flight, '_solved', counted)
+        return flight.localize(frame, 0.0), inliers
+
+    enough = flight_module.GLOBAL_ENOUGH_INLIERS
+    everything, all_inliers = search(10**9)  # never enough: every scale is tried
+    scales = len(flight_module.FlightConfig().global_scales)
+    assert len(all_inliers) == scales
+    early, early_inliers = search(enough)
+    first_enough = next(i for i, n in enumerate(all_inliers) if n >= enough)
+    # RANSAC draws differ between the runs: the counts, not each candidate's inliers, agree
+    assert len(early_inliers) == first_enough + 1 < scales, (early_inliers, all_inliers)
+    assert early_inliers[-1] >= enough and all(n < enough for n in early_inliers[:-1])
+    for outcome in (everything, early):
+        assert outcome.mode == 'global' and outcome.localized
+        error = pose_error(outcome.result.T_world_cam, truth)
+        assert is_correct(error.position_rel_height, error.rotation_deg)

@@ -27,6 +27,7 @@ been given or found yet) or ``lost`` (the track was lost; searching again).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 import math
 from typing import Any
@@ -93,6 +94,12 @@ MIN_GUIDE_RADIUS = 8.0
 #: Step of the frame's turns in a global search for an algorithm that is not rotation
 #: invariant, degrees: upright SURF holds to about ±15° of yaw.
 GLOBAL_TURN_STEP_DEG = 30.0
+#: A global-search candidate localized with at least this many inliers ends the search: the
+#: scales (and turns) after it are not tried. Measured with SIFT on every 15th frame of the
+#: envelope (416 m → 52 m) and every 150th of survey_30hz: every scale's candidate localized
+#: nearly always, the first with 216–1100 inliers and within 0.2 % of height of the best, and
+#: the search took a fifth of the time (one scale of five).
+GLOBAL_ENOUGH_INLIERS = 100
 #: A view with fewer pixels than this share of the frame's (a frame much finer than the map,
 #: shrunk to its GSD) is matched magnified this many times, and so is its window of the map
 #: (`magnified_features`): a 188 × 120 px view holds too few features at the detectors' finest
@@ -644,16 +651,27 @@ class FlightLocalizer:
 
         An algorithm that is not rotation invariant (upright SURF) is given the frame turned
         in steps of `GLOBAL_TURN_STEP_DEG` as well, as GisNav turns its map to the heading:
-        without a prior nothing says how the frame is turned from the map.
+        without a prior nothing says how the frame is turned from the map. The first
+        candidate localized with `GLOBAL_ENOUGH_INLIERS` ends the search.
         """
         mode = 'lost' if self._lost else 'global'
-        localizer = self.localizer
-        scales = self._global_scales(hints)
-        turns = ((0.0,) if localizer.algorithm.rotation_invariant
-                 else tuple(np.arange(0.0, 360.0, GLOBAL_TURN_STEP_DEG)))
-        gray = to_gray_uint8(frame)
         best: FlightResult | None = None
         timer = StageTimer()  # the whole search: every candidate's stages add up
+        for outcome in self._global_candidates(to_gray_uint8(frame), self._global_scales(hints),
+                                               mode, timer):
+            if best is None or _better(outcome, best):
+                best = outcome
+            if best.localized and best.result.inliers >= GLOBAL_ENOUGH_INLIERS:
+                break  # the candidates not yet made are never computed
+        assert best is not None
+        return replace(best, result=replace(best.result, timings_ms=dict(timer.ms)))
+
+    def _global_candidates(self, gray: NDArray[np.uint8], scales: list[float], mode: str,
+                           timer: StageTimer) -> Iterator[FlightResult]:
+        """Yield the global search's candidates, one per turn and scale, as they are made."""
+        localizer = self.localizer
+        turns = ((0.0,) if localizer.algorithm.rotation_invariant
+                 else tuple(np.arange(0.0, 360.0, GLOBAL_TURN_STEP_DEG)))
         for turn in turns:
             turned, view_from_frame = _turned(gray, float(turn))
             native: Features | None = None
@@ -672,12 +690,8 @@ class FlightLocalizer:
                                    _inverse(to_view), _inverse(level.from_map))
                 found = self._match(features, level.features, level, space, timer,
                                     self._global_matcher(level))
-                outcome = self._solved(features, len(level.features), found, space, timer,
-                                       mode, level, None)
-                if best is None or _better(outcome, best):
-                    best = outcome
-        assert best is not None
-        return replace(best, result=replace(best.result, timings_ms=dict(timer.ms)))
+                yield self._solved(features, len(level.features), found, space, timer, mode,
+                                   level, None)
 
     def _global_scales(self, hints: Hints | None) -> list[float]:
         if hints is None or hints.height_m is None or not hints.height_m > 0:

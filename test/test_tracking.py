@@ -16,7 +16,7 @@ from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.prior import nadir_camera_pose
 from feature_localizer.core.tracking import (
     AnchoredPoints,
-    image_shift,
+    image_motion,
     spread_subset,
     TrackingConfig,
 )
@@ -61,16 +61,30 @@ def test_followed_points_stay_on_their_map_pixels_and_a_reanchor_comes_when_due(
     assert points.follow(scene.renderer.render(_pose(scene, 3))) is not None
 
 
-def test_image_shift_measures_a_known_translation_and_refuses_noise(scene):
+def test_image_motion_measures_a_known_shift_and_turn_and_refuses_noise(scene):
+    import cv2
+
     frame = scene.renderer.render(_pose(scene, 0))
     height, width = frame.shape
     before = frame[40:height - 40, 80:width - 80]
     after = frame[40 + 24:height - 40 + 24, 80 - 52:width - 80 - 52]  # content moved (+52, −24)
-    dx, dy = image_shift(before, after)
-    assert dx == pytest.approx(52.0, abs=1.0) and dy == pytest.approx(-24.0, abs=1.0)
+    shift = image_motion(before, after)
+    assert shift is not None
+    assert shift[:2, :2] == pytest.approx(np.eye(2))
+    assert shift[:2, 2] == pytest.approx([52.0, -24.0], abs=1.0)
+    corners = np.array([[0.0, 0.0], [before.shape[1] - 1.0, before.shape[0] - 1.0]])
+    for degrees in (-150.0, -40.0, 12.0, 95.0, 170.0):  # either side of the spectra's 180°
+        centre = ((width - 1) / 2, (height - 1) / 2)
+        truth = np.vstack([cv2.getRotationMatrix2D(centre, degrees, 1.0), [0.0, 0.0, 1.0]])
+        truth[:2, 2] += (13.0, -7.0)
+        turned = cv2.warpAffine(frame, truth[:2], (width, height))
+        motion = image_motion(frame, turned, turn=True)
+        assert motion is not None, degrees
+        error = apply_homography(motion, corners) - apply_homography(truth, corners)
+        assert np.abs(error).max() < 6.0, (degrees, error)  # within Lucas–Kanade's reach
     rng = np.random.default_rng(5)
     noise = [rng.integers(0, 256, before.shape, dtype=np.uint8) for _ in range(2)]
-    assert image_shift(*noise) is None
+    assert image_motion(*noise) is None and image_motion(*noise, turn=True) is None
 
 
 def test_a_prediction_off_by_more_than_lucas_kanade_reaches_is_followed_after_its_shift(scene):
@@ -262,3 +276,23 @@ def test_reanchoring_in_the_background_gives_every_frame_a_tracked_pose(scene):
     assert modes[:2] == ['global', 'prior']  # the global fix is not anchored on; the next is
     assert set(modes[2:]) == {'track'}  # and from then on, nothing waits for a detection
     assert flight.counts.reanchor_failed == 0
+
+
+def test_a_turn_the_prior_is_unsure_of_is_measured_and_followed(scene):
+    """The frame after a slow detection in a yaw turn: turned 70° since, the prior unaware."""
+    first = _pose(scene, 0)
+    rng = np.random.default_rng(13)
+    frame_xy = rng.uniform([60, 60], [690, 420], size=(300, 2))
+    H0 = scene.map_view.homography_from(first, scene.camera.K)
+    turned = nadir_camera_pose(first.t[0] + 0.02, first.t[1], first.t[2], 100.0)
+    later = scene.renderer.render(turned)
+    points = AnchoredPoints(TrackingConfig())
+    points.anchor(scene.renderer.render(first), frame_xy, H0)
+    assert points.follow(later, H0, search_deg=3.0) is None  # sure of its heading: lost
+    points.anchor(scene.renderer.render(first), frame_xy, H0)
+    followed = points.follow(later, H0, search_deg=90.0)
+    assert followed is not None
+    tracked_xy, tracked_map_xy = followed
+    assert len(tracked_xy) > 0.3 * len(frame_xy)  # a turned frame shares part of the view
+    error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, turned, tracked_map_xy), axis=1)
+    assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5

@@ -379,12 +379,12 @@ class FlightLocalizer:
         gray = to_gray_uint8(frame)
         localizer = self.localizer
         predicted = self._predicted_homography(prior)
-        search_px = self._search_frame_px(prior)
-        followed = points.follow(gray, predicted, search_px)
+        search = (self._search_frame_px(prior), 3.0 * prior.sigma_yaw_deg)
+        followed = points.follow(gray, predicted, *search)
         if followed is None and self._background.pending:
             self._take_background_anchor(wait=True)  # the track cannot go on without it
             if points.active:
-                followed = points.follow(gray, predicted, search_px)
+                followed = points.follow(gray, predicted, *search)
         timer.lap('detect')
         if followed is None:
             return None

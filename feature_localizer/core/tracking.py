@@ -13,7 +13,10 @@ against the anchor. A detection re-anchors the track when too few points are lef
 small a share of the anchored ones survives, when their spread has shrunk, when
 `TrackingConfig.reanchor_every` frames have passed, after a gap in the stream, and when the
 prior predicts a step from the last fix too large to follow (`is_trackable_step`: a change of
-scale or heading beyond `TrackingConfig.max_scale_step` or `max_turn_deg`).
+scale or attitude beyond `TrackingConfig.max_scale_step` or `max_turn_deg`). When the prior is
+unsure of where the frame went (after a slow detection: no velocity, or a yaw turn it could
+not foresee), the shift and turn between the warped anchor and the frame are measured first
+(`image_motion`) and taken out of the warp.
 """
 
 from __future__ import annotations
@@ -53,8 +56,10 @@ class TrackingConfig:
     pyramid_levels : int
         Levels of its image pyramid above the frame.
     max_scale_step, max_turn_deg : float
-        Largest predicted change of height (a share) and of heading (degrees) from the last
-        fix to the frame that is tracked rather than detected.
+        Largest predicted change of height (a share) and of attitude (degrees) from the last
+        fix to the frame that is tracked rather than detected. Any turn, by default: an
+        unsure prior's turn is measured before the points are followed (`image_motion`); on
+        survey_30hz's 180° turns, 15° sent three frames in a row to a detection.
     max_points : int
         Most points an anchor keeps (spread over the frame): a tracked frame's cost grows
         with them, its accuracy hardly beyond a few hundred.
@@ -81,7 +86,7 @@ class TrackingConfig:
     window_px: int = 15
     pyramid_levels: int = 2
     max_scale_step: float = 0.1
-    max_turn_deg: float = 15.0
+    max_turn_deg: float = 180.0
     max_points: int = 300
     min_spread_share: float = 0.7
     max_gap_s: float = 1.0
@@ -229,14 +234,16 @@ class AnchoredPoints:
         return float(self.config.window_px / 2 * 2 ** self.config.pyramid_levels)
 
     def follow(self, gray: NDArray[np.uint8], predicted_to_map: FloatArray | None = None,
-               search_px: float = 0.0) -> tuple[FloatArray, FloatArray] | None:
+               search_px: float = 0.0, search_deg: float = 0.0
+               ) -> tuple[FloatArray, FloatArray] | None:
         """Track the points into ``gray``; their frame pixels there and their map pixels.
 
         ``predicted_to_map`` (``gray``'s pixels → map pixels, as a prior predicts it) warps
         the anchor towards ``gray`` before tracking; without it, the last tracked frame's
-        homography does. ``search_px``: how far off the prediction may be, frame pixels
-        (3 σ); beyond `reach_px`, the shift left between the warped anchor and ``gray`` is
-        measured first (`image_shift`) and taken out. None (and the points dropped) when they
+        homography does. ``search_px`` and ``search_deg``: how far off the prediction may be,
+        frame pixels and degrees of heading (3 σ); beyond `reach_px` or `LUCAS_KANADE_TURN_DEG`,
+        the shift (and turn) left between the warped anchor and ``gray`` is measured first
+        (`image_motion`) and taken out. None (and the points dropped) when they
         cannot be followed: no points, a frame of another size, too few or too small a share
         left. A re-anchor that is only due (`wants_anchor`) does not stop them.
         """
@@ -255,11 +262,11 @@ class AnchoredPoints:
                                                   borderMode=cv2.BORDER_REPLICATE), np.uint8)
 
         warped = warp(guess)
-        if search_px > self.reach_px:
-            shift = image_shift(warped, gray)
-            if shift is not None:
-                guess = np.array([[1.0, 0.0, shift[0]], [0.0, 1.0, shift[1]], [0.0, 0.0, 1.0]]
-                                 ) @ guess
+        turn = search_deg > LUCAS_KANADE_TURN_DEG
+        if turn or search_px > self.reach_px:
+            motion = image_motion(warped, gray, turn)
+            if motion is not None:
+                guess = motion @ guess
                 warped = warp(guess)
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
         window = (config.window_px, config.window_px)
@@ -314,30 +321,80 @@ class AnchoredPoints:
         self._frame_xy = self._frame_xy[mask]
 
 
-#: Fewest of phase correlation's peak response (of 1) that `image_shift` takes as a shift.
-MIN_SHIFT_RESPONSE = 0.05
+#: Largest heading error of the prediction Lucas–Kanade follows through (a 15 px window
+#: turned 5° moves its corners by under a pixel); beyond it `AnchoredPoints.follow` measures
+#: the turn first.
+LUCAS_KANADE_TURN_DEG = 5.0
+#: Fewest of phase correlation's peak response (of 1) that `image_motion` takes as a motion:
+#: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of
+#: survey_30hz 18 apart 0.29–0.96.
+MIN_SHIFT_RESPONSE = 0.25
 
 
-def image_shift(before: ImageArray, after: ImageArray,
-                halvings: int = 2) -> tuple[float, float] | None:
-    """Return the translation (pixels) carrying ``before``'s content to where ``after`` has it.
+def image_motion(before: ImageArray, after: ImageArray, turn: bool = False,
+                 halvings: int = 2) -> FloatArray | None:
+    """Return the motion (3 × 3, pixels) carrying ``before``'s content to where ``after`` has it.
 
-    Phase correlation (Kuglin & Hines 1975, "The phase correlation image alignment method"):
-    the peak of the inverse transform of the normalised cross-power spectrum, on both images
-    halved ``halvings`` times (a shift up to a quarter of the image, and cheap: 0.5 ms at
-    160 × 120), under a Hann window against the edges' leakage. None when the peak is too
-    weak to be a shift (`MIN_SHIFT_RESPONSE`).
+    A shift, by phase correlation (Kuglin & Hines 1975, "The phase correlation image alignment
+    method": the peak of the inverse transform of the normalised cross-power spectrum), on both
+    images halved ``halvings`` times (a shift up to a quarter of the image, and cheap: 0.5 ms
+    at 160 × 120), under a Hann window against the edges' leakage. With ``turn``, a turn about
+    the image centre first: the spectra's magnitudes, which a shift leaves alone, are turned by
+    as much, and their polar resampling turns that into a shift along the angle, measured by
+    phase correlation too (Reddy & Chatterji 1996, "An FFT-based technique for translation,
+    rotation, and scale-invariant image registration"; 2 ms at 120 × 120); a magnitude is the
+    same turned by 180°, so both turns are tried and the one whose shift correlates best kept.
+    None when the peak is too weak to be a motion (`MIN_SHIFT_RESPONSE`).
     """
     small: list[ImageArray] = [before, after]
     for _ in range(halvings):
         small = [cv2.pyrDown(image) for image in small]
-    height, width = small[0].shape[:2]
+    first, second = (np.asarray(image, np.float32) for image in small)
+    height, width = first.shape[:2]
     window = cv2.createHanningWindow((width, height), cv2.CV_32F)
-    (dx, dy), response = cv2.phaseCorrelate(small[0].astype(np.float32),
-                                            small[1].astype(np.float32), window)
+    centre = ((width - 1) / 2, (height - 1) / 2)
+    best: tuple[float, float, float, float] | None = None  # response, degrees, dx, dy
+    for degrees in (_spectral_turns(first, second) if turn else (0.0,)):
+        turned = (first if degrees == 0.0 else
+                  cv2.warpAffine(first, cv2.getRotationMatrix2D(centre, degrees, 1.0),
+                                 (width, height)))
+        (dx, dy), response = cv2.phaseCorrelate(turned, second, window)
+        if best is None or response > best[0]:
+            best = (response, degrees, dx, dy)
+    assert best is not None
+    response, degrees, dx, dy = best
     if not response >= MIN_SHIFT_RESPONSE:
         return None
-    return dx * 2 ** halvings, dy * 2 ** halvings
+    factor = 2 ** halvings
+    full_centre = ((before.shape[1] - 1) / 2, (before.shape[0] - 1) / 2)
+    motion = np.vstack([cv2.getRotationMatrix2D(full_centre, degrees, 1.0), [0.0, 0.0, 1.0]])
+    motion[:2, 2] += dx * factor, dy * factor
+    return np.asarray(motion, np.float64)
+
+
+def _spectral_turns(first: NDArray[np.float32], second: NDArray[np.float32]
+                    ) -> tuple[float, float]:
+    """Return the two turns (degrees, 180° apart) carrying ``first`` to ``second``.
+
+    Measured on the central squares of the images: their windowed log spectra, centred,
+    resampled to polar coordinates (rows: angle; columns: radius, without the lowest tenth,
+    where the window leaks, and beyond half, where the corners' noise is), phase-correlated
+    along the angle.
+    """
+    height, width = first.shape[:2]
+    side = min(height, width)
+    y0, x0 = (height - side) // 2, (width - side) // 2
+    window = cv2.createHanningWindow((side, side), cv2.CV_32F)
+    polar = []
+    for image in (first, second):
+        square = image[y0:y0 + side, x0:x0 + side] * window
+        spectrum = np.log1p(np.abs(np.fft.fftshift(np.fft.fft2(square)))).astype(np.float32)
+        resampled = cv2.warpPolar(spectrum, (side, side), (side / 2, side / 2), side / 2,
+                                  cv2.WARP_POLAR_LINEAR)
+        polar.append(np.ascontiguousarray(resampled[:, side // 10:side // 2]))
+    (_, rows), _ = cv2.phaseCorrelate(polar[0], polar[1])
+    degrees = -rows * 360.0 / side  # the content turns against the spectrum's polar rows
+    return degrees, degrees + 180.0
 
 
 def spread_subset(xy: FloatArray, size: tuple[int, int], limit: int,

@@ -296,3 +296,17 @@ def test_a_turn_the_prior_is_unsure_of_is_measured_and_followed(scene):
     assert len(tracked_xy) > 0.3 * len(frame_xy)  # a turned frame shares part of the view
     error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, turned, tracked_map_xy), axis=1)
     assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5
+
+
+def test_points_that_cannot_be_followed_are_counted_and_the_frame_is_detected(scene):
+    """A blank frame (a lens cap, a camera fault) after an anchor: counted, never a pose."""
+    flight = FlightLocalizer(Localizer(scene.map_view, scene.camera, 'ORB'), cache_dir='')
+    for k in range(3):  # a global search, a prior-aided detection that anchors, a tracked frame
+        truth = _pose(scene, k)
+        outcome = flight.localize(scene.renderer.render(truth), 0.05 * k)
+        assert outcome.localized, (k, outcome.result.failure)
+    assert outcome.mode == 'track' and flight.counts.track_lost == 0
+    blank = np.full_like(scene.renderer.render(_pose(scene, 3)), 128)
+    outcome = flight.localize(blank, 0.15)
+    assert flight.counts.track_lost == 1
+    assert outcome.mode == 'prior' and not outcome.localized  # detected instead, and no fix

@@ -195,6 +195,8 @@ class FlightCounts:
     gated: int = 0
     #: Tracked frames that failed (a detection then ran on the frame).
     track_failed: int = 0
+    #: Frames into which the points could not be followed (a detection then ran on the frame).
+    track_lost: int = 0
     #: Re-anchors detected in the background and anchored on (`TrackingConfig.background`).
     reanchored: int = 0
     #: ... and those that gave no fix: a disagreement with the track (gated: the track is
@@ -387,6 +389,7 @@ class FlightLocalizer:
                 followed = points.follow(gray, predicted, *search)
         timer.lap('detect')
         if followed is None:
+            self.counts.track_lost += 1
             return None
         frame_xy, map_xy = followed
         level = self.index.levels[0]

@@ -66,6 +66,8 @@ class DatasetEvaluation:
                          + f"; frames by mode: {modes}; gated {counts.get('gated', 0)}"
                          + (f"; tracked frames failed {counts['track_failed']}"
                             if counts.get('track_failed') else '')
+                         + (f"; points lost {counts['track_lost']}"
+                            if counts.get('track_lost') else '')
                          + (f"; re-anchored in the background {counts['reanchored_in_background']}"
                             f" (failed {counts.get('background_reanchor_failed', 0)})"
                             if counts.get('reanchored_in_background')

@@ -307,6 +307,7 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
     return AlgorithmReport(localizer.algorithm.name, tuple(records), damage, 'flight',
                            inputs_used, {'modes': dict(counts.modes), 'gated': counts.gated,
                                          'track_failed': counts.track_failed,
+                                         'track_lost': counts.track_lost,
                                          'reanchored_in_background': counts.reanchored,
                                          'background_reanchor_failed': counts.reanchor_failed,
                                          'refused': dict(counts.refused | hints.refused)})

@@ -256,8 +256,8 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
     localized = [r for r in rows if r['localized'] == '1']
     assert len(localized) >= 20
     without_truth = [r['stamp'] for r in localized if r['position_error_rel_height'] == 'nan']
-    assert without_truth == [], (without_truth, rows[0]['stamp'], rows[-1]['stamp'],
-                                 graph.output()[1][-3000:])
+    assert without_truth == [], (f"{without_truth}, rows {rows[0]['stamp']} to "
+                                 f"{rows[-1]['stamp']}\n{graph.log()}")
     assert max(float(r['position_error_rel_height']) for r in localized) < 0.01
     # each localized row carries its pose's σ (x, y, z, yaw), finite and small for this hover
     for row in localized:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -65,6 +66,38 @@ def test_a_frame_smeared_along_one_direction_is_told_from_the_map_and_a_grainy_g
     # a ground with a grain of its own (rows): as directional in the map as in the frame
     rows = cv2.filter2D(ground, -1, smear)
     assert blur_ratio(rows, rows, np.eye(3)) == pytest.approx(1.0, abs=0.05)
+
+
+def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():
+    """The filled polygon against each half-resolution pixel's centre through H."""
+    from feature_localizer.core.integrity import _seen_at_half
+
+    rng = np.random.default_rng(8)
+    width, height, map_w, map_h = 752, 480, 900, 700
+    half_w, half_h = (width + 1) // 2, (height + 1) // 2
+    xs, ys = np.meshgrid(np.arange(half_w) * 2.0 + 0.5, np.arange(half_h) * 2.0 + 0.5)
+    kinds = set()
+    for _ in range(200):
+        # a frame turned, scaled and shifted on the map, some seeing its edge or the horizon
+        angle, scale = rng.uniform(0, 2 * np.pi), rng.uniform(0.5, 2.0)
+        H = np.array([[scale * np.cos(angle), -scale * np.sin(angle), rng.uniform(-400, 900)],
+                      [scale * np.sin(angle), scale * np.cos(angle), rng.uniform(-400, 700)],
+                      [rng.uniform(-2e-3, 2e-3), rng.uniform(-2e-3, 2e-3), 1.0]])
+        w = H[2, 0] * xs + H[2, 1] * ys + H[2, 2]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            mx = (H[0, 0] * xs + H[0, 1] * ys + H[0, 2]) / w
+            my = (H[1, 0] * xs + H[1, 1] * ys + H[1, 2]) / w
+            truth = ((w > 0) & (mx >= -0.5) & (mx <= map_w - 0.5) & (my >= -0.5)
+                     & (my <= map_h - 0.5))
+        seen = _seen_at_half(H, map_w, map_h, width, height) == 255
+        assert seen.shape == truth.shape
+        kinds.add((bool(truth.all()), bool(truth.any()), bool((w <= 0).any())))
+        # they differ only along the outline (the rasterizer's rounding): within two pixels
+        band = np.ones((5, 5), np.uint8)
+        inner = cv2.erode(truth.astype(np.uint8), band).astype(bool)
+        outer = cv2.dilate(truth.astype(np.uint8), band).astype(bool)
+        assert seen[inner].all() and not seen[~outer].any()
+    assert (False, True, True) in kinds and (False, True, False) in kinds  # both were met
 
 
 def test_protection_level_is_k_sigma_along_the_worst_direction():

@@ -140,7 +140,7 @@ def test_tracked_frames_are_as_right_as_detected_ones_and_reanchor_at_the_minimu
         for k in range(16):
             truth = _pose(scene, k)
             height = float(truth.t[2])
-            stamp = 0.05 * k + (1.0 if k >= 12 else 0.0)  # a 1 s gap before frame 12
+            stamp = 0.05 * k + (2.0 if k >= 12 else 0.0)  # a 2 s gap before frame 12
             outcome = flight.localize(scene.renderer.render(truth), stamp,
                                       Hints(truth.R, 2.0, height, 0.02 * height))
             modes.append(outcome.mode)
@@ -198,6 +198,58 @@ def test_points_followed_through_a_turn_do_not_drift_from_their_map_pixels(scene
             tracked_xy - _true_frame_xy(scene, pose(k), map_xy), axis=1))))
     assert max(medians) < 0.2
     assert np.mean(medians[-10:]) < 1.2 * np.mean(medians[:10])  # no drift as it turns
+
+
+def test_points_that_leave_the_view_do_not_count_as_lost(scene):
+    """A pass that carries two thirds of the anchored points out of the frame.
+
+    The kept share (`TrackingConfig.min_kept_share`, 0.4) is of the points still in view: the
+    track goes on while the others leave, on the points that stay, exactly; a frame the points
+    cannot be found in (blank) still loses it.
+    """
+    step_m = 25.0 * 1.5 * scene.map_view.gsd_m  # 25 frame pixels a frame, sideways
+
+    def pose(k):
+        return nadir_camera_pose(-0.3 + step_m * k, 0.1, scene.height_at_scale(1.5), 0.0)
+
+    def to_map(k):
+        return scene.map_view.homography_from(pose(k), scene.camera.K)
+
+    rng = np.random.default_rng(3)
+    frame_xy = rng.uniform([20, 20], [730, 460], size=(300, 2))
+    points = AnchoredPoints(TrackingConfig())
+    anchor = scene.renderer.render(pose(0))
+    points.anchor(anchor, frame_xy, to_map(0))
+    for k in range(1, 21):  # 500 px: about a third of the points still in view
+        followed = points.follow(scene.renderer.render(pose(k)), to_map(k))
+        assert followed is not None, k
+        tracked_xy, map_xy = followed
+        error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, pose(k), map_xy), axis=1)
+        assert np.median(error) < 0.2, k
+    assert len(tracked_xy) < 0.4 * len(frame_xy)  # fewer than the share of all anchored
+    assert points.follow(np.zeros_like(anchor), to_map(21)) is None  # truly lost: dropped
+    assert not points.active
+
+
+def test_the_re_anchoring_thread_runs_at_a_lower_priority_than_the_caller():
+    import os
+    import threading
+
+    from feature_localizer.core.background_detection import (
+        BACKGROUND_NICENESS,
+        BackgroundDetection,
+    )
+
+    def niceness(_item):
+        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    background = BackgroundDetection()
+    background.start(niceness, None)
+    done = background.poll(wait=True)
+    background.close()
+    assert done is not None
+    own = niceness(None)
+    assert done[1] == min(19, own + BACKGROUND_NICENESS) and niceness(None) == own
 
 
 def test_spread_subset_takes_every_part_of_the_frame_before_a_crowded_one():
@@ -273,9 +325,27 @@ def test_reanchoring_in_the_background_gives_every_frame_a_tracked_pose(scene):
         modes.append(outcome.mode)
         k += 1
     flight.close()
-    assert modes[:2] == ['global', 'prior']  # the global fix is not anchored on; the next is
-    assert set(modes[2:]) == {'track'}  # and from then on, nothing waits for a detection
+    # the global fix anchors provisionally: the next frames are tracked from it while a
+    # prior-aided detection re-anchors, and from then on nothing waits for a detection
+    assert modes[0] == 'global' and set(modes[1:]) == {'track'}
     assert flight.counts.reanchor_failed == 0
+
+
+def test_a_global_fix_is_re_anchored_at_once_in_order_and_tracked_from_in_the_background(scene):
+    """In order, the frame after a global fix is detected with its prior (and anchors)."""
+    modes = {}
+    for background in (False, True):
+        flight = _flight(scene, TrackingConfig(background=background))
+        seen = []
+        for k in range(4):
+            truth = _pose(scene, k)
+            outcome = flight.localize(scene.renderer.render(truth), 0.05 * k, _hints(truth))
+            assert outcome.localized, (background, k, outcome.result.failure)
+            seen.append(outcome.mode)
+        flight.close()
+        modes[background] = seen
+    assert modes[False] == ['global', 'prior', 'track', 'track']
+    assert modes[True] == ['global', 'track', 'track', 'track']
 
 
 def test_a_turn_the_prior_is_unsure_of_is_measured_and_followed(scene):

@@ -360,7 +360,8 @@ class FlightLocalizer:
         instead; with `TrackingConfig.background`, one that will soon be due
         (`wants_anchor_soon`) starts its detection on a second thread and tracks the frame
         still; the result anchors a later frame (`_take_background_anchor`), and is waited
-        for only when the points can no longer be followed without it.
+        for only when the points can no longer be followed, or localize the frame, without
+        it: the frame is then tracked from the new anchor.
         """
         points = self._points
         if points is None or not points.active:
@@ -379,17 +380,33 @@ class FlightLocalizer:
             self._background.start(self._detect_item, (frame, prior))
         timer = StageTimer()
         gray = to_gray_uint8(frame)
-        localizer = self.localizer
-        predicted = self._predicted_homography(prior)
-        search = (self._search_frame_px(prior), 3.0 * prior.sigma_yaw_deg)
-        followed = points.follow(gray, predicted, *search)
-        if followed is None and self._background.pending:
-            self._take_background_anchor(wait=True)  # the track cannot go on without it
-            if points.active:
-                followed = points.follow(gray, predicted, *search)
-        timer.lap('detect')
+        followed = self._followed(gray, prior, timer)
+        if ((followed is None or not followed[0].localized) and self._background.pending
+                and self._take_background_anchor(wait=True) and points.active):
+            followed = self._followed(gray, prior, timer)  # from the new anchor
         if followed is None:
             self.counts.track_lost += 1
+            return None
+        outcome, inlier_mask = followed
+        if not outcome.localized:
+            points.reset()
+            self.counts.track_failed += 1
+            return None
+        points.keep_inliers(inlier_mask, outcome.result.spread)
+        return outcome
+
+    def _followed(self, gray: NDArray[np.uint8], prior: Prior, timer: StageTimer
+                  ) -> tuple[FlightResult, NDArray[np.bool_]] | None:
+        """Follow the points into ``gray`` and localize (gated); the outcome, the inliers' mask.
+
+        None when they could not be followed (`tracking.AnchoredPoints.follow`).
+        """
+        assert self._points is not None
+        localizer = self.localizer
+        search = (self._search_frame_px(prior), 3.0 * prior.sigma_yaw_deg)
+        followed = self._points.follow(gray, self._predicted_homography(prior), *search)
+        timer.lap('detect')
+        if followed is None:
             return None
         frame_xy, map_xy = followed
         level = self.index.levels[0]
@@ -400,13 +417,8 @@ class FlightLocalizer:
         result = localizer.pose_from_match(MatchSpace.identity(gray, level.image),
                                            FeatureMatch(frame_xy, map_xy, estimate), counts,
                                            timer, 'flight', self._anchor_covariance)
-        outcome = self._gated(FlightResult(result, 'track', prior, level.index))
-        if not outcome.localized:
-            points.reset()
-            self.counts.track_failed += 1
-            return None
-        points.keep_inliers(estimate.inlier_mask, outcome.result.spread)
-        return outcome
+        return (self._gated(FlightResult(result, 'track', prior, level.index)),
+                estimate.inlier_mask)
 
     def _search_frame_px(self, prior: Prior) -> float:
         """How far the prior's prediction of the frame may be off: 3 σ of position, frame px.
@@ -419,23 +431,26 @@ class FlightLocalizer:
                 * self.localizer.frame_camera.mean_focal_px)
 
     def _anchor(self, frame: ImageArray, outcome: FlightResult) -> None:
-        """Anchor the track on a prior-aided fix's inliers.
+        """Anchor the track on a fix's inliers.
 
-        Not on a global search's: matched without a prior, against a whole level, it is
-        rougher than a windowed detection, and every tracked frame would carry its error; the
-        next frame is detected with the prior it gives, and anchors.
+        A global search's anchors provisionally (`tracking.AnchoredPoints.anchor`): matched
+        without a prior, against a whole level, it is rougher than a windowed detection, so
+        a prior-aided detection with the prior it gives re-anchors at once: in order on the
+        next frame; in the background while the frames meanwhile are tracked from it (with
+        its covariance), rather than dropped while the camera goes on.
         """
         points = self._points
         if points is None:
             return
         result = outcome.result
         frame_xy, inliers = result.matched_frame_xy, result.inlier_mask
-        if (outcome.mode != 'prior' or not result.localized or frame_xy is None or inliers is None
+        if (not result.localized or frame_xy is None or inliers is None
                 or result.T_world_cam is None or result.covariance is None):
             points.reset()
             return
         points.anchor(to_gray_uint8(frame), frame_xy[inliers],
-                      self._homography_at(result.T_world_cam))
+                      self._homography_at(result.T_world_cam),
+                      provisional=outcome.mode != 'prior')
         self._anchor_covariance = result.covariance.covariance
 
     def _detect_item(self, item: tuple[ImageArray, Prior]) -> FlightResult:
@@ -443,8 +458,10 @@ class FlightLocalizer:
         frame, prior = item
         return self._with_prior(frame, prior)
 
-    def _take_background_anchor(self, wait: bool = False) -> None:
+    def _take_background_anchor(self, wait: bool = False) -> bool:
         """Anchor on the background detection if it is done (or once done, with ``wait``).
+
+        Return whether it anchored.
 
         Its frame is older than the next one tracked: the anchor is warped to each frame by
         the prior's prediction, so that does not matter. A detection the gate refused
@@ -454,16 +471,17 @@ class FlightLocalizer:
         """
         done = self._background.poll(wait)
         if done is None or self._points is None:
-            return
+            return False
         (frame, _), outcome = done
         if outcome.localized:
             self.counts.reanchored += 1
             self._anchor(frame, outcome)
-            return
+            return True
         self.counts.reanchor_failed += 1
         if outcome.result.check == 'gate':
             self.counts.gated += 1
             self._points.reset()
+        return False
 
     def _account(self, outcome: FlightResult, stamp: float) -> None:
         self.counts.modes[outcome.mode] += 1

@@ -232,19 +232,43 @@ def _seen_at_half(H: FloatArray, map_width: int, map_height: int, width: int,
                   height: int) -> NDArray[np.uint8]:
     """255 where a pixel of the frame at half resolution (`cv2.pyrDown`'s) sees the map.
 
-    Computed from the pixels' centres through ``H``, not by warping an image of the map's
-    size: its cost does not grow with the map.
+    A pixel sees the map when ``H`` puts its centre in front of the camera (w > 0) and
+    within the map's pixels: five half-planes of the frame's pixels, since each bound on
+    ``H``'s output times w is linear in them. Their intersection with the frame is a convex
+    polygon (Sutherland–Hodgman), filled: the cost grows neither with the map nor with the
+    frame's pixels.
     """
     half_w, half_h = (width + 1) // 2, (height + 1) // 2
-    xs = (np.arange(half_w, dtype=np.float64) * 2.0 + 0.5)[np.newaxis, :]
-    ys = (np.arange(half_h, dtype=np.float64) * 2.0 + 0.5)[:, np.newaxis]
-    (a, b, c), (d, e, f), (g, h, i) = np.asarray(H, np.float64)
-    w = g * xs + h * ys + i
-    with np.errstate(divide='ignore', invalid='ignore'):
-        mx, my = (a * xs + b * ys + c) / w, (d * xs + e * ys + f) / w
-        inside = ((w > 0) & (mx >= -0.5) & (mx <= map_width - 0.5) & (my >= -0.5)
-                  & (my <= map_height - 0.5))
-    return np.where(inside, 255, 0).astype(np.uint8)
+    to_frame = np.array([[2.0, 0.0, 0.5], [0.0, 2.0, 0.5], [0.0, 0.0, 1.0]])
+    x_row, y_row, w_row = np.asarray(H, np.float64) @ to_frame  # of half-resolution pixels
+    half_planes = (w_row, x_row + 0.5 * w_row, (map_width - 0.5) * w_row - x_row,
+                   y_row + 0.5 * w_row, (map_height - 0.5) * w_row - y_row)
+    last_x, last_y = half_w - 1.0, half_h - 1.0  # the pixels' centres: what is filled
+    polygon = np.array([[0.0, 0.0], [last_x, 0.0], [last_x, last_y], [0.0, last_y]])
+    for plane in half_planes:
+        polygon = _clipped(polygon, plane)
+    seen = np.zeros((half_h, half_w), np.uint8)
+    if len(polygon) >= 3:
+        shift = 8  # sub-pixel vertices
+        cv2.fillConvexPoly(seen, np.round(polygon * (1 << shift)).astype(np.int32), 255,
+                           cv2.LINE_8, shift)
+    return seen
+
+
+def _clipped(polygon: FloatArray, plane: FloatArray) -> FloatArray:
+    """Return the part of a convex ``polygon`` where ``plane`` · (x, y, 1) ≥ 0."""
+    if len(polygon) == 0:
+        return polygon
+    value = polygon @ plane[:2] + plane[2]
+    kept = []
+    for i in range(len(polygon)):
+        j = (i + 1) % len(polygon)
+        if value[i] >= 0:
+            kept.append(polygon[i])
+        if (value[i] >= 0) != (value[j] >= 0):
+            t = value[i] / (value[i] - value[j])
+            kept.append(polygon[i] + t * (polygon[j] - polygon[i]))
+    return np.array(kept, np.float64).reshape(-1, 2)
 
 
 def protection_level(position_covariance: FloatArray, sigmas: float) -> float:

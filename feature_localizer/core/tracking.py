@@ -45,7 +45,8 @@ class TrackingConfig:
     min_points : int
         Fewest tracked points a frame is localized from.
     min_kept_share : float
-        Smallest share of the anchored points still tracked.
+        Smallest share of the anchored points still tracked, of those the prediction puts
+        inside the frame (a point that left the view was not lost by the tracker).
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
@@ -69,10 +70,12 @@ class TrackingConfig:
         on, and the pose's accuracy with them) asks for a re-anchor at the next frame.
     max_gap_s : float
         A frame more than this after the last fix (a gap in the stream, or every n-th
-        frame evaluated) is detected, not tracked. 1 s, not less: in a node the frame after
-        a slow detection comes as long after it (a prior-aided SIFT detection took 0.7 s in
-        the graph on a busy two-core machine); at 0.5 s that frame was detected too, and
-        the next, and no frame was tracked again (40 poses of 901 at 1×).
+        frame evaluated) is detected, not tracked. 1.5 s, not less: in a node the frame
+        after a slow detection comes as long after it (a prior-aided SIFT detection took
+        0.7 s in the graph on a busy two-core machine; at 0.5 s that frame was detected too,
+        and the next, and no frame was tracked again: 40 poses of 901 at 1×), and so does
+        the frame after the first fix's global search (0.5-1 s: at 1 s it was detected,
+        16 more frames of the start-up without a pose).
     background : bool
         Re-anchor on a second thread while the old anchor's points are still followed
         (`flight.FlightLocalizer`), instead of detecting the frame a re-anchor falls due on.
@@ -89,7 +92,7 @@ class TrackingConfig:
     max_turn_deg: float = 180.0
     max_points: int = 300
     min_spread_share: float = 0.7
-    max_gap_s: float = 1.0
+    max_gap_s: float = 1.5
     background: bool = False
 
     def __post_init__(self) -> None:
@@ -145,7 +148,7 @@ class AnchoredPoints:
         self._frame_xy = np.zeros((0, 2), np.float64)
         self._to_last = np.eye(3)  # anchor frame → the last tracked frame
         self._anchor_to_map = np.eye(3)
-        self._anchored = 0
+        self._anchored_xy = np.zeros((0, 2), np.float64)  # every point the anchor kept
         self._since_anchor = 0
         self._first_spread: float | None = None
         self._due = False
@@ -165,9 +168,9 @@ class AnchoredPoints:
     def wants_anchor(self) -> bool:
         """Whether a re-anchor is due though the points still follow.
 
-        `TrackingConfig.reanchor_every` frames have passed, or the spread has fallen
-        (`keep_inliers`). Done in order, the frame is then detected; in the background, it is
-        tracked while it is detected.
+        `TrackingConfig.reanchor_every` frames have passed, the spread has fallen
+        (`keep_inliers`), or the anchor is provisional (`anchor`). Done in order, the frame
+        is then detected; in the background, it is tracked while it is detected.
         """
         return self.active and (self._due or self._since_anchor >= self.config.reanchor_every)
 
@@ -184,7 +187,7 @@ class AnchoredPoints:
                                 >= max(1, self.config.reanchor_every // 2))
 
     def anchor(self, gray: NDArray[np.uint8], frame_xy: FloatArray,
-               frame_to_map: FloatArray) -> None:
+               frame_to_map: FloatArray, provisional: bool = False) -> None:
         """Start following ``frame_xy`` (pixels of ``gray``, a fix's inliers).
 
         ``frame_to_map`` is the fix's homography (``gray``'s pixels → map pixels, from its
@@ -193,6 +196,9 @@ class AnchoredPoints:
         carries the fix's error (`flight.FlightLocalizer` adds the fix's covariance to its
         own) and not each kept match's keypoint error again. At most
         `TrackingConfig.max_points` are kept, spread over the frame (`spread_subset`).
+        A ``provisional`` anchor (a rougher fix's) wants a re-anchor at once
+        (`wants_anchor`): in order, the next frame is detected; in the background, it is
+        tracked while it is detected.
         """
         frame_xy = np.asarray(frame_xy, np.float64).reshape(-1, 2)
         if len(frame_xy) < self.config.min_points:
@@ -205,10 +211,10 @@ class AnchoredPoints:
         self._frame_xy = self._anchor_xy.copy()
         self._to_last = np.eye(3)
         self._anchor_to_map = np.asarray(frame_to_map, np.float64)
-        self._anchored = len(kept)
+        self._anchored_xy = self._anchor_xy.copy()
         self._since_anchor = 0
         self._first_spread = None
-        self._due = False
+        self._due = provisional
         self._soon = False
 
     def reset(self) -> None:
@@ -219,7 +225,7 @@ class AnchoredPoints:
         self._frame_xy = np.zeros((0, 2), np.float64)
         self._to_last = np.eye(3)
         self._anchor_to_map = np.eye(3)
-        self._anchored = 0
+        self._anchored_xy = np.zeros((0, 2), np.float64)
         self._since_anchor = 0
         self._first_spread = None
         self._due = False
@@ -270,7 +276,7 @@ class AnchoredPoints:
                 warped = warp(guess)
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
         window = (config.window_px, config.window_px)
-        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, *LUCAS_KANADE_STOP)
         forward, ok_forward, _ = cv2.calcOpticalFlowPyrLK(
             warped, gray, start, None, winSize=window,
             maxLevel=config.pyramid_levels, criteria=criteria)
@@ -284,7 +290,8 @@ class AnchoredPoints:
                 & (moved[:, 0] >= 0) & (moved[:, 0] <= width - 1)
                 & (moved[:, 1] >= 0) & (moved[:, 1] <= height - 1))
         kept = int(keep.sum())
-        if kept < max(config.min_points, config.min_kept_share * self._anchored):
+        if kept < max(config.min_points, config.min_kept_share
+                   * self._in_view(np.asarray(guess, np.float64), gray)):
             self.reset()
             return None
         to_now, _ = cv2.findHomography(self._anchor_xy[keep], moved[keep], 0)
@@ -297,6 +304,18 @@ class AnchoredPoints:
         self._frame_xy = moved[keep]
         self._since_anchor += 1
         return self._frame_xy.copy(), self._map_xy.copy()
+
+    def _in_view(self, anchor_to_frame: FloatArray, gray: NDArray[np.uint8]) -> int:
+        """How many of the anchored points ``anchor_to_frame`` puts inside ``gray``.
+
+        Those that left the view were not lost by the tracker: the kept share is of the
+        others, so a track is not dropped only because the camera moved on or turned (the
+        spread falls then, and asks for a re-anchor).
+        """
+        height, width = gray.shape
+        xy = apply_homography(anchor_to_frame, self._anchored_xy)
+        return int(np.sum((xy[:, 0] >= 0) & (xy[:, 0] <= width - 1)
+                          & (xy[:, 1] >= 0) & (xy[:, 1] <= height - 1)))
 
     def keep_inliers(self, mask: NDArray[np.bool_], spread: float | None) -> None:
         """Keep the points ``mask`` selects: the inliers of the tracked frame's homography.
@@ -325,6 +344,11 @@ class AnchoredPoints:
 #: turned 5° moves its corners by under a pixel); beyond it `AnchoredPoints.follow` measures
 #: the turn first.
 LUCAS_KANADE_TURN_DEG = 5.0
+#: Lucas–Kanade's stop at each pyramid level: at most this many iterations, or an update
+#: smaller than this, pixels. The anchor warped by the prediction leaves a motion of a pixel
+#: or two, done in a few iterations: 30 (OpenCV's) took 60 % more time on survey_30hz for
+#: the same accuracy (ORB 0.10 against 0.13 % of height, SIFT 0.05 both; 0.03 px: NEES 3.4).
+LUCAS_KANADE_STOP = (10, 0.01)
 #: Fewest of phase correlation's peak response (of 1) that `image_motion` takes as a motion:
 #: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of
 #: survey_30hz 18 apart 0.29–0.96.

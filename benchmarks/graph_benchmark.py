@@ -52,6 +52,8 @@ from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
 EVALUATOR = 'extractor_descriptor_evaluator_node'
+#: The replay waits for a subscriber here: the benchmark's, once it hears the evaluator.
+READY = '/graph_benchmark/ready'
 
 
 def offline(dataset: Path, algorithm: str, mode: str) -> tuple[float, int, float]:
@@ -87,6 +89,7 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Empty
 
     from feature_localizer.msg import FrameStatistics, FrameTiming
     from feature_localizer.nodes import frame_timing
@@ -106,11 +109,12 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
         if timing.stage == 'replay':
             seen['replayed'].append(frame_timing.nanoseconds(timing.header.stamp))
 
-    node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', lambda m: seen['pose'].append(
-        (frame_timing.nanoseconds(m.header.stamp), time.perf_counter())), 1000)
+    of_evaluator = [node.create_subscription(
+        PoseStamped, f'/{EVALUATOR}/pose', lambda m: seen['pose'].append(
+            (frame_timing.nanoseconds(m.header.stamp), time.perf_counter())), 1000)]
     if latency:
-        node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', seen['stats'].append,
-                                 1000)
+        of_evaluator.append(node.create_subscription(
+            FrameStatistics, f'/{EVALUATOR}/stats', seen['stats'].append, 1000))
     if seconds is not None:
         node.create_subscription(DiagnosticArray, '/diagnostics', memory, 100)
         node.create_subscription(FrameTiming, frame_timing.TOPIC, replayed, frame_timing.QOS)
@@ -122,15 +126,20 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
         '--dataset', str(dataset), '--set', f'bag_replay_node:rate={rate}',
         '--set', f'{EVALUATOR}:algorithm={algorithm}', '--set', f'{EVALUATOR}:mode={mode}',
         '--set', f"bag_replay_node:wait_for_topics=['{frames_in}', "
-                 f"'/mav/pose_ground_truth', '/{EVALUATOR}/pose']",
+                 f"'/mav/pose_ground_truth', '{READY}']",
         *launch_options,
         *([] if in_process else ['--undistort-node'])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     stop_at = None if seconds is None else time.monotonic() + seconds
+    ready = None
     while graph.poll() is None:
         executor.spin_once(timeout_sec=0.05)
+        if ready is None and all(s.get_publisher_count() > 0 for s in of_evaluator):
+            # matched with the evaluator's publishers: the replay may start (it waits for
+            # this subscriber), and no pose of the first frames is missed here
+            ready = node.create_subscription(Empty, READY, lambda _: None, 1)
         if stop_at is not None and time.monotonic() > stop_at:
             graph.send_signal(signal.SIGINT)
             stop_at = None

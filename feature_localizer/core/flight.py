@@ -106,8 +106,12 @@ GLOBAL_ENOUGH_INLIERS = 100
 #: scale and ORB's 31 px patch.
 SMALL_VIEW_SHARE = 0.25
 SMALL_VIEW_MAGNIFICATION = 2
-#: A level with more features than this is searched with FLANN, not brute force.
-FLANN_ABOVE = 60000
+#: A level with more features than this is searched with FLANN, not brute force. Measured on
+#: global searches of every 150th frame of survey_30hz (levels of 22 000 features): SIFT's took
+#: 580-710 ms by brute force and 120-150 ms with FLANN (its index built once, 200 ms more the
+#: first time), ORB's 370-460 and 240-300 ms, every frame localized, its error against the
+#: ground truth within 0.01 % of height of brute force's (ORB 0.07 %); envelope's alike.
+FLANN_ABOVE = 5000
 
 
 def check_mode(mode: str) -> str:

@@ -140,9 +140,10 @@ def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_pr
     sources = [row['prior_source'] for row in rows]
     wrong_row = next(i for i, source in enumerate(sources) if source.startswith('initialpose'))
     tracked = [source for source, mode in zip(sources[:wrong_row], modes, strict=False)
-               if mode == 'prior']
+               if mode in ('prior', 'track')]
     # the track's prior, its tilt from the bag's IMU, its height from the rangefinder where
-    # that is sharper than the track's (a fix's height is often sharper than 1 % of a range)
+    # that is sharper than the track's (a fix's height is often sharper than 1 % of a range),
+    # for the frames detected with it and those tracked (their detections in the background)
     assert tracked and all(p.startswith('track+imu') for p in tracked)
     assert any(p == 'track+imu+range' for p in tracked)
 

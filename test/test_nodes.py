@@ -217,6 +217,21 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
     assert all(len(f.polygon.points) == 5 for f in footprints)
 
 
+def test_a_flight_mode_node_builds_its_map_index_before_the_first_frame(
+        small_dataset, ros_context, spin_until, start_process):
+    """Undistorting in-process, it knows its camera at start-up: it prepares, unasked."""
+    import rclpy
+
+    node = start_process(installed_executable('extractor_descriptor_evaluator_node'),
+                         '--ros-args', '-p', f'dataset:={small_dataset}', '-p', 'mode:=flight',
+                         '-p', f'undistort_camchain:={small_dataset / "camchain.yaml"}')
+    waiter = rclpy.create_node('preparation_test', context=ros_context)
+    # no frame is ever sent: the index is loaded (and logged) all the same
+    assert spin_until([waiter], lambda: 'map index: ' in node.output()[1], 120), node.log()
+    waiter.destroy_node()
+    assert node.interrupt(60) == 0, node.log()
+
+
 def test_a_paced_replay_warns_of_a_best_effort_frame_subscriber(tmp_path, ros_context,
                                                                  spin_until, start_process):
     import rclpy

@@ -718,6 +718,14 @@ class FlightLocalizer:
                 yield self._solved(features, len(level.features), found, space, timer, mode,
                                    level, None)
 
+    def prepare_global_search(self, hints: Hints | None = None) -> None:
+        """Build the matchers of the levels a global search with ``hints`` would search.
+
+        Else the first global search builds them (FLANN's index of a level: 0.2 s for SIFT).
+        """
+        for scale in self._global_scales(hints):
+            self._global_matcher(self.index.level_for(scale))
+
     def _global_scales(self, hints: Hints | None) -> list[float]:
         if hints is None or hints.height_m is None or not hints.height_m > 0:
             return list(self.config.global_scales)

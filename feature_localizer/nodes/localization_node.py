@@ -38,6 +38,9 @@ to a second before the last one (out of order) or identical to the one before (a
 camera) is a counted skip; a stream that goes further back in time (a looping replay) drops
 the track. Loading the map (and, in flight mode, its
 feature pyramid, cached on disk) is logged with its time and the process's resident memory.
+The worker builds the localizers as soon as it knows the camera (at start-up when it
+undistorts in-process, else at the first camera model) and again after a change of setting,
+before the next frame: the first frame pays only for its own search.
 
 Each ``~/stats`` message carries the frame's way through the graph in wall time (its latency
 fields), from the replay's and the undistortion's ``/frame_timing`` reports
@@ -265,6 +268,7 @@ class LocalizationNode(Node):
         self._mailbox: tuple[bytes, int] | None = None  # a frame, and when it came (ns)
         self._timings = frame_timing.FrameTimings()
         self._mail = threading.Condition()
+        self._prepare_wanted = True  # build the localizers before the first frame
         self._stopping = False
 
         self._stats = self.create_publisher(FrameStatistics, '~/stats', 50)
@@ -360,10 +364,16 @@ class LocalizationNode(Node):
             self._mail.notify()
 
     def _request(self, **changes: Any) -> None:
-        """Ask the worker for changes (`_Requests` fields), in effect from its next frame."""
+        """Ask the worker for changes (`_Requests` fields), in effect from its next frame.
+
+        The worker is woken for them: it builds what they need before the next frame comes.
+        """
         with self._request_lock:
             for name, value in changes.items():
                 setattr(self._requests, name, value)
+        with self._mail:
+            self._prepare_wanted = True
+            self._mail.notify()
 
     def _take_requests(self) -> None:
         """Apply what the callbacks asked for since the last frame (the worker, locked)."""
@@ -381,12 +391,17 @@ class LocalizationNode(Node):
     def _work(self) -> None:
         while True:
             with self._mail:
-                while self._mailbox is None and not self._stopping:
+                while (self._mailbox is None and not self._prepare_wanted
+                       and not self._stopping):
                     self._mail.wait()
-                mail = self._mailbox
-                if self._stopping or mail is None:
+                mail, prepare = self._mailbox, self._prepare_wanted
+                self._mailbox, self._prepare_wanted = None, False
+                if self._stopping:
                     return
-                self._mailbox = None
+            if prepare:
+                self._prepare()
+            if mail is None:
+                continue
             data, received_ns = mail
             taken_ns = time.time_ns()
             try:
@@ -507,6 +522,23 @@ class LocalizationNode(Node):
             self.health.skip('repeated frame', result.failure or '')
         return outcome
 
+    def _prepare(self) -> None:
+        """Take the requests and build the localizers they need, before the next frame.
+
+        At start-up and after each request, so that the first frame (and the first after a
+        change) pays only for its own search: the flight mode's pyramid (from its cache) and
+        its global search's matchers take a few hundred milliseconds, a dozen frames of a
+        30 Hz camera. What fails here fails again at the frame, and is counted there.
+        """
+        try:
+            with self._lock:
+                self._take_requests()
+                if self.frame_model is not None:
+                    self._built_localizer()
+        except Exception as err:  # noqa: BLE001 - the next frame tries again, and says why
+            self.get_logger().warning(f'could not prepare the localizer: '
+                                      f'{type(err).__name__}: {err}')
+
     def _localizer_for(self, frame: Any) -> Localizer | None:
         """Return the localizer for the frame model (built on first use); None to skip."""
         if self.frame_model is None:
@@ -517,6 +549,14 @@ class LocalizationNode(Node):
             self.health.skip('wrong frame size', f'frame is {width}×{height}, camera_info_rect '
                              f'says {self.frame_model.width}×{self.frame_model.height}')
             return None
+        return self._built_localizer()
+
+    def _built_localizer(self) -> Localizer:
+        """Return the localizer for the frame model, and the flight one in flight mode.
+
+        Built if not yet (the caller holds the lock, and has a frame model).
+        """
+        assert self.frame_model is not None
         p = self.parameters
         if self.localizer is None:
             self.localizer = Localizer(
@@ -529,6 +569,7 @@ class LocalizationNode(Node):
             tracking = (TrackingConfig(reanchor_every=p['reanchor_every'], background=True)
                         if p['tracking'] else None)
             self.flight = FlightLocalizer(self.localizer, FlightConfig(tracking=tracking))
+            self.flight.prepare_global_search()
             self.get_logger().info(f'{self.flight.index.report.summary()}; resident memory '
                                    f'{resident_mib():.0f} MiB')
         return self.localizer

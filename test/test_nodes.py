@@ -220,15 +220,24 @@ def test_picture_align_graph_publishes_statistics_and_footprints(small_dataset, 
 def test_a_flight_mode_node_builds_its_map_index_before_the_first_frame(
         small_dataset, ros_context, spin_until, start_process):
     """Undistorting in-process, it knows its camera at start-up: it prepares, unasked."""
+    from rcl_interfaces.msg import Log
     import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile
 
+    listener = rclpy.create_node('preparation_test', context=ros_context)
+    logged = []
+    # /rosout keeps its last messages for late subscribers (transient local)
+    listener.create_subscription(Log, '/rosout', logged.append,
+                                 QoSProfile(depth=1000,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
     node = start_process(installed_executable('extractor_descriptor_evaluator_node'),
                          '--ros-args', '-p', f'dataset:={small_dataset}', '-p', 'mode:=flight',
                          '-p', f'undistort_camchain:={small_dataset / "camchain.yaml"}')
-    waiter = rclpy.create_node('preparation_test', context=ros_context)
     # no frame is ever sent: the index is loaded (and logged) all the same
-    assert spin_until([waiter], lambda: 'map index: ' in node.output()[1], 120), node.log()
-    waiter.destroy_node()
+    assert spin_until([listener], lambda: any(
+        m.name == 'extractor_descriptor_evaluator_node' and m.msg.startswith('map index: ')
+        for m in logged), 120), node.log()
+    listener.destroy_node()
     assert node.interrupt(60) == 0, node.log()
 
 

@@ -77,9 +77,9 @@ class BackgroundDetection(Generic[Item, Result]):
 
 def _yield_to_tracking() -> None:
     """Lower the calling thread's scheduling priority by `BACKGROUND_NICENESS` (Linux)."""
+    thread = threading.get_native_id()
     try:
-        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(),
-                       os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
-                       + BACKGROUND_NICENESS)
+        os.setpriority(os.PRIO_PROCESS, thread,
+                       os.getpriority(os.PRIO_PROCESS, thread) + BACKGROUND_NICENESS)
     except (AttributeError, OSError):  # no per-thread priorities here: run as it is
         pass

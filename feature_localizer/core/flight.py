@@ -38,7 +38,11 @@ from numpy.typing import NDArray
 
 from feature_localizer.core.background_detection import BackgroundDetection
 from feature_localizer.core.features import FeatureAlgorithm, Features, to_gray_uint8
-from feature_localizer.core.footprint import apply_homography, frame_corners
+from feature_localizer.core.footprint import (
+    apply_homography,
+    clipped_to_half_plane,
+    frame_corners,
+)
 from feature_localizer.core.homography import estimate_homography
 from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.localizer import (
@@ -880,15 +884,7 @@ def ground_facing_part(corners: FloatArray, H: FloatArray) -> FloatArray | None:
     w = np.column_stack([corners, np.ones(len(corners))]) @ depth
     if np.all(w >= w_min):
         return corners
-    kept = []
-    for i in range(len(corners)):  # Sutherland–Hodgman against the one half-plane
-        j = (i + 1) % len(corners)
-        if w[i] >= w_min:
-            kept.append(corners[i])
-        if (w[i] >= w_min) != (w[j] >= w_min):
-            t = (w_min - w[i]) / (w[j] - w[i])
-            kept.append(corners[i] + t * (corners[j] - corners[i]))
-    return np.array(kept, np.float64)
+    return clipped_to_half_plane(corners, depth - [0.0, 0.0, w_min])
 
 
 def _warped(gray: NDArray[np.uint8], to_view: FloatArray, size: tuple[int, int],

@@ -73,6 +73,26 @@ def is_convex(points_xy: ArrayLike) -> bool:
     return bool(abs(abs(total) - 2 * np.pi) < 1e-6)
 
 
+def clipped_to_half_plane(polygon: ArrayLike, plane: ArrayLike) -> FloatArray:
+    """Return the part of a convex ``polygon`` (N × 2) where ``plane`` · (x, y, 1) ≥ 0.
+
+    One step of Sutherland–Hodgman clipping (Sutherland & Hodgman 1974, "Reentrant polygon
+    clipping"): the result stays convex, and is empty (0 × 2) when nothing is on that side.
+    """
+    points = np.asarray(polygon, np.float64).reshape(-1, 2)
+    a, b, c = np.asarray(plane, np.float64)
+    value = points @ np.array([a, b]) + c
+    kept = []
+    for i in range(len(points)):
+        j = (i + 1) % len(points)
+        if value[i] >= 0:
+            kept.append(points[i])
+        if (value[i] >= 0) != (value[j] >= 0):
+            t = value[i] / (value[i] - value[j])
+            kept.append(points[i] + t * (points[j] - points[i]))
+    return np.array(kept, np.float64).reshape(-1, 2)
+
+
 def frustum_segments(K: ArrayLike, width: int, height: int, T_world_cam: RigidTransform,
                      far_m: float = 1.0) -> FloatArray:
     """Line segments drawing a camera's viewing pyramid down to the ground plane.

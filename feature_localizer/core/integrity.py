@@ -57,7 +57,12 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from feature_localizer.core.footprint import apply_homography, frame_corners, polygon_area
+from feature_localizer.core.footprint import (
+    apply_homography,
+    clipped_to_half_plane,
+    frame_corners,
+    polygon_area,
+)
 from feature_localizer.core.homography import HomographyConfig, quality_failure, robust_fit
 from feature_localizer.core.pose_refinement import is_usable_covariance
 from feature_localizer.core.rigid_transform import FloatArray
@@ -235,8 +240,8 @@ def _seen_at_half(H: FloatArray, map_width: int, map_height: int, width: int,
     A pixel sees the map when ``H`` puts its centre in front of the camera (w > 0) and
     within the map's pixels: five half-planes of the frame's pixels, since each bound on
     ``H``'s output times w is linear in them. Their intersection with the frame is a convex
-    polygon (Sutherland–Hodgman), filled: the cost grows neither with the map nor with the
-    frame's pixels.
+    polygon (`footprint.clipped_to_half_plane`), filled: the cost grows neither with the map
+    nor with the frame's pixels.
     """
     half_w, half_h = (width + 1) // 2, (height + 1) // 2
     to_frame = np.array([[2.0, 0.0, 0.5], [0.0, 2.0, 0.5], [0.0, 0.0, 1.0]])
@@ -246,29 +251,13 @@ def _seen_at_half(H: FloatArray, map_width: int, map_height: int, width: int,
     last_x, last_y = half_w - 1.0, half_h - 1.0  # the pixels' centres: what is filled
     polygon = np.array([[0.0, 0.0], [last_x, 0.0], [last_x, last_y], [0.0, last_y]])
     for plane in half_planes:
-        polygon = _clipped(polygon, plane)
+        polygon = clipped_to_half_plane(polygon, plane)
     seen = np.zeros((half_h, half_w), np.uint8)
     if len(polygon) >= 3:
         shift = 8  # sub-pixel vertices
         cv2.fillConvexPoly(seen, np.round(polygon * (1 << shift)).astype(np.int32), 255,
                            cv2.LINE_8, shift)
     return seen
-
-
-def _clipped(polygon: FloatArray, plane: FloatArray) -> FloatArray:
-    """Return the part of a convex ``polygon`` where ``plane`` · (x, y, 1) ≥ 0."""
-    if len(polygon) == 0:
-        return polygon
-    value = polygon @ plane[:2] + plane[2]
-    kept = []
-    for i in range(len(polygon)):
-        j = (i + 1) % len(polygon)
-        if value[i] >= 0:
-            kept.append(polygon[i])
-        if (value[i] >= 0) != (value[j] >= 0):
-            t = value[i] / (value[i] - value[j])
-            kept.append(polygon[i] + t * (polygon[j] - polygon[i]))
-    return np.array(kept, np.float64).reshape(-1, 2)
 
 
 def protection_level(position_covariance: FloatArray, sigmas: float) -> float:

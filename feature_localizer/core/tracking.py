@@ -346,8 +346,9 @@ class AnchoredPoints:
 LUCAS_KANADE_TURN_DEG = 5.0
 #: Lucas–Kanade's stop at each pyramid level: at most this many iterations, or an update
 #: smaller than this, pixels. The anchor warped by the prediction leaves a motion of a pixel
-#: or two, done in a few iterations: 30 (OpenCV's) took 60 % more time on survey_30hz for
-#: the same accuracy (ORB 0.10 against 0.13 % of height, SIFT 0.05 both; 0.03 px: NEES 3.4).
+#: or two, done in a few iterations. With 30 (OpenCV's) the median frame of `evaluate --mode
+#: flight` over survey_30hz took 14.7 ms (ORB) and 14.0 (SIFT) against 10.7 and 12.0, and was
+#: no more accurate (ORB 0.13 against 0.10 % of height, SIFT 0.05 both); 0.03 px: NEES 3.4.
 LUCAS_KANADE_STOP = (10, 0.01)
 #: Fewest of phase correlation's peak response (of 1) that `image_motion` takes as a motion:
 #: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of

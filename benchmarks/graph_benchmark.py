@@ -44,6 +44,7 @@ from rclpy.executors import SingleThreadedExecutor
 from feature_localizer.core.flight import FlightLocalizer
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.undistortion import Undistorter
+from feature_localizer.graphs import graph_nodes
 from feature_localizer.io.bag_reader import BagReader
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.image_messages import to_opencv
@@ -52,8 +53,6 @@ from feature_localizer.sim.flight_writer import write_flight
 from feature_localizer.sim.scenario import load_scenario
 
 EVALUATOR = 'extractor_descriptor_evaluator_node'
-#: The replay waits for a subscriber here: the benchmark's, once it hears the evaluator.
-READY = '/graph_benchmark/ready'
 
 
 def offline(dataset: Path, algorithm: str, mode: str) -> tuple[float, int, float]:
@@ -89,11 +88,11 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     """
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
-    from std_msgs.msg import Empty
 
     from feature_localizer.msg import FrameStatistics, FrameTiming
     from feature_localizer.nodes import frame_timing
     from feature_localizer.nodes.health import RESIDENT_MEMORY
+    from feature_localizer.nodes.readiness import InputsMatched
 
     rclpy.init()
     node = rclpy.create_node('graph_benchmark')
@@ -118,34 +117,38 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     if seconds is not None:
         node.create_subscription(DiagnosticArray, '/diagnostics', memory, 100)
         node.create_subscription(FrameTiming, frame_timing.TOPIC, replayed, frame_timing.QOS)
-    frames_in = load_dataset(dataset).image_topic
-    if not in_process:
-        frames_in = frames_in.rsplit('/', 1)[0] + '/image_rect'
+    # the replay also waits until this node hears the evaluator: no pose of the first frames
+    # is missed here
+    matched = InputsMatched(node)
+    for subscription in of_evaluator:
+        matched.watch(subscription)
     graph = subprocess.Popen([
         shutil.which('feature-localizer') or 'feature-localizer', 'launch', 'evaluator',
         '--dataset', str(dataset), '--set', f'bag_replay_node:rate={rate}',
         '--set', f'{EVALUATOR}:algorithm={algorithm}', '--set', f'{EVALUATOR}:mode={mode}',
-        '--set', f"bag_replay_node:wait_for_topics=['{frames_in}', "
-                 f"'/mav/pose_ground_truth', '{READY}']",
+        '--set', 'bag_replay_node:wait_for_nodes='
+                 f'{_nodes_to_wait_for(dataset, in_process, node.get_fully_qualified_name())}',
         *launch_options,
         *([] if in_process else ['--undistort-node'])],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     stop_at = None if seconds is None else time.monotonic() + seconds
-    ready = None
     while graph.poll() is None:
         executor.spin_once(timeout_sec=0.05)
-        if ready is None and all(s.get_publisher_count() > 0 for s in of_evaluator):
-            # matched with the evaluator's publishers: the replay may start (it waits for
-            # this subscriber), and no pose of the first frames is missed here
-            ready = node.create_subscription(Empty, READY, lambda _: None, 1)
         if stop_at is not None and time.monotonic() > stop_at:
             graph.send_signal(signal.SIGINT)
             stop_at = None
     node.destroy_node()
     rclpy.shutdown()
     return seen
+
+
+def _nodes_to_wait_for(dataset: Path, in_process: bool, also: str) -> list[str]:
+    """Return the nodes the evaluator graph's replay waits for (`graphs`), and ``also``."""
+    replay = next(spec for spec in graph_nodes('evaluator', dataset, in_process)
+                  if spec.executable == 'bag_replay_node')
+    return [*replay.parameters['wait_for_nodes'], also]
 
 
 def _per_loop(stamps: list[int]) -> list[int]:

@@ -73,11 +73,14 @@ def graph_nodes(graph: str, dataset: str | Path, undistort_in_process: bool | No
                          f'{image_topic} holds {frames.msgtype}')
     rect = [('image_rect', f'{camera_ns}/image_rect'),
             ('camera_info_rect', f'{camera_ns}/camera_info_rect')]
-    # the replay starts once the graph's inputs have subscribers, so no frame is lost
+    # the replay starts once the graph's inputs have subscribers and the nodes on the way to the
+    # poses have said theirs are matched (`readiness`), so that no frame is lost
     wait_for = [image_topic] if undistort_in_process else [image_topic, f'{camera_ns}/image_rect']
     localizing_node = ('picture_align_node' if graph == 'picture_align'
                        else 'extractor_descriptor_evaluator_node')
-    replay = NodeSpec('bag_replay_node', {'bag': root, 'wait_for_topics': wait_for})
+    waiting_nodes = [f'/{localizing_node}']
+    replay = NodeSpec('bag_replay_node', {'bag': root, 'wait_for_topics': wait_for,
+                                          'wait_for_nodes': waiting_nodes})
     frames_in: dict[str, str | list[str]] = {}
     if paced:
         replay.parameters['pace_topic'] = f'/{localizing_node}/stats'
@@ -88,6 +91,7 @@ def graph_nodes(graph: str, dataset: str | Path, undistort_in_process: bool | No
         localizing['undistort_camchain'] = camchain
         rect = [('image_raw', image_topic)]
     else:
+        waiting_nodes.append('/image_undistort_node')
         front = [NodeSpec('image_undistort_node',
                           {'camchain_file': camchain,
                            'input_type': frames.msgtype.rsplit('/', 1)[-1], **frames_in},
@@ -105,4 +109,5 @@ def graph_nodes(graph: str, dataset: str | Path, undistort_in_process: bool | No
     visualisation = NodeSpec('camera_visualisation_node', {'dataset': root},
                              [('estimated_pose', '/extractor_descriptor_evaluator_node/pose')])
     wait_for += [folder.mocap_topic, '/mav/pose_ground_truth']
+    waiting_nodes.append(f'/{transform.executable}')
     return [evaluator, transform, visualisation, *front, replay]

@@ -58,6 +58,7 @@ class FlightFeed:
         from sensor_msgs.msg import CameraInfo, Image
 
         from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
+        from feature_localizer.nodes.readiness import AnnouncedNodes
 
         folder = load_dataset(dataset)
         undistorter = Undistorter(folder.camera)
@@ -72,10 +73,17 @@ class FlightFeed:
         self.infos = node.create_publisher(CameraInfo, '/cam0/camera_info_rect', 10)
         self.poses = node.create_publisher(PoseStamped, '/mav/pose_ground_truth',
                                            GROUND_TRUTH_QOS)
+        self._announced = AnnouncedNodes(node)
 
     def matched(self) -> bool:
-        """Whether the node under test subscribes every topic this feed publishes."""
-        return all(p.get_subscription_count() > 0 for p in (self.images, self.infos, self.poses))
+        """Whether each link to the evaluator is matched on both sides.
+
+        This feed's publishers see the evaluator's subscriptions, and the evaluator has said
+        that its subscriptions see them (`readiness`): on a busy machine the two sides are
+        seconds apart, and a frame sent before the second was lost.
+        """
+        return (all(p.get_subscription_count() > 0 for p in (self.images, self.infos, self.poses))
+                and not self._announced.missing([f'/{EVALUATOR}']))
 
     def frame(self, index: int, shift_s: float = 0.0) -> float:
         """Publish frame ``index`` (its stamp moved by ``shift_s``); return its stamp."""

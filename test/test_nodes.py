@@ -275,6 +275,52 @@ def test_a_paced_replay_warns_of_a_best_effort_frame_subscriber(tmp_path, ros_co
     assert 'played 3 messages of 1 topics' in err, err
 
 
+def test_the_replay_waits_for_the_nodes_it_is_told_to_until_their_inputs_are_matched(
+        tmp_path, ros_context, spin_until, start_process):
+    """``wait_for_nodes``: a node's word (`readiness`) that its inputs have their publishers."""
+    import rclpy
+    from sensor_msgs.msg import Image
+    from std_msgs.msg import Empty
+
+    from feature_localizer.nodes.readiness import InputsMatched
+
+    bag = tmp_path / 'flight.bag'
+    with BagWriter(bag, 'ros1') as writer:
+        for i in range(5):
+            stamp = 5 * 10**9 + i * 50_000_000
+            writer.write('/cam0/image_raw', stamp, writer.build.image(
+                stamp, 'cam0', np.full((120, 160), i, np.uint8), 'mono8'))
+    node = rclpy.create_node('readiness_test', context=ros_context)
+    matched = InputsMatched(node)
+    # frames are taken in the same executor as the announcement: the order here is exact
+    frames = []
+    node.create_subscription(Image, '/cam0/image_raw',
+                             lambda m: frames.append(matched.announced), 50)
+    matched.watch(node.create_subscription(Empty, '/readiness_test/input', lambda _: None, 1))
+    replay = start_process(
+        installed_executable('bag_replay_node'), '--ros-args', '-p', f'bag:={bag}',
+        '-p', "wait_for_topics:=['/cam0/image_raw']",
+        '-p', "wait_for_nodes:=['/readiness_test']")
+    # the replay is up and its frames' topic has this subscriber: only the word is missing
+    assert spin_until([node], lambda: node.count_publishers('/cam0/image_raw') > 0, 60)
+    assert not matched.announced
+    node.create_publisher(Empty, '/readiness_test/input', 1)
+    assert spin_until([node], lambda: len(frames) == 5, 60), replay.log()
+    assert frames == [True] * 5  # every frame came after the announcement (taken in order)
+    assert replay.wait() == 0
+    assert 'still waiting' not in replay.output()[1]
+
+    # a node that never says so is waited for wait_timeout, then named (the part of this test
+    # that fails when the replay does not wait: above, the frames may come late anyway)
+    silent = start_process(
+        installed_executable('bag_replay_node'), '--ros-args', '-p', f'bag:={bag}',
+        '-p', "wait_for_nodes:=['/never_ready']", '-p', 'wait_timeout:=0.5')
+    assert silent.wait(60) == 0
+    assert ('still waiting for /never_ready (its inputs) after 0.5 s; playing anyway'
+            in silent.output()[1]), silent.log()
+    node.destroy_node()
+
+
 def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context, spin_until,
                                                     start_process):
     """SIFT takes longer than the 20 Hz camera's frame period: at the bag's times it drops."""

@@ -14,6 +14,9 @@ Parameters (read-only unless marked live):
   first frame. For a topic this node plays, that is a subscription its publisher is matched
   with (DDS has connected the two, so the first message reaches it), not merely one the graph
   knows of.
+- ``wait_for_nodes``: nor before each of these nodes (fully qualified names) has said its
+  inputs are matched (`feature_localizer.nodes.readiness`), within the same ``wait_timeout``:
+  the links between other nodes (undistortion → evaluator) are then connected too.
 - ``exit_when_done``: end the process when the bag is played (default true).
 - ``pace_topic``: play the frames as fast as the graph takes them instead of at their times: a
   ``FrameStatistics`` topic (a localizing node's ``~/stats``); at most ``pace_ahead`` frames
@@ -66,6 +69,7 @@ from feature_localizer.nodes.parameters import (
     positive,
 )
 from feature_localizer.nodes.qos import MOCAP_DEPTH
+from feature_localizer.nodes.readiness import AnnouncedNodes
 
 NODE_NAME = 'bag_replay_node'
 #: Longest single sleep while waiting for a message's time, so a stop request is seen quickly.
@@ -86,7 +90,10 @@ PARAMETERS = (
                   read_only=True),
     ParameterSpec('wait_for_topics', [], 'topics that must have a subscriber before playing',
                   read_only=True),
-    ParameterSpec('wait_timeout', 30.0, 'longest wait for wait_for_topics, seconds',
+    ParameterSpec('wait_for_nodes', [], 'nodes (fully qualified names) that must have said '
+                  'their inputs are matched before playing', read_only=True),
+    ParameterSpec('wait_timeout', 30.0, 'longest wait for wait_for_topics and wait_for_nodes, '
+                  'seconds',
                   read_only=True, low=0.0, check=finite),
     ParameterSpec('exit_when_done', True, 'end the process when the bag is played',
                   read_only=True),
@@ -172,6 +179,7 @@ class BagReplayNode(Node):
         p = self.parameters
         self.start_offset, self.loop = p['start_offset'], p['loop']
         self.publish_clock, self.wait_for_topics = p['publish_clock'], p['wait_for_topics']
+        self.wait_for_nodes = p['wait_for_nodes']
         self.wait_timeout, self.exit_when_done = p['wait_timeout'], p['exit_when_done']
         self.bag_path = find_bag(Path(p['bag'])) if is_dataset(p['bag']) else Path(p['bag'])
         with BagReader(self.bag_path) as reader:
@@ -219,6 +227,7 @@ class BagReplayNode(Node):
             self._pacer = FramePacer(p['pace_ahead'], p['pace_timeout'])
             self._pace_in = self.create_subscription(FrameStatistics, p['pace_topic'],
                                                      self._on_report, 50)
+        self._announced = AnnouncedNodes(self) if self.wait_for_nodes else None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
@@ -253,10 +262,13 @@ class BagReplayNode(Node):
             waiting = [t for t in self.wait_for_topics if not self._subscribed(t)]
             if self._pacer is not None and self._pace_in.get_publisher_count() == 0:
                 waiting.append(f"{self.parameters['pace_topic']} (its publisher)")
+            if self._announced is not None:
+                waiting += [f'{name} (its inputs)'
+                            for name in self._announced.missing(self.wait_for_nodes)]
             if not waiting:
                 return
             if time.monotonic() > deadline:
-                self.get_logger().warning(f"no subscriber on {', '.join(waiting)} after "
+                self.get_logger().warning(f"still waiting for {', '.join(waiting)} after "
                                           f'{self.wait_timeout:g} s; playing anyway')
                 return
             time.sleep(SLEEP_SLICE_S)

@@ -152,8 +152,8 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         self._camera_velocity = FixVelocity(self.parameters['velocity_gap'])
         self._body_velocity = FixVelocity(self.parameters['velocity_gap'])
         self._error = self.create_publisher(LocalizationError, '~/error', reliable)
-        self.create_subscription(PoseStamped, 'mav/pose_ground_truth', self._on_truth,
-                                 GROUND_TRUTH_QOS, raw=True)
+        self.inputs_matched.watch(self.create_subscription(
+            PoseStamped, 'mav/pose_ground_truth', self._on_truth, GROUND_TRUTH_QOS, raw=True))
         self.create_timer(0.1, self._settle_overdue)
         self._constructed = True
 

@@ -42,6 +42,7 @@ from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
 from feature_localizer.nodes.parameters import NodeParameters, non_empty, one_of, ParameterSpec
 from feature_localizer.nodes.qos import image_input_qos, reliability_parameter
+from feature_localizer.nodes.readiness import InputsMatched
 
 NODE_NAME = 'image_undistort_node'
 INPUT_TYPES = ('Image', 'CompressedImage')
@@ -74,19 +75,20 @@ class ImageUndistortNode(Node):
         self.health.expect('frames', SILENT_AFTER_S, 'frame on image_raw')
         self.model: CameraModel | None = None
         self.undistorter: Undistorter | None = None
+        inputs = InputsMatched(self)
         if camchain:
             self._set_model(load_camera(Path(camchain), camera))
         else:
-            self.create_subscription(CameraInfo, 'camera_info', self._on_camera_info,
-                                     qos_profile_sensor_data)
+            inputs.watch(self.create_subscription(CameraInfo, 'camera_info',
+                                                  self._on_camera_info, qos_profile_sensor_data))
         self._image_out = self.create_publisher(Image, 'image_rect', 10)
         self._info_out = self.create_publisher(CameraInfo, 'camera_info_rect', 10)
         self._timing_out = self.create_publisher(FrameTiming, frame_timing.TOPIC,
                                                  frame_timing.QOS)
         compressed = self.parameters['input_type'] == 'CompressedImage'
-        self.create_subscription(CompressedImage if compressed else Image, 'image_raw',
-                                 self._on_image,
-                                 image_input_qos(self.parameters['image_reliability']))
+        inputs.watch(self.create_subscription(
+            CompressedImage if compressed else Image, 'image_raw', self._on_image,
+            image_input_qos(self.parameters['image_reliability'])))
 
     @property
     def undistorted(self) -> int:

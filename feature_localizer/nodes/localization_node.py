@@ -109,6 +109,7 @@ from feature_localizer.nodes.parameters import (
     raising,
 )
 from feature_localizer.nodes.qos import image_input_qos, reliability_parameter
+from feature_localizer.nodes.readiness import InputsMatched
 from feature_localizer.resources import resident_mib
 
 #: Seconds without a frame (or a camera model) before the node reports the input silent.
@@ -275,13 +276,15 @@ class LocalizationNode(Node):
         # best effort: a slow viewer of the big annotated images must never stall this node
         self._matches = self.create_publisher(Image, '~/matches', qos_profile_sensor_data)
         self._footprint = self.create_publisher(PolygonStamped, '~/footprint', 10)
+        #: Says when the frames (and what else a subclass watches) have their publishers.
+        self.inputs_matched = InputsMatched(self)
         if self.undistorter is None:
-            self.create_subscription(CameraInfo, 'camera_info_rect', self._on_camera_info,
-                                     qos_profile_sensor_data)
+            self.inputs_matched.watch(self.create_subscription(
+                CameraInfo, 'camera_info_rect', self._on_camera_info, qos_profile_sensor_data))
         # raw: a frame is deserialized only if the worker takes it, not when it is dropped
-        self.create_subscription(Image, 'image_rect' if self.undistorter is None
-                                 else 'image_raw', self._on_image,
-                                 image_input_qos(self.parameters['image_reliability']), raw=True)
+        self.inputs_matched.watch(self.create_subscription(
+            Image, 'image_rect' if self.undistorter is None else 'image_raw', self._on_image,
+            image_input_qos(self.parameters['image_reliability']), raw=True))
         self.create_subscription(PoseWithCovarianceStamped, 'initialpose', self._on_initial_pose,
                                  10)
         self.create_subscription(Imu, 'imu', self._on_imu, qos_profile_sensor_data)

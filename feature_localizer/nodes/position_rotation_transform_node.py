@@ -23,6 +23,7 @@ from feature_localizer.nodes.health import NodeHealth
 from feature_localizer.nodes.node_runner import run_node
 from feature_localizer.nodes.parameters import NodeParameters, non_empty, one_of, ParameterSpec
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS, mocap_input_qos, reliability_parameter
+from feature_localizer.nodes.readiness import InputsMatched
 
 NODE_NAME = 'position_rotation_transform_node'
 INPUT_TYPES = ('PoseStamped', 'TransformStamped')
@@ -59,10 +60,12 @@ class PositionRotationTransformNode(Node):
                                                 GROUND_TRUTH_QOS)
         if input_type == 'PoseStamped':
             # raw: at mocap rates, decoding into message objects would cost the most
-            self.create_subscription(PoseStamped, 'vicon/mav/pose', self._on_raw_pose, qos,
-                                     raw=True)
+            mocap = self.create_subscription(PoseStamped, 'vicon/mav/pose', self._on_raw_pose,
+                                             qos, raw=True)
         else:
-            self.create_subscription(TransformStamped, 'vicon/mav/pose', self._on_transform, qos)
+            mocap = self.create_subscription(TransformStamped, 'vicon/mav/pose',
+                                             self._on_transform, qos)
+        InputsMatched(self).watch(mocap)
         self.get_logger().info(
             f'republishing {input_type} poses through {transform_file} in frame '
             f"'{self.parameters['frame_id']}'")

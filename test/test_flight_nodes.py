@@ -8,6 +8,7 @@ bag (frames, mocap, ``/imu``, ``/range``) plays; it sends bad sensor samples and
 from __future__ import annotations
 
 import csv
+import itertools
 import shutil
 
 from conftest import parameter_client, pose_errors
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 
 from feature_localizer.core.flight import FLIGHT_MODES
+from feature_localizer.core.tracking import TrackingConfig
 from feature_localizer.io.dataset import load_dataset
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
@@ -28,14 +30,19 @@ def envelope_dataset(rendered_flight):
     return rendered_flight('envelope', 6.0)
 
 
-def skips(diagnostics, kind: str) -> int:
-    """The evaluator's latest count of skips of ``kind`` on /diagnostics (0 if none yet)."""
+def counted(diagnostics, key: str) -> int:
+    """The evaluator's latest count ``key`` on /diagnostics (0 if none yet)."""
     for array in reversed(diagnostics):
         for status in array.status:
             if status.name == f'/{EVALUATOR}':
                 values = {v.key: v.value for v in status.values}
-                return int(values.get(f'skipped ({kind})', 0))
+                return int(values.get(key, 0))
     return 0
+
+
+def skips(diagnostics, kind: str) -> int:
+    """The evaluator's latest count of skips of ``kind`` on /diagnostics (0 if none yet)."""
+    return counted(diagnostics, f'skipped ({kind})')
 
 
 def test_evaluator_in_flight_mode_uses_its_track_and_sensors_and_survives_bad_priors(
@@ -162,6 +169,7 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
     12 s of hover_rotate (three yaw turns), replayed at half speed, to the evaluator in flight
     mode that takes the raw frames itself (no image_undistort_node); most frames are tracked.
     """
+    from diagnostic_msgs.msg import DiagnosticArray
     import rclpy
 
     from feature_localizer.core.ground_truth import heading_deg
@@ -176,7 +184,9 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
     initial = f'[{x + 0.02:.3f}, {y - 0.02:.3f}, {z * 1.05:.3f}, {heading_deg(start) + 5:.1f}]'
     node = rclpy.create_node('in_process_test', context=ros_context)
     stats: list = []
+    diagnostics: list = []
     node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 500)
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 500)
     results_csv = tmp_path / 'results.csv'
     frames_topic = load_dataset(dataset).image_topic
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
@@ -201,7 +211,18 @@ def test_evaluator_undistorting_in_process_tracks_the_frames_between_detections(
     assert 0.5 * frames <= len(rows) <= len(rows) + dropped <= frames, (len(rows), dropped)
     localized = [row for row in rows if row['localized'] == '1']
     assert len(localized) >= 0.9 * len(rows), (len(rows), len(localized), frames)
-    assert sum(row['mode'] == 'track' for row in rows) >= 0.5 * len(rows)
+    tracked = sum(row['mode'] == 'track' for row in rows)
+    assert tracked >= 0.5 * len(rows)
+    # the track was re-anchored in the background at least every reanchor_every frames, and
+    # /diagnostics said so (reported once a second: the last second's may be missing)
+    # the track was re-anchored (in the background) at least every reanchor_every tracked
+    # frames, and /diagnostics said so; it reports once a second, so the last may be missing
+    # (here: 12 re-anchors in a run of 239 tracked frames)
+    longest = max(len(list(run)) for mode, run in itertools.groupby(r['mode'] for r in rows)
+                  if mode == 'track')
+    reanchors = sum(counted(diagnostics, f're-anchors {how}') for how in ('taken', 'failed'))
+    due = longest // TrackingConfig().reanchor_every - 1
+    assert reanchors >= max(1, due), (longest, reanchors)
     errors = [float(row['position_error_rel_height']) for row in localized]
     errors = [e for e in errors if np.isfinite(e)]  # nan: a frame before the truth came
     assert len(errors) >= 0.8 * len(localized) and max(errors) < 0.02

@@ -76,6 +76,7 @@ from feature_localizer.core.features import create_feature_algorithm, known_algo
 from feature_localizer.core.flight import (
     check_mode,
     FlightConfig,
+    FlightCounts,
     FlightLocalizer,
     FlightResult,
     OUT_OF_ORDER_S,
@@ -200,6 +201,10 @@ PARAMETERS = (
 )
 #: Seconds of IMU and range samples kept for the frames' hints.
 SENSOR_HORIZON_S = 2.0
+#: `FlightCounts` fields counted on ``/diagnostics``, and their keys there.
+FLIGHT_COUNTERS = {'gated': 'fixes gated', 'time_jumps': 'frame time jumps back',
+                   'track_lost': 'tracks lost', 'track_failed': 'tracked frames failed',
+                   'reanchored': 're-anchors taken', 'reanchor_failed': 're-anchors failed'}
 
 
 @dataclass
@@ -270,6 +275,8 @@ class LocalizationNode(Node):
         self._timings = frame_timing.FrameTimings()
         self._mail = threading.Condition()
         self._prepare_wanted = True  # build the localizers before the first frame
+        self._flight_counts: FlightCounts | None = None  # those counted on /diagnostics ...
+        self._flight_counted: dict[str, int] = {}      # ... and how far
         self._stopping = False
 
         self._stats = self.create_publisher(FrameStatistics, '~/stats', 50)
@@ -508,15 +515,13 @@ class LocalizationNode(Node):
             with self._sensor_lock:
                 hints = self._sensors.hints(stamp)
         counts = self.flight.counts
-        refused, gated, jumps = sum(counts.refused.values()), counts.gated, counts.time_jumps
+        refused, jumps = sum(counts.refused.values()), counts.time_jumps
         outcome = self.flight.localize(frame, stamp, hints)
         result = outcome.result
         if sum(counts.refused.values()) > refused:
             self.health.skip('prior refused', result.failure or 'prior not usable')
-        if counts.gated > gated:
-            self.health.count('fixes gated')
+        self._show_flight_counts(counts)
         if counts.time_jumps > jumps:
-            self.health.count('frame time jumps back')
             self.get_logger().warning(f'frame stamp {stamp:.3f} s is more than '
                                       f'{OUT_OF_ORDER_S:.0f} s before the last: track dropped')
         if result.check == 'stamp':
@@ -524,6 +529,19 @@ class LocalizationNode(Node):
         elif result.check == 'repeat':
             self.health.skip('repeated frame', result.failure or '')
         return outcome
+
+    def _show_flight_counts(self, counts: FlightCounts) -> None:
+        """Count on ``/diagnostics`` what flight mode counted since the last frame.
+
+        Also what the background re-anchor counted on its own thread between frames.
+        """
+        if counts is not self._flight_counts:  # flight mode made again: its counts begin at 0
+            self._flight_counts, self._flight_counted = counts, dict.fromkeys(FLIGHT_COUNTERS, 0)
+        for name, key in FLIGHT_COUNTERS.items():
+            now = getattr(counts, name)
+            if now > self._flight_counted[name]:
+                self.health.count(key, now - self._flight_counted[name])
+                self._flight_counted[name] = now
 
     def _prepare(self) -> None:
         """Take the requests and build the localizers they need, before the next frame.

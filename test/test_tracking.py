@@ -61,6 +61,27 @@ def test_followed_points_stay_on_their_map_pixels_and_a_reanchor_comes_when_due(
     assert points.follow(scene.renderer.render(_pose(scene, 3))) is not None
 
 
+def test_points_followed_into_a_frame_of_another_exposure_stay_on_their_map_pixels(scene):
+    """The camera's gain changed by 20 % since the anchor (auto-exposure; survey_30hz: ±15 %).
+
+    Uncompensated, Lucas–Kanade kept 203 of the 300 points, with a median error of 0.25 px.
+    """
+    first, second = _pose(scene, 0), _pose(scene, 3)
+    rng = np.random.default_rng(5)
+    frame_xy = rng.uniform([40, 40], [710, 440], size=(300, 2))
+    brighter = np.clip(scene.renderer.render(second).astype(np.float32) * 1.2, 0, 255)
+    for gain, frame in ((1.0, scene.renderer.render(second)), (1.2, brighter.astype(np.uint8))):
+        points = AnchoredPoints(TrackingConfig(min_points=30))
+        points.anchor(scene.renderer.render(first), frame_xy,
+                      scene.map_view.homography_from(first, scene.camera.K))
+        followed = points.follow(frame)
+        assert followed is not None, gain
+        tracked_xy, tracked_map_xy = followed
+        error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, second, tracked_map_xy), axis=1)
+        assert len(tracked_xy) > 0.8 * len(frame_xy), gain
+        assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5, gain
+
+
 def test_image_motion_measures_a_known_shift_and_turn_and_refuses_noise(scene):
     import cv2
 

@@ -9,7 +9,8 @@ tracking failures"): a point tracked forward and then back must land within
 anchor frame, warped towards it by the homography the prior predicts, never from the frame
 before: a tracked frame's homography comes from the tracked points and their map pixels
 directly, so nothing chains from frame to frame, and a point's error is one tracking error
-against the anchor. A detection re-anchors the track when too few points are left, when too
+against the anchor; the warped anchor is brought to the frame's exposure first
+(`gain_matched`). A detection re-anchors the track when too few points are left, when too
 small a share of the anchored ones survives, when their spread has shrunk, when
 `TrackingConfig.reanchor_every` frames have passed, after a gap in the stream, and when the
 prior predicts a step from the last fix too large to follow (`is_trackable_step`: a change of
@@ -274,6 +275,7 @@ class AnchoredPoints:
             if motion is not None:
                 guess = motion @ guess
                 warped = warp(guess)
+        warped = gain_matched(warped, gray)  # the exposure may have changed since the anchor
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
         window = (config.window_px, config.window_px)
         criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, *LUCAS_KANADE_STOP)
@@ -354,6 +356,24 @@ LUCAS_KANADE_STOP = (10, 0.01)
 #: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of
 #: survey_30hz 18 apart 0.29–0.96.
 MIN_SHIFT_RESPONSE = 0.25
+
+
+def gain_matched(image: NDArray[np.uint8], like: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """Return ``image`` scaled to the mean brightness of ``like``.
+
+    Lucas–Kanade assumes that a point keeps its brightness (Lucas & Kanade 1981, "An iterative
+    image registration technique with an application to stereo vision"); a camera's exposure
+    and gain change that by a factor, which biases every point's measured motion along its
+    gradient. Tracking against the anchor, that bias grew with the exposure change since the
+    anchor (on survey_30hz's ±15 % gain: SIFT's tracked error from 0.03 to 0.14 % of the
+    height over 60 frames). One gain for the whole frame, as an exposure change is, from
+    the two means (the affine per-window model of Jin, Favaro & Soatto 2001, "Real-time feature
+    tracking and outlier rejection with changes in illumination", is left to a camera whose
+    light changes across the view).
+    """
+    mean = float(cv2.mean(image)[0])
+    gain = float(cv2.mean(like)[0]) / mean if mean > 0 else 1.0
+    return np.asarray(cv2.convertScaleAbs(image, alpha=gain, beta=0.0), np.uint8)
 
 
 def image_motion(before: ImageArray, after: ImageArray, turn: bool = False,

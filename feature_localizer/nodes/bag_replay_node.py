@@ -256,15 +256,20 @@ class BagReplayNode(Node):
             return player.get_subscription_count() > 0  # matched, not only discovered
         return self.count_subscribers(topic) > 0
 
+    def _waiting_for(self) -> list[str]:
+        """Return what the replay still waits for before it plays (`wait_for_topics`, ...)."""
+        waiting = [t for t in self.wait_for_topics if not self._subscribed(t)]
+        if self._pacer is not None and self._pace_in.get_publisher_count() == 0:
+            waiting.append(f"{self.parameters['pace_topic']} (its publisher)")
+        if self._announced is not None:
+            waiting += [f'{name} (its inputs)'
+                        for name in self._announced.missing(self.wait_for_nodes)]
+        return waiting
+
     def _wait_for_subscribers(self) -> None:
         deadline = time.monotonic() + self.wait_timeout
         while not self._stop.is_set():
-            waiting = [t for t in self.wait_for_topics if not self._subscribed(t)]
-            if self._pacer is not None and self._pace_in.get_publisher_count() == 0:
-                waiting.append(f"{self.parameters['pace_topic']} (its publisher)")
-            if self._announced is not None:
-                waiting += [f'{name} (its inputs)'
-                            for name in self._announced.missing(self.wait_for_nodes)]
+            waiting = self._waiting_for()
             if not waiting:
                 return
             if time.monotonic() > deadline:
@@ -272,6 +277,8 @@ class BagReplayNode(Node):
                                           f'{self.wait_timeout:g} s; playing anyway')
                 return
             time.sleep(SLEEP_SLICE_S)
+        if waiting := self._waiting_for():
+            self.get_logger().warning(f"stopped while waiting for {', '.join(waiting)}")
 
     def _warn_of_lossy_frame_subscribers(self) -> None:
         """Paced, warn of best-effort frame subscribers: a frame one misses is lost for good."""

@@ -25,6 +25,16 @@ def small_dataset(rendered_flight) -> Path:
     return rendered_flight('z_sweep', 3.0)
 
 
+def flat_frames_bag(bag: Path, frames: int) -> Path:
+    """Write a ROS 1 bag of ``frames`` flat 160 × 120 frames on /cam0/image_raw at 20 Hz."""
+    with BagWriter(bag, 'ros1') as writer:
+        for i in range(frames):
+            stamp = 5 * 10**9 + i * 50_000_000
+            writer.write('/cam0/image_raw', stamp, writer.build.image(
+                stamp, 'cam0', np.full((120, 160), i, np.uint8), 'mono8'))
+    return bag
+
+
 def stamp_ns(msg) -> int:
     return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
 
@@ -249,12 +259,7 @@ def test_a_paced_replay_warns_of_a_best_effort_frame_subscriber(tmp_path, ros_co
 
     from feature_localizer.msg import FrameStatistics
 
-    bag = tmp_path / 'flight.bag'
-    with BagWriter(bag, 'ros1') as writer:
-        for i in range(3):
-            stamp = 5 * 10**9 + i * 50_000_000
-            writer.write('/cam0/image_raw', stamp, writer.build.image(
-                stamp, 'cam0', np.full((120, 160), i, np.uint8), 'mono8'))
+    bag = flat_frames_bag(tmp_path / 'flight.bag', 3)
     node = rclpy.create_node('lossy_test', context=ros_context)
     reports = node.create_publisher(FrameStatistics, '/lossy_test/stats', 10)
 
@@ -284,12 +289,7 @@ def test_the_replay_waits_for_the_nodes_it_is_told_to_until_their_inputs_are_mat
 
     from feature_localizer.nodes.readiness import InputsMatched
 
-    bag = tmp_path / 'flight.bag'
-    with BagWriter(bag, 'ros1') as writer:
-        for i in range(5):
-            stamp = 5 * 10**9 + i * 50_000_000
-            writer.write('/cam0/image_raw', stamp, writer.build.image(
-                stamp, 'cam0', np.full((120, 160), i, np.uint8), 'mono8'))
+    bag = flat_frames_bag(tmp_path / 'flight.bag', 5)
     node = rclpy.create_node('readiness_test', context=ros_context)
     matched = InputsMatched(node)
     # frames are taken in the same executor as the announcement: the order here is exact

@@ -4,9 +4,10 @@ glibc gives a thread whose allocation finds the arenas locked an arena of its ow
 per core (mallopt(3)), and memory freed into an arena stays with the process. A flight-mode
 node allocates detection's and matching's buffers on its worker, its re-anchoring thread,
 OpenCV's and DDS's threads: looped for 5 minutes (SIFT, survey_30hz at 1×), the evaluator's
-resident memory climbed in steps from 280 to 382 MiB and stayed there; with two arenas
-(``MALLOC_ARENA_MAX=2``) it rose and fell between 228 and 356 MiB, back at 243 MiB between
-global searches. So each node executable sets ``M_ARENA_MAX`` to 2 before its threads start,
+resident memory climbed in steps from 280 to 382 MiB and never came down; with two arenas
+it rose and fell with each global search, between 227 and 318 MiB (``MALLOC_ARENA_MAX=2``:
+228 and 356), back at 227–243 MiB between them for the first four minutes. So each node
+executable sets ``M_ARENA_MAX`` to 2 before its threads start,
 unless ``MALLOC_ARENA_MAX`` is set already; where the C library has no ``mallopt``, nothing.
 """
 

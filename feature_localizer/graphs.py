@@ -91,12 +91,12 @@ def graph_nodes(graph: str, dataset: str | Path, undistort_in_process: bool | No
         localizing['undistort_camchain'] = camchain
         rect = [('image_raw', image_topic)]
     else:
-        waiting_nodes.append('/image_undistort_node')
         front = [NodeSpec('image_undistort_node',
                           {'camchain_file': camchain,
                            'input_type': frames.msgtype.rsplit('/', 1)[-1], **frames_in},
                           [('image_raw', image_topic),
                            ('camera_info', f'{camera_ns}/camera_info'), *rect])]
+        waiting_nodes.append(f'/{front[0].executable}')
     if graph == 'picture_align':
         return [NodeSpec(localizing_node, localizing, rect), *front, replay]
     folder.mocap_stream()  # the evaluator graph needs ground truth: checked likewise

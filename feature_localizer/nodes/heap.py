@@ -7,8 +7,8 @@ OpenCV's and DDS's threads: looped for 5 minutes (SIFT, survey_30hz at 1×), the
 resident memory climbed in steps from 280 to 382 MiB and never came down; with two arenas
 it rose and fell with each global search, between 227 and 318 MiB (``MALLOC_ARENA_MAX=2``:
 228 and 356), back at 227–243 MiB between them for the first four minutes. So each node
-executable sets ``M_ARENA_MAX`` to 2 before its threads start,
-unless ``MALLOC_ARENA_MAX`` is set already; where the C library has no ``mallopt``, nothing.
+executable sets ``M_ARENA_MAX`` to 2 before its threads start, unless ``MALLOC_ARENA_MAX`` is
+set already; where the C library has no ``mallopt``, nothing.
 """
 
 from __future__ import annotations

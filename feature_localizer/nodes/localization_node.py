@@ -515,13 +515,12 @@ class LocalizationNode(Node):
             with self._sensor_lock:
                 hints = self._sensors.hints(stamp)
         counts = self.flight.counts
-        refused, jumps = sum(counts.refused.values()), counts.time_jumps
+        refused = sum(counts.refused.values())
         outcome = self.flight.localize(frame, stamp, hints)
         result = outcome.result
         if sum(counts.refused.values()) > refused:
             self.health.skip('prior refused', result.failure or 'prior not usable')
-        self._show_flight_counts(counts)
-        if counts.time_jumps > jumps:
+        if 'time_jumps' in self._show_flight_counts(counts):
             self.get_logger().warning(f'frame stamp {stamp:.3f} s is more than '
                                       f'{OUT_OF_ORDER_S:.0f} s before the last: track dropped')
         if result.check == 'stamp':
@@ -530,18 +529,22 @@ class LocalizationNode(Node):
             self.health.skip('repeated frame', result.failure or '')
         return outcome
 
-    def _show_flight_counts(self, counts: FlightCounts) -> None:
+    def _show_flight_counts(self, counts: FlightCounts) -> set[str]:
         """Count on ``/diagnostics`` what flight mode counted since the last frame.
 
-        Also what the background re-anchor counted on its own thread between frames.
+        Also what the background re-anchor counted on its own thread between frames. Return
+        the `FLIGHT_COUNTERS` fields that grew.
         """
         if counts is not self._flight_counts:  # flight mode made again: its counts begin at 0
             self._flight_counts, self._flight_counted = counts, dict.fromkeys(FLIGHT_COUNTERS, 0)
+        grew = set()
         for name, key in FLIGHT_COUNTERS.items():
             now = getattr(counts, name)
             if now > self._flight_counted[name]:
                 self.health.count(key, now - self._flight_counted[name])
                 self._flight_counted[name] = now
+                grew.add(name)
+        return grew
 
     def _prepare(self) -> None:
         """Take the requests and build the localizers they need, before the next frame.

@@ -109,6 +109,26 @@ def test_flann_finds_most_of_the_exact_matches(name, crop):
 
 
 @pytest.mark.parametrize('name', ['SIFT', 'ORB'])
+def test_flann_matches_repeat_whatever_random_numbers_were_drawn_before(name, forest_texture,
+                                                                         crop):
+    """Its randomised index is seeded: a run repeats, whatever else used OpenCV's generator."""
+    algorithm = create_feature_algorithm(name, max_features=8000)
+    map_features = algorithm.detect_and_compute(forest_texture.image)
+    frame = algorithm.detect_and_compute(crop)
+    found = []
+    for earlier_draws in (1, 2):
+        cv2.setRNGSeed(earlier_draws)
+        cv2.randu(np.zeros(earlier_draws * 1000, np.float32), 0.0, 1.0)
+        matcher = DescriptorMatcher(algorithm.norm, MatcherConfig(method='flann'))
+        matcher.set_map(map_features.descriptors)
+        matches = matcher.match(frame.descriptors)
+        found.append(list(zip(matches.frame_idx.tolist(), matches.map_idx.tolist(),
+                              strict=True)))
+    assert len(found[0]) > 100
+    assert found[0] == found[1]
+
+
+@pytest.mark.parametrize('name', ['SIFT', 'ORB'])
 def test_guided_matching_keeps_a_repeated_feature_near_its_prediction_only(name, crop):
     """A texture repeated twice in the map defeats the ratio test; a prediction resolves it."""
     algorithm = create_feature_algorithm(name, max_features=800)

@@ -28,6 +28,8 @@ METHODS = ('bruteforce', 'flann')
 #: Nearest neighbours in descriptor space a guided match looks among for the ones near its
 #: predicted place; beyond them, the k-th distance bounds the second-best near one from below.
 GUIDED_NEIGHBOURS = 10
+#: Seed of the random number generator FLANN builds its index from (`DescriptorMatcher.set_map`).
+FLANN_SEED = 20091
 #: Smallest side of the grid cells guided matching searches in, pixels: a frame descriptor's
 #: candidates are the map features in the 3 × 3 cells around its predicted place.
 GUIDED_CELL_MIN_PX = 64.0
@@ -99,6 +101,11 @@ class DescriptorMatcher:
         self._forward = self._new_matcher()
         if len(self._map_descriptors):
             self._forward.add([self._map_descriptors])
+            if self.config.method == 'flann':
+                # its randomised trees and hash tables draw from OpenCV's random number
+                # generator (the calling thread's): seeded, a run builds the same index and
+                # repeats its matches
+                cv2.setRNGSeed(FLANN_SEED)
             self._forward.train()
 
     def match(self, descriptors: NDArray[Any]) -> Matches:

@@ -10,6 +10,7 @@ from feature_localizer.core.homography import HomographyConfig
 from feature_localizer.core.integrity import (
     blur_ratio,
     check_pose,
+    halved,
     inlier_spread,
     IntegrityConfig,
     PoseEvidence,
@@ -61,21 +62,29 @@ def test_a_frame_smeared_along_one_direction_is_told_from_the_map_and_a_grainy_g
     smear = np.zeros((21, 21), np.float32)
     smear[10, :] = 1 / 21
     smeared = cv2.filter2D(ground, -1, smear)
-    assert blur_ratio(ground, ground, np.eye(3)) == pytest.approx(1.0, abs=0.05)
-    assert blur_ratio(smeared, ground, np.eye(3)) > 3.0
+    assert blur_ratio(ground, halved(ground), np.eye(3)) == pytest.approx(1.0, abs=0.05)
+    assert blur_ratio(smeared, halved(ground), np.eye(3)) > 3.0
     # a ground with a grain of its own (rows): as directional in the map as in the frame
     rows = cv2.filter2D(ground, -1, smear)
-    assert blur_ratio(rows, rows, np.eye(3)) == pytest.approx(1.0, abs=0.05)
+    assert blur_ratio(rows, halved(rows), np.eye(3)) == pytest.approx(1.0, abs=0.05)
+    # the map seen turned by 30° and at 1.3× (a rows ground turned with it): the ratio is the
+    # frame's blur, not the warp's
+    turn = np.vstack([cv2.getRotationMatrix2D((320, 240), 30, 1.3), [0, 0, 1]])
+    frame_to_map = np.linalg.inv(turn)
+    seen_ground = cv2.warpPerspective(ground, turn, (640, 480), flags=cv2.INTER_LINEAR)
+    seen_rows = cv2.warpPerspective(rows, turn, (640, 480), flags=cv2.INTER_LINEAR)
+    assert blur_ratio(seen_ground, halved(ground), frame_to_map) == pytest.approx(1.0, abs=0.1)
+    assert blur_ratio(seen_rows, halved(rows), frame_to_map) == pytest.approx(1.0, abs=0.1)
+    assert blur_ratio(cv2.filter2D(seen_ground, -1, smear), halved(ground), frame_to_map) > 3.0
 
 
 def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():
-    """The filled polygon against each half-resolution pixel's centre through H."""
-    from feature_localizer.core.integrity import _seen_at_half
+    """The filled polygon against each pixel's centre through H."""
+    from feature_localizer.core.integrity import _seen_pixels
 
     rng = np.random.default_rng(8)
-    width, height, map_w, map_h = 752, 480, 900, 700
-    half_w, half_h = (width + 1) // 2, (height + 1) // 2
-    xs, ys = np.meshgrid(np.arange(half_w) * 2.0 + 0.5, np.arange(half_h) * 2.0 + 0.5)
+    width, height, map_w, map_h = 376, 240, 900, 700
+    xs, ys = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
     kinds = set()
     for _ in range(200):
         # a frame turned, scaled and shifted on the map, some seeing its edge or the horizon
@@ -89,7 +98,7 @@ def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():
             my = (H[1, 0] * xs + H[1, 1] * ys + H[1, 2]) / w
             truth = ((w > 0) & (mx >= -0.5) & (mx <= map_w - 0.5) & (my >= -0.5)
                      & (my <= map_h - 0.5))
-        seen = _seen_at_half(H, map_w, map_h, width, height) == 255
+        seen = _seen_pixels(H, map_w, map_h, width, height) == 255
         assert seen.shape == truth.shape
         kinds.add((bool(truth.all()), bool(truth.any()), bool((w <= 0).any())))
         # they differ only along the outline (the rasterizer's rounding): within two pixels

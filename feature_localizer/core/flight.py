@@ -422,8 +422,8 @@ class FlightLocalizer:
                                        level.size, localizer.homography_config)
         timer.lap('homography')
         counts = {'features_map': len(map_xy), 'features_frame': len(frame_xy)}
-        result = localizer.pose_from_match(MatchSpace.identity(gray, level.image),
-                                           FeatureMatch(frame_xy, map_xy, estimate), counts,
+        space = MatchSpace.identity(gray, level.image, level.half_image)
+        result = localizer.pose_from_match(space, FeatureMatch(frame_xy, map_xy, estimate), counts,
                                            timer, 'flight', self._anchor_covariance)
         return (self._gated(FlightResult(result, 'track', prior, level.index)),
                 estimate.inlier_mask)
@@ -633,7 +633,7 @@ class FlightLocalizer:
             window_features = _subset(level.features, _strongest(level, window, limit))
         timer.lap('detect')
         space = MatchSpace(to_gray_uint8(frame), (view.shape[1], view.shape[0]), level.image,
-                           _inverse(to_view), _inverse(from_map))
+                           level.half_image, _inverse(to_view), _inverse(from_map))
         matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
         matcher.set_map(window_features.descriptors)
         # guided: a view feature's candidates lie within the margin of where the prior puts it
@@ -716,7 +716,8 @@ class FlightLocalizer:
                 timer.lap('detect')
                 level = self.index.level_for(scale)
                 space = MatchSpace(gray, (view.shape[1], view.shape[0]), level.image,
-                                   _inverse(to_view), _inverse(level.from_map))
+                                   level.half_image, _inverse(to_view),
+                                   _inverse(level.from_map))
                 found = self._match(features, level.features, level, space, timer,
                                     self._global_matcher(level))
                 yield self._solved(features, len(level.features), found, space, timer, mode,

@@ -214,45 +214,60 @@ def anisotropy(image: NDArray[np.uint8], mask: NDArray[np.bool_]) -> float:
     return float(high / low) if low > 0 else np.inf
 
 
-def blur_ratio(frame: NDArray[np.uint8], map_image: NDArray[np.uint8], H: FloatArray) -> float:
-    """`anisotropy` of the frame over that of the map warped into it by ``H`` (frame → map).
+def halved(image: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """``image`` at half resolution (`cv2.pyrDown`), as `blur_ratio` takes the map.
 
-    Both taken to half the frame's resolution alike (a smear of a few pixels is not what this
-    check is for, and it costs a quarter), over the pixels that see the map, eroded by the
-    gradient's reach; 1 when fewer than 100 such pixels.
+    A half-resolution pixel ``(x, y)`` is centred on the full-resolution pixel ``(2x, 2y)``.
     """
-    height, width = frame.shape[:2]
-    warped = cv2.warpPerspective(map_image, H, (width, height),
+    return np.asarray(cv2.pyrDown(image), np.uint8)
+
+
+#: Half-resolution pixels → full-resolution pixels, and back (`halved`).
+FULL_FROM_HALF = np.diag([2.0, 2.0, 1.0])
+HALF_FROM_FULL = np.diag([0.5, 0.5, 1.0])
+
+
+def blur_ratio(frame: NDArray[np.uint8], map_half: NDArray[np.uint8], H: FloatArray) -> float:
+    """`anisotropy` of the frame over that of the map's view of the same ground.
+
+    Both at half the frame's resolution (a smear of a few pixels is not what this check is
+    for, and it costs a quarter): the frame `halved`, and the map, `halved` once for every
+    frame (``map_half``), warped into it by ``H`` (frame → map pixels, at full resolution);
+    over the pixels that see the map, eroded by the gradient's reach; 1 when fewer than 100
+    such pixels. Halving the map before the warp rather than after it is the same up to the
+    order of a blur and a warp near one pixel for one, and costs a quarter of the warp.
+    """
+    frame_half = halved(frame)
+    height, width = frame_half.shape[:2]
+    H_half = HALF_FROM_FULL @ np.asarray(H, np.float64) @ FULL_FROM_HALF
+    warped = cv2.warpPerspective(map_half, H_half, (width, height),
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
-    seen = _seen_at_half(H, map_image.shape[1], map_image.shape[0], width, height)
+    seen = _seen_pixels(H_half, map_half.shape[1], map_half.shape[0], width, height)
     # 7 × 7: the gradient's reach (5 × 5) and pyrDown's kernel at half resolution (3 × 3)
     mask = cv2.erode(seen, np.ones((7, 7), np.uint8)) == 255
     if mask.sum() < 100:
         return 1.0
-    return (anisotropy(np.asarray(cv2.pyrDown(frame), np.uint8), mask)
-            / anisotropy(np.asarray(cv2.pyrDown(warped), np.uint8), mask))
+    return anisotropy(frame_half, mask) / anisotropy(np.asarray(warped, np.uint8), mask)
 
 
-def _seen_at_half(H: FloatArray, map_width: int, map_height: int, width: int,
-                  height: int) -> NDArray[np.uint8]:
-    """255 where a pixel of the frame at half resolution (`cv2.pyrDown`'s) sees the map.
+def _seen_pixels(H: FloatArray, map_width: int, map_height: int, width: int,
+                 height: int) -> NDArray[np.uint8]:
+    """255 where a pixel of an image of ``width`` × ``height`` sees the map through ``H``.
 
-    A pixel sees the map when ``H`` puts its centre in front of the camera (w > 0) and
-    within the map's pixels: five half-planes of the frame's pixels, since each bound on
-    ``H``'s output times w is linear in them. Their intersection with the frame is a convex
-    polygon (`footprint.clipped_to_half_plane`), filled: the cost grows neither with the map
-    nor with the frame's pixels.
+    A pixel sees the map when ``H`` (its pixels → map pixels) puts its centre in front of the
+    camera (w > 0) and within the map's pixels: five half-planes of the image's pixels,
+    since each bound on ``H``'s output times w is linear in them. Their intersection with
+    the image is a convex polygon (`footprint.clipped_to_half_plane`), filled: the cost
+    grows neither with the map nor with the image's pixels.
     """
-    half_w, half_h = (width + 1) // 2, (height + 1) // 2
-    to_frame = np.array([[2.0, 0.0, 0.5], [0.0, 2.0, 0.5], [0.0, 0.0, 1.0]])
-    x_row, y_row, w_row = np.asarray(H, np.float64) @ to_frame  # of half-resolution pixels
+    x_row, y_row, w_row = np.asarray(H, np.float64)
     half_planes = (w_row, x_row + 0.5 * w_row, (map_width - 0.5) * w_row - x_row,
                    y_row + 0.5 * w_row, (map_height - 0.5) * w_row - y_row)
-    last_x, last_y = half_w - 1.0, half_h - 1.0  # the pixels' centres: what is filled
+    last_x, last_y = width - 1.0, height - 1.0  # the pixels' centres: what is filled
     polygon = np.array([[0.0, 0.0], [last_x, 0.0], [last_x, last_y], [0.0, last_y]])
     for plane in half_planes:
         polygon = clipped_to_half_plane(polygon, plane)
-    seen = np.zeros((half_h, half_w), np.uint8)
+    seen = np.zeros((height, width), np.uint8)
     if len(polygon) >= 3:
         shift = 8  # sub-pixel vertices
         cv2.fillConvexPoly(seen, np.round(polygon * (1 << shift)).astype(np.int32), 255,

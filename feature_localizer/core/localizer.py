@@ -43,6 +43,7 @@ from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.integrity import (
     blur_ratio,
     check_pose,
+    halved,
     inlier_spread,
     IntegrityConfig,
     IntegrityFailure,
@@ -174,16 +175,20 @@ class MatchSpace:
     view_size: tuple[int, int]
     #: The map image the matcher's map pixels belong to (the map, or a level of it).
     map_image: NDArray[np.uint8]
+    #: That image `integrity.halved`, for the blur check (halved once per map image).
+    map_half: NDArray[np.uint8]
     #: Homography from the matcher's frame pixels to the frame's pixels.
     frame_from_view: FloatArray
     #: Homography from the matcher's map pixels to the map's pixels.
     map_from_level: FloatArray
 
     @classmethod
-    def identity(cls, frame: ImageArray, map_gray: NDArray[np.uint8]) -> MatchSpace:
-        """Frame against map, pixels as they are."""
+    def identity(cls, frame: ImageArray, map_gray: NDArray[np.uint8],
+                 map_half: NDArray[np.uint8]) -> MatchSpace:
+        """Frame against map (and the map halved), pixels as they are."""
         gray = to_gray_uint8(frame)
-        return cls(gray, (gray.shape[1], gray.shape[0]), map_gray, np.eye(3), np.eye(3))
+        return cls(gray, (gray.shape[1], gray.shape[0]), map_gray, map_half, np.eye(3),
+                   np.eye(3))
 
     def to_frame_map(self, H_view_level: FloatArray) -> FloatArray:
         """Turn a homography view → level into frame → map (normalized to ``H[2, 2] = 1``)."""
@@ -252,6 +257,7 @@ class Localizer:
         self.refine = refine
         self.integrity = integrity or IntegrityConfig()
         self._map_gray = to_gray_uint8(map_view.image)
+        self._map_half = halved(self._map_gray)
         self.covariance_calibration = (packaged_covariance_calibration()
                                        if covariance_calibration is None
                                        else covariance_calibration)
@@ -335,8 +341,8 @@ class Localizer:
         found = match_and_fit(features, map_features, self._matcher,
                               self.frame_camera.size, self.map_view.camera.size,
                               self.homography_config, timer)
-        return self.pose_from_match(MatchSpace.identity(frame, self._map_gray), found,
-                                    counts, timer)
+        space = MatchSpace.identity(frame, self._map_gray, self._map_half)
+        return self.pose_from_match(space, found, counts, timer)
 
     def pose_from_match(self, space: MatchSpace, found: FeatureMatch, counts: dict[str, Any],
                         timer: StageTimer, mode: str = 'frame',
@@ -414,7 +420,7 @@ class Localizer:
         map_size = (space.map_image.shape[1], space.map_image.shape[0])
         rival = rival_placement(found.frame_xy, found.map_xy, estimate.inlier_mask, estimate.H,
                                 space.view_size, map_size, self.homography_config)
-        blur = blur_ratio(space.frame_gray, space.map_image, space.frame_to_level(H))
+        blur = blur_ratio(space.frame_gray, space.map_half, space.frame_to_level(H))
         evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
                                 estimate.inliers, len(found.frame_xy), rival, blur)
         return check_pose(evidence, self.integrity, self.homography_config.min_inliers)

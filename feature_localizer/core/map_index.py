@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 import hashlib
 import json
 import math
@@ -34,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from feature_localizer.core.features import create_feature_algorithm, Features, to_gray_uint8
+from feature_localizer.core.integrity import halved
 from feature_localizer.core.rigid_transform import FloatArray
 
 #: Ground sampling distance ratio of successive levels.
@@ -84,6 +86,11 @@ class MapLevel:
     def size(self) -> tuple[int, int]:
         """(width, height) of the level image."""
         return self.image.shape[1], self.image.shape[0]
+
+    @cached_property
+    def half_image(self) -> NDArray[np.uint8]:
+        """The level image `integrity.halved`, for the blur check: made when first needed."""
+        return halved(self.image)
 
     @property
     def from_map(self) -> FloatArray:

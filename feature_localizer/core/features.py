@@ -252,7 +252,7 @@ class Features:
         """Keypoint positions, shape (N, 2), float64, (x, y) pixels."""
         if not self.keypoints:
             return np.zeros((0, 2))
-        return np.array([kp.pt for kp in self.keypoints], dtype=np.float64)
+        return np.asarray(cv2.KeyPoint.convert(self.keypoints), np.float64).reshape(-1, 2)
 
 
 #: Images narrower or lower than this have no features (no detector finds a corner in fewer

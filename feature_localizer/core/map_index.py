@@ -112,23 +112,15 @@ class MapLevel:
         inside = ((xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1))
         return candidates[inside]
 
-    @property
+    @cached_property
     def points_xy(self) -> FloatArray:
         """Keypoint positions, level pixels (computed once)."""
-        cached = self.__dict__.get('_points_xy')
-        if cached is None:
-            cached = self.features.points_xy
-            object.__setattr__(self, '_points_xy', cached)
-        return cached
+        return self.features.points_xy
 
-    @property
+    @cached_property
     def responses(self) -> FloatArray:
         """Keypoint detector responses (computed once)."""
-        cached = self.__dict__.get('_responses')
-        if cached is None:
-            cached = np.array([kp.response for kp in self.features.keypoints], np.float64)
-            object.__setattr__(self, '_responses', cached)
-        return cached
+        return np.array([kp.response for kp in self.features.keypoints], np.float64)
 
 
 @dataclass(frozen=True)

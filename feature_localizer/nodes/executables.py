@@ -3,8 +3,8 @@
 An executable imports rclpy, OpenCV and the node's module before `run_node` installs its
 handlers; a Ctrl-C in that second would otherwise print a ``KeyboardInterrupt`` traceback from
 somewhere inside an import. This module imports nothing heavy: it makes SIGINT, SIGTERM and
-SIGHUP end the process quietly (status 0) first, limits the C heap's arenas (`heap`), then
-imports and runs the node.
+SIGHUP end the process quietly (status 0) first, limits the C heap's arenas (`heap`), shortens
+the interpreter's switch interval (`switch_interval`), then imports and runs the node.
 
 The console scripts that setup.py declares are this module's attributes named after the nodes
 (``feature_localizer.nodes.executables:bag_replay_node``); where ROS 2 cannot be imported
@@ -21,6 +21,7 @@ import sys
 from types import FrameType
 
 from feature_localizer.nodes.heap import limit_malloc_arenas
+from feature_localizer.nodes.switch_interval import shorten_switch_interval
 from feature_localizer.ros_environment import require_ros, RosUnavailableError
 
 
@@ -33,6 +34,7 @@ def run(node: str) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _end_quietly)
     limit_malloc_arenas()  # before any thread starts
+    shorten_switch_interval()
     try:
         require_ros(node)
     except RosUnavailableError as err:

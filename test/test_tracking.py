@@ -252,25 +252,72 @@ def test_points_that_leave_the_view_do_not_count_as_lost(scene):
     assert not points.active
 
 
-def test_the_re_anchoring_thread_runs_at_a_lower_priority_than_the_caller():
+def _probe(constants, settings):
+    """A detector for `BackgroundDetection` that says where, how and from what it was built."""
     import os
-    import threading
+
+    built = _probe_builds.append(settings) or len(_probe_builds)
+
+    def detect(item):
+        if item == 'end the process':
+            os._exit(3)
+        return os.getpid(), os.getpriority(os.PRIO_PROCESS, 0), constants, settings, built, item
+
+    return detect
+
+
+_probe_builds = []  # in the detection process
+
+
+def test_the_re_anchoring_process_runs_at_a_lower_priority_and_rebuilds_for_new_settings():
+    import os
 
     from feature_localizer.core.background_detection import (
         BACKGROUND_NICENESS,
         BackgroundDetection,
     )
 
-    def niceness(_item):
-        return os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    background = BackgroundDetection(_probe, 'the map')
+    seen = []
+    try:
+        for item, settings in (('frame 1', 'ORB'), ('frame 2', 'ORB'), ('frame 3', 'SIFT')):
+            background.start(item, settings)
+            assert background.pending
+            done = background.poll(wait=True)
+            assert done is not None and done[0] == item and not background.pending
+            seen.append(done[1])
+    finally:
+        background.close()
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    assert {pid for pid, *_ in seen} != {os.getpid()} and len({pid for pid, *_ in seen}) == 1
+    assert all(niceness == min(19, own + BACKGROUND_NICENESS) for _, niceness, *_ in seen)
+    assert [rest for _, _, *rest in seen] == [['the map', 'ORB', 1, 'frame 1'],
+                                              ['the map', 'ORB', 1, 'frame 2'],
+                                              ['the map', 'SIFT', 2, 'frame 3']]
+    assert os.getpriority(os.PRIO_PROCESS, 0) == own and not _probe_builds  # not here
 
-    background = BackgroundDetection()
-    background.start(niceness, None)
-    done = background.poll(wait=True)
-    background.close()
-    assert done is not None
-    own = niceness(None)
-    assert done[1] == min(19, own + BACKGROUND_NICENESS) and niceness(None) == own
+
+def test_a_re_anchoring_process_that_ends_is_reported_once_and_another_started():
+    from feature_localizer.core.background_detection import (
+        BackgroundDetection,
+        DetectionProcessError,
+    )
+
+    background = BackgroundDetection(_probe, None)
+    try:
+        background.start('frame 1', 'ORB')
+        done = background.poll(wait=True)
+        assert done is not None
+        first_pid = done[1][0]
+        background.start('end the process', 'ORB')
+        with pytest.raises(DetectionProcessError, match='the detection process ended'):
+            background.poll(wait=True)
+        assert not background.pending
+        background.start('frame 2', 'ORB')
+        done = background.poll(wait=True)
+    finally:
+        background.close()
+    assert done is not None and done[0] == 'frame 2' and done[1][0] != first_pid
 
 
 def test_spread_subset_takes_every_part_of_the_frame_before_a_crowded_one():

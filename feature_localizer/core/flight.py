@@ -27,7 +27,7 @@ been given or found yet) or ``lost`` (the track was lost; searching again).
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 import math
 from typing import Any
@@ -36,7 +36,10 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from feature_localizer.core.background_detection import BackgroundDetection
+from feature_localizer.core.background_detection import (
+    BackgroundDetection,
+    DetectionProcessError,
+)
 from feature_localizer.core.features import FeatureAlgorithm, Features, to_gray_uint8
 from feature_localizer.core.footprint import (
     apply_homography,
@@ -251,7 +254,7 @@ class FlightLocalizer:
                         else None)
         self._anchor_covariance: FloatArray | None = None  # the anchoring fix's
         self._background: BackgroundDetection[tuple[ImageArray, Prior], FlightResult] = (
-            BackgroundDetection())
+            BackgroundDetection(_detector_in_process, self._detection_constants()))
         self._last_frame: tuple[float, ImageArray] | None = None  # stamp, frame
         self.index = self._build_index()
 
@@ -279,8 +282,21 @@ class FlightLocalizer:
             self._points.reset()
 
     def close(self) -> None:
-        """Stop the background re-anchoring thread (a localizer that is done with)."""
+        """Stop the background re-anchoring process (a localizer that is done with)."""
         self._background.close()
+
+    def _detection_constants(self) -> tuple[Any, ...]:
+        """Return what the background re-anchoring process builds its localizer from, once."""
+        localizer = self.localizer
+        return (localizer.map_view, localizer.frame_camera, localizer.covariance_calibration,
+                self._cache_dir)
+
+    def _detection_settings(self) -> tuple[Any, ...]:
+        """Return what it builds it from that may change while this one runs (sent each time)."""
+        localizer = self.localizer
+        return (localizer.algorithm.name, dict(localizer.algorithm.params),
+                localizer.matcher_config, localizer.homography_config, localizer.refine,
+                localizer.integrity, replace(self.config, tracking=None))
 
     def set_initial_pose(self, prior: Prior) -> None:
         """Use ``prior`` for the next frame (and forget the track), if it sees the map.
@@ -385,7 +401,7 @@ class FlightLocalizer:
             return None
         if (points.config.background and points.wants_anchor_soon
                 and not self._background.pending):
-            self._background.start(self._detect_item, (frame, prior))
+            self._background.start((frame, prior), self._detection_settings())
         timer = StageTimer()
         gray = to_gray_uint8(frame)
         followed = self._followed(gray, prior, timer)
@@ -461,11 +477,6 @@ class FlightLocalizer:
                       provisional=outcome.mode != 'prior')
         self._anchor_covariance = result.covariance.covariance
 
-    def _detect_item(self, item: tuple[ImageArray, Prior]) -> FlightResult:
-        """Detect a frame with its prior (on the background thread)."""
-        frame, prior = item
-        return self._with_prior(frame, prior)
-
     def _take_background_anchor(self, wait: bool = False) -> bool:
         """Anchor on the background detection if it is done (or once done, with ``wait``).
 
@@ -477,7 +488,11 @@ class FlightLocalizer:
         dropped and the next frame is detected. One that failed otherwise (the frame held
         too little) leaves the track as it is, to be re-anchored on a later frame.
         """
-        done = self._background.poll(wait)
+        try:
+            done = self._background.poll(wait)
+        except DetectionProcessError:
+            self.counts.reanchor_failed += 1  # the next re-anchor starts another process
+            return False
         if done is None or self._points is None:
             return False
         (frame, _), outcome = done
@@ -835,6 +850,27 @@ def magnified_features(algorithm: FeatureAlgorithm, image: NDArray[np.uint8], ma
                                    kp.angle, kp.response, kp.octave, kp.class_id)
                       for kp in found.keypoints)
     return Features(keypoints, found.descriptors)
+
+
+def _detector_in_process(constants: tuple[Any, ...], settings: tuple[Any, ...]
+                         ) -> Callable[[tuple[ImageArray, Prior]], FlightResult]:
+    """Build the background re-anchoring process's detector (`FlightLocalizer._with_prior`).
+
+    From `FlightLocalizer._detection_constants` and `_detection_settings`: the same map,
+    camera, algorithm and settings, its own map index (read from the cache the localizer
+    wrote, unless caching is off).
+    """
+    map_view, frame_camera, calibration, cache_dir = constants
+    name, params, matcher, homography, refine, integrity, config = settings
+    flight = FlightLocalizer(Localizer(map_view, frame_camera, name, params, matcher,
+                                       homography, refine, integrity, calibration),
+                             config, cache_dir)
+
+    def detect(item: tuple[ImageArray, Prior]) -> FlightResult:
+        frame, prior = item
+        return flight._with_prior(frame, prior)
+
+    return detect
 
 
 def _inverse(H: FloatArray) -> FloatArray:

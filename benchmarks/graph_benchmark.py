@@ -20,9 +20,9 @@
   processing, and all of it to the pose), medians and 90th percentiles; and the latency less
   the localizer's own pipeline time (total_ms): what the graph adds.
 - ``--long-run S``: the bag looped at 1× for S seconds (in-process undistortion): the frames
-  replayed, the poses, and the evaluator's resident memory from its ``/diagnostics`` (after
-  the first minute, at the end, the largest, and its slope over the run after the first
-  minute).
+  replayed, the poses, and the evaluator's resident memory from its ``/diagnostics``, its
+  own and with its child processes' (the re-anchoring process and its fork server): after the
+  first minute, at the end, the largest, and the slope over the run after the first minute.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
 
     from feature_localizer.msg import FrameStatistics, FrameTiming
     from feature_localizer.nodes import frame_timing
-    from feature_localizer.nodes.health import RESIDENT_MEMORY
+    from feature_localizer.nodes.health import CHILDREN_RESIDENT_MEMORY, RESIDENT_MEMORY
     from feature_localizer.nodes.readiness import InputsMatched
 
     rclpy.init()
@@ -101,8 +101,11 @@ def run_graph(dataset: Path, algorithm: str, mode: str, rate: float, latency: bo
     def memory(array: DiagnosticArray) -> None:
         for status in array.status:
             if status.hardware_id == EVALUATOR:
-                seen['memory'] += [(time.perf_counter(), float(v.value)) for v in status.values
-                                   if v.key == RESIDENT_MEMORY]
+                values = {v.key: float(v.value) for v in status.values
+                          if v.key in (RESIDENT_MEMORY, CHILDREN_RESIDENT_MEMORY)}
+                if RESIDENT_MEMORY in values:
+                    seen['memory'].append((time.perf_counter(), values[RESIDENT_MEMORY],
+                                           values.get(CHILDREN_RESIDENT_MEMORY, 0.0)))
 
     def replayed(timing: FrameTiming) -> None:
         if timing.stage == 'replay':
@@ -252,25 +255,37 @@ def long_run(args: argparse.Namespace) -> None:
         write_flight(load_scenario(args.scenario, duration_s=args.seconds), dataset)
         seen = run_graph(dataset, args.algorithm, args.mode, 1.0, False, True,
                          ('--set', 'bag_replay_node:loop=true'), args.long_run)
-    replayed, poses, memory = seen['replayed'], seen['pose'], seen['memory']
-    start = memory[0][0]
-    settled = [(t - start, mib) for t, mib in memory if t - start >= 60.0]
-    late = [(t, mib) for t, mib in settled if t >= (settled[0][0] + settled[-1][0]) / 2.0]
+    replayed, poses = seen['replayed'], seen['pose']
     print(f'{args.algorithm}, {args.mode} mode, {args.seconds:g} s {args.scenario} bag looped '
           f'at 1× for {args.long_run:g} s, undistorting in-process')
     print('| measure | value |')
     print('| --- | ---: |')
-    for name, value in (
-            ('frames replayed', f'{len(replayed)}'),
+    rows = [('frames replayed', f'{len(replayed)}'),
             ('poses', f'{len(poses)} ({len(poses) / max(len(replayed), 1):.1%})'),
             ('poses per loop of the bag, in order',
-             ', '.join(str(n) for n in _per_loop([stamp for stamp, _ in poses]))),
-            ('evaluator resident memory after 1 min / at the end / largest (MiB)',
-             f'{settled[0][1]:.1f} / {memory[-1][1]:.1f} / {max(m for _, m in memory):.1f}'
-             if settled else 'n/a'),
-            ('its slope after the first minute; over the last half of that (MiB/min)',
-             f'{_slope_per_minute(settled):.2f}; {_slope_per_minute(late):.2f}')):
+             ', '.join(str(n) for n in _per_loop([stamp for stamp, _ in poses])))]
+    own = [(t, mib) for t, mib, _ in seen['memory']]
+    with_children = [(t, mib + children) for t, mib, children in seen['memory']]
+    for whose, memory in (('evaluator', own),
+                          ('evaluator and its re-anchoring process', with_children)):
+        rows += _memory_rows(whose, memory)
+    for name, value in rows:
         print(f'| {name} | {value} |')
+
+
+def _memory_rows(whose: str, memory: list[tuple[float, float]]) -> list[tuple[str, str]]:
+    """Return the long run's memory rows: after 1 min, at the end, the largest; the slopes."""
+    if not memory:
+        return [(f'{whose}: resident memory', 'n/a')]
+    start = memory[0][0]
+    settled = [(t - start, mib) for t, mib in memory if t - start >= 60.0]
+    if not settled:
+        return [(f'{whose}: resident memory', 'n/a (under a minute)')]
+    late = [(t, mib) for t, mib in settled if t >= (settled[0][0] + settled[-1][0]) / 2.0]
+    return [(f'{whose}: resident memory after 1 min / at the end / largest (MiB)',
+             f'{settled[0][1]:.1f} / {memory[-1][1]:.1f} / {max(m for _, m in memory):.1f}'),
+            (f'{whose}: its slope after the first minute; over the last half of that (MiB/min)',
+             f'{_slope_per_minute(settled):.2f}; {_slope_per_minute(late):.2f}')]
 
 
 if __name__ == '__main__':

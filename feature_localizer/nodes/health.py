@@ -21,7 +21,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-from feature_localizer.resources import resident_mib
+from feature_localizer.resources import descendants_resident_mib, resident_mib
 
 #: Seconds between two log warnings about skips of the same kind.
 WARN_PERIOD_S = 5.0
@@ -29,6 +29,8 @@ WARN_PERIOD_S = 5.0
 REPORT_PERIOD_S = 1.0
 #: Key of the process's resident memory in each report.
 RESIDENT_MEMORY = 'resident memory (MiB)'
+#: ... and that of its child processes (a flight-mode localizer's re-anchoring process).
+CHILDREN_RESIDENT_MEMORY = 'resident memory of child processes (MiB)'
 
 
 @dataclass
@@ -135,6 +137,9 @@ class NodeHealth:
             values += [KeyValue(key=k, value=v) for k, v in self._values.items()]
             values.append(KeyValue(key='last problem', value=self.last_problem))
         values.append(KeyValue(key=RESIDENT_MEMORY, value=f'{resident_mib():.1f}'))
+        children = descendants_resident_mib()
+        if children > 0:
+            values.append(KeyValue(key=CHILDREN_RESIDENT_MEMORY, value=f'{children:.1f}'))
         for message in newly_silent:
             self._node.get_logger().warning(message)
         problems = list(silent)

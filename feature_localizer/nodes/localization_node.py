@@ -429,7 +429,7 @@ class LocalizationNode(Node):
             self._drop_flight()
 
     def _drop_flight(self) -> None:
-        """Forget the flight localizer, its re-anchoring thread stopped (the caller locks)."""
+        """Forget the flight localizer, its re-anchoring process stopped (the caller locks)."""
         if self.flight is not None:
             self.flight.close()
         self.flight = None

@@ -360,3 +360,39 @@ def test_flight_mode_with_tracking_follows_fixes_between_detections(rendered_fli
                            '--reanchor-every', '4'], capture_output=True, text=True,
                           timeout=600)
     assert both.returncode == 2 and '--no-tracking' in both.stderr
+
+
+@pytest.mark.slow
+def test_side_by_side_each_variant_gives_what_it_gives_alone(rendered_flight):
+    """`evaluate_side_by_side` hands every frame to each variant: each report as if run alone.
+
+    So the benchmark's ratios compare the same frames and the same results, only timed under
+    the same conditions; a paced variant (background re-anchoring) is refused beside others.
+    """
+    from feature_localizer.core.tracking import TrackingConfig
+    from feature_localizer.evaluation.run import (
+        evaluate,
+        evaluate_side_by_side,
+        EvaluationInputs,
+        Variant,
+    )
+
+    inputs = EvaluationInputs.of(load_dataset(rendered_flight('hover_rotate', 12.0)))
+    variants = (Variant('frame'), Variant('flight', tracking=None), Variant('flight'))
+    together = evaluate_side_by_side(inputs, 'ORB', variants, every=4)
+    for variant, report in zip(variants, together, strict=True):
+        alone = evaluate(inputs, 'ORB', every=4, mode=variant.mode, tracking=variant.tracking)
+        assert report.mode == alone.mode and len(report.frames) == len(alone.frames) == 61
+
+        def outcome(frame):
+            return (frame.index, frame.localized, frame.mode, frame.inliers,
+                    frame.position_error_rel_height, frame.check)
+        assert [outcome(f) for f in report.frames] == [outcome(f) for f in alone.frames]
+        assert report.flight_counts == alone.flight_counts
+    assert [f.mode for f in together[2].frames].count('track') > 30
+    assert {f.mode for f in together[1].frames} <= {'prior', 'global', 'lost'}
+    with pytest.raises(ValueError, match='paced'):
+        evaluate_side_by_side(inputs, 'ORB', (Variant('frame'), Variant(
+            'flight', tracking=TrackingConfig(background=True))))
+    with pytest.raises(ValueError, match='mode'):
+        Variant('sometimes')

@@ -19,7 +19,13 @@ from typing import Any
 import numpy as np
 
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
-from feature_localizer.core.flight import check_mode, FlightConfig, FlightLocalizer, FlightResult
+from feature_localizer.core.flight import (
+    check_mode,
+    FlightConfig,
+    FlightLocalizer,
+    FlightResult,
+    Hints,
+)
 from feature_localizer.core.ground_truth import heading_deg, pose_error, rmse, wrap_deg
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.localizer import LocalizationResult, Localizer
@@ -237,6 +243,31 @@ class EvaluationInputs:
                    dataset.ground_truth(), frames.count)
 
 
+@dataclass(frozen=True)
+class Variant:
+    """One way of running the pipeline over a dataset's frames (`evaluate_side_by_side`).
+
+    ``mode`` ``'frame'`` or ``'flight'`` (`flight.LOCALIZER_MODES`); ``tracking`` is flight
+    mode's (`tracking.AnchoredPoints`; None: detect every frame).
+    """
+
+    mode: str = 'frame'
+    tracking: TrackingConfig | None = DEFAULT_TRACKING
+
+    def __post_init__(self) -> None:
+        """Refuse an unknown mode."""
+        check_mode(self.mode)
+
+    @property
+    def paced(self) -> bool:
+        """Whether its frames come at the camera's pace.
+
+        Flight mode re-anchoring in the background races the frames tracked meanwhile; they
+        come at the camera's pace, as in the nodes, not as fast as the foreground takes them.
+        """
+        return self.mode == 'flight' and self.tracking is not None and self.tracking.background
+
+
 def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
              progress: Progress | None = None, integrity: IntegrityConfig | None = None,
              calibration: CovarianceCalibration | None = None, mode: str = 'frame',
@@ -260,57 +291,115 @@ def evaluate(inputs: EvaluationInputs, algorithm: str, every: int = 1,
         For an unknown algorithm or mode (before any frame is read).
 
     """
-    check_mode(mode)
-    dataset, undistorter = inputs.dataset, inputs.undistorter
-    localizer = Localizer(inputs.map_view, undistorter.output, algorithm,
-                          integrity=integrity, covariance_calibration=calibration)
-    flight = (FlightLocalizer(localizer, FlightConfig(tracking=tracking), cache_dir=cache_dir)
-              if mode == 'flight' else None)
-    hints = (read_sensors(dataset) if flight is not None and sensors
-             else SensorBuffer(dataset.mocap.T_body_cam))
-    if flight is not None and initial_pose is not None:
-        flight.set_initial_pose(initial_pose)
+    return evaluate_side_by_side(inputs, algorithm, (Variant(mode, tracking),), every, progress,
+                                 integrity, calibration, sensors, initial_pose, cache_dir)[0]
+
+
+def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
+                          variants: tuple[Variant, ...], every: int = 1,
+                          progress: Progress | None = None,
+                          integrity: IntegrityConfig | None = None,
+                          calibration: CovarianceCalibration | None = None,
+                          sensors: bool = True, initial_pose: Prior | None = None,
+                          cache_dir: Path | None = None) -> tuple[AlgorithmReport, ...]:
+    """Localize every ``every``-th frame with each of ``variants``, frame by frame; a report each.
+
+    Each frame is read, decoded and undistorted once and given to every variant, each with a
+    localizer of its own (`evaluate` describes the arguments). They take their turns in an
+    order that rotates with the frames, so that every variant's times are taken under the same
+    conditions of the machine, whose speed swings by 2–2.6× over hours and by a third within
+    minutes: ratios of their frames/s then hold within the run (one variant after the other,
+    SIFT's flight mode over frame mode on survey_30hz was 5.7× and 6.7× in two runs of the same
+    hour, its tracked frames 10.2–17.7 ms in median from one minute to the next).
+
+    Raises
+    ------
+    ValueError
+        For an unknown algorithm, no variants, or a paced variant (background re-anchoring)
+        beside others (before any frame is read).
+
+    """
+    if not variants or (len(variants) > 1 and any(v.paced for v in variants)):
+        raise ValueError('give one variant or more, and a paced one (background re-anchoring) '
+                         'alone')
+    runs = [_VariantRun(inputs, algorithm, variant, integrity, calibration, initial_pose,
+                        cache_dir) for variant in variants]
+    flying = any(run.flight is not None for run in runs)
+    hints = (read_sensors(inputs.dataset) if flying and sensors
+             else SensorBuffer(inputs.dataset.mocap.T_body_cam))
     total = (inputs.frame_count + every - 1) // every
-    records = []
-    # re-anchoring in the background races frames tracked meanwhile: they come at the camera's
-    # pace, as in the nodes, not as fast as the foreground could take them
-    pace = CameraPace() if tracking is not None and tracking.background and flight else None
-    with BagReader(dataset.bag) as bag:
-        for index, item in enumerate(bag.messages([dataset.image_topic], strict=False)):
+    pace = CameraPace() if variants[0].paced else None
+    with BagReader(inputs.dataset.bag) as bag:
+        for index, item in enumerate(bag.messages([inputs.dataset.image_topic], strict=False)):
             if index % every:
                 continue
             stamp = stamp_seconds(item.message.header)
             if pace is not None:
                 pace.wait_for(stamp)
-            outcome: FlightResult | None = None
             try:
-                frame = undistorter.undistort_image(to_opencv(item.message))
+                frame = inputs.undistorter.undistort_image(to_opencv(item.message))
             except ImageEncodingError as err:
-                result = LocalizationResult(features_map=0, failure=f'{UNDECODABLE}: {err}',
-                                            check='decode')
-            else:
-                if flight is not None:
-                    outcome = flight.localize(frame, stamp, hints.hints(stamp))
-                    result = outcome.result
+                frame, failure = None, f'{UNDECODABLE}: {err}'
+            frame_hints = hints.hints(stamp) if flying and frame is not None else None
+            turn = len(runs[0].records) % len(runs)
+            for run in runs[turn:] + runs[:turn]:
+                if frame is None:
+                    run.failed(index, stamp, failure)
                 else:
-                    result = localizer.localize(frame)
-            records.append(_record(index, stamp, result, inputs, outcome))
+                    run.localize(index, stamp, frame, frame_hints)
             if progress is not None:
-                progress(len(records), total)
+                progress(len(runs[0].records), total)
         damage = None if bag.damage is None else str(bag.damage)
-    if flight is None:
-        return AlgorithmReport(localizer.algorithm.name, tuple(records), damage)
-    inputs_used = ('own fixes', *hints.kinds,
-                   *(('initial_pose',) if initial_pose is not None else ()))
-    flight.close()
-    counts = flight.counts
-    return AlgorithmReport(localizer.algorithm.name, tuple(records), damage, 'flight',
-                           inputs_used, {'modes': dict(counts.modes), 'gated': counts.gated,
-                                         'track_failed': counts.track_failed,
-                                         'track_lost': counts.track_lost,
-                                         'reanchored_in_background': counts.reanchored,
-                                         'background_reanchor_failed': counts.reanchor_failed,
-                                         'refused': dict(counts.refused | hints.refused)})
+    return tuple(run.report(damage, hints) for run in runs)
+
+
+class _VariantRun:
+    """One variant's localizers and the records of the frames it was given."""
+
+    def __init__(self, inputs: EvaluationInputs, algorithm: str, variant: Variant,
+                 integrity: IntegrityConfig | None, calibration: CovarianceCalibration | None,
+                 initial_pose: Prior | None, cache_dir: Path | None) -> None:
+        self.inputs = inputs
+        self.localizer = Localizer(inputs.map_view, inputs.undistorter.output, algorithm,
+                                   integrity=integrity, covariance_calibration=calibration)
+        self.flight = (FlightLocalizer(self.localizer, FlightConfig(tracking=variant.tracking),
+                                       cache_dir=cache_dir)
+                       if variant.mode == 'flight' else None)
+        self.initial_pose = initial_pose if self.flight is not None else None
+        if self.flight is not None and initial_pose is not None:
+            self.flight.set_initial_pose(initial_pose)
+        self.records: list[FrameRecord] = []
+
+    def localize(self, index: int, stamp: float, frame: Any, hints: Hints | None) -> None:
+        """Localize the undistorted ``frame`` (flight mode with ``hints``) and record it."""
+        if self.flight is None:
+            outcome, result = None, self.localizer.localize(frame)
+        else:
+            outcome = self.flight.localize(frame, stamp, hints)
+            result = outcome.result
+        self.records.append(_record(index, stamp, result, self.inputs, outcome))
+
+    def failed(self, index: int, stamp: float, failure: str) -> None:
+        """Record a frame that did not decode."""
+        result = LocalizationResult(features_map=0, failure=failure, check='decode')
+        self.records.append(_record(index, stamp, result, self.inputs))
+
+    def report(self, damage: str | None, hints: SensorBuffer) -> AlgorithmReport:
+        """Return the report of the frames recorded (a flight localizer is closed first)."""
+        name, records = self.localizer.algorithm.name, tuple(self.records)
+        if self.flight is None:
+            return AlgorithmReport(name, records, damage)
+        inputs_used = ('own fixes', *hints.kinds,
+                       *(('initial_pose',) if self.initial_pose is not None else ()))
+        self.flight.close()
+        counts = self.flight.counts
+        return AlgorithmReport(name, records, damage, 'flight', inputs_used,
+                               {'modes': dict(counts.modes), 'gated': counts.gated,
+                                'track_failed': counts.track_failed,
+                                'track_lost': counts.track_lost,
+                                'reanchored_in_background': counts.reanchored,
+                                'background_reanchor_failed': counts.reanchor_failed,
+                                'refused': dict(counts.refused | hints.refused)})
 
 
 class CameraPace:

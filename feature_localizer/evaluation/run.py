@@ -243,6 +243,13 @@ class EvaluationInputs:
                    dataset.ground_truth(), frames.count)
 
 
+#: Frames each variant of `evaluate_side_by_side` takes in a turn: a second of a 30 Hz camera,
+#: long against a cache's life and short against the machine's swings. Frame by frame instead,
+#: over survey_30hz: ORB's tracked frames 55.7 frames/s against 81.4 alone in the same hour,
+#: its frame mode 19.5 against 24.8; SIFT's tracked 47.5 against 50.4.
+SIDE_BY_SIDE_BLOCK = 30
+
+
 @dataclass(frozen=True)
 class Variant:
     """One way of running the pipeline over a dataset's frames (`evaluate_side_by_side`).
@@ -301,27 +308,33 @@ def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
                           integrity: IntegrityConfig | None = None,
                           calibration: CovarianceCalibration | None = None,
                           sensors: bool = True, initial_pose: Prior | None = None,
-                          cache_dir: Path | None = None) -> tuple[AlgorithmReport, ...]:
-    """Localize every ``every``-th frame with each of ``variants``, frame by frame; a report each.
+                          cache_dir: Path | None = None,
+                          block: int = SIDE_BY_SIDE_BLOCK) -> tuple[AlgorithmReport, ...]:
+    """Localize every ``every``-th frame with each of ``variants``, in turns; a report each.
 
     Each frame is read, decoded and undistorted once and given to every variant, each with a
-    localizer of its own (`evaluate` describes the arguments). They take their turns in an
-    order that rotates with the frames, so that every variant's times are taken under the same
-    conditions of the machine, whose speed swings by 2–2.6× over hours and by a third within
-    minutes: ratios of their frames/s then hold within the run (one variant after the other,
-    SIFT's flight mode over frame mode on survey_30hz was 5.7× and 6.7× in two runs of the same
-    hour, its tracked frames 10.2–17.7 ms in median from one minute to the next).
+    localizer of its own (`evaluate` describes the other arguments): ``block`` frames to one
+    variant, the same frames to the next, and so on, the order rotating from block to block.
+    Every variant's times are so taken under the same conditions of the machine, whose speed
+    swings by 2–2.6× over hours and by a third within minutes, and the ratios of their frames/s
+    hold within the run: one variant after the other, SIFT's flight mode over frame mode on
+    survey_30hz was 5.7× and 6.7× in two runs of the same hour, its tracked frames 10.2–17.7 ms
+    in median from one minute to the next. Not frame by frame: a variant's data left the
+    caches while the others ran, and ORB's tracked frames took 40 % longer
+    (`SIDE_BY_SIDE_BLOCK`). Each variant's results are those it gives alone.
 
     Raises
     ------
     ValueError
-        For an unknown algorithm, no variants, or a paced variant (background re-anchoring)
-        beside others (before any frame is read).
+        For an unknown algorithm, no variants, a block under 1, or a paced variant (background
+        re-anchoring) beside others (before any frame is read).
 
     """
     if not variants or (len(variants) > 1 and any(v.paced for v in variants)):
         raise ValueError('give one variant or more, and a paced one (background re-anchoring) '
                          'alone')
+    if block < 1:
+        raise ValueError(f'block must be ≥ 1 frame, got {block}')
     runs = [_VariantRun(inputs, algorithm, variant, integrity, calibration, initial_pose,
                         cache_dir) for variant in variants]
     flying = any(run.flight is not None for run in runs)
@@ -329,6 +342,17 @@ def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
              else SensorBuffer(inputs.dataset.mocap.T_body_cam))
     total = (inputs.frame_count + every - 1) // every
     pace = CameraPace() if variants[0].paced else None
+    frames: list[_DecodedFrame] = []
+
+    def hand_over() -> None:
+        turn = (len(runs[0].records) // block) % len(runs)
+        for run in runs[turn:] + runs[:turn]:
+            for frame in frames:
+                run.take(frame)
+        frames.clear()
+        if progress is not None:
+            progress(len(runs[0].records), total)
+
     with BagReader(inputs.dataset.bag) as bag:
         for index, item in enumerate(bag.messages([inputs.dataset.image_topic], strict=False)):
             if index % every:
@@ -337,20 +361,28 @@ def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
             if pace is not None:
                 pace.wait_for(stamp)
             try:
-                frame = inputs.undistorter.undistort_image(to_opencv(item.message))
+                image = inputs.undistorter.undistort_image(to_opencv(item.message))
             except ImageEncodingError as err:
-                frame, failure = None, f'{UNDECODABLE}: {err}'
-            frame_hints = hints.hints(stamp) if flying and frame is not None else None
-            turn = len(runs[0].records) % len(runs)
-            for run in runs[turn:] + runs[:turn]:
-                if frame is None:
-                    run.failed(index, stamp, failure)
-                else:
-                    run.localize(index, stamp, frame, frame_hints)
-            if progress is not None:
-                progress(len(runs[0].records), total)
+                frames.append(_DecodedFrame(index, stamp, None, f'{UNDECODABLE}: {err}'))
+            else:
+                frames.append(_DecodedFrame(index, stamp, image, None,
+                                            hints.hints(stamp) if flying else None))
+            if len(frames) >= (block if len(runs) > 1 else 1):
+                hand_over()
+        hand_over()
         damage = None if bag.damage is None else str(bag.damage)
     return tuple(run.report(damage, hints) for run in runs)
+
+
+@dataclass(frozen=True)
+class _DecodedFrame:
+    """A frame read for `evaluate_side_by_side`: undistorted, or why it did not decode."""
+
+    index: int
+    stamp: float
+    image: Any
+    failure: str | None
+    hints: Hints | None = None
 
 
 class _VariantRun:
@@ -370,19 +402,17 @@ class _VariantRun:
             self.flight.set_initial_pose(initial_pose)
         self.records: list[FrameRecord] = []
 
-    def localize(self, index: int, stamp: float, frame: Any, hints: Hints | None) -> None:
-        """Localize the undistorted ``frame`` (flight mode with ``hints``) and record it."""
-        if self.flight is None:
-            outcome, result = None, self.localizer.localize(frame)
+    def take(self, frame: _DecodedFrame) -> None:
+        """Localize ``frame`` (or fail it if it did not decode) and record it."""
+        outcome: FlightResult | None = None
+        if frame.image is None:
+            result = LocalizationResult(features_map=0, failure=frame.failure, check='decode')
+        elif self.flight is None:
+            result = self.localizer.localize(frame.image)
         else:
-            outcome = self.flight.localize(frame, stamp, hints)
+            outcome = self.flight.localize(frame.image, frame.stamp, frame.hints)
             result = outcome.result
-        self.records.append(_record(index, stamp, result, self.inputs, outcome))
-
-    def failed(self, index: int, stamp: float, failure: str) -> None:
-        """Record a frame that did not decode."""
-        result = LocalizationResult(features_map=0, failure=failure, check='decode')
-        self.records.append(_record(index, stamp, result, self.inputs))
+        self.records.append(_record(frame.index, frame.stamp, result, self.inputs, outcome))
 
     def report(self, damage: str | None, hints: SensorBuffer) -> AlgorithmReport:
         """Return the report of the frames recorded (a flight localizer is closed first)."""

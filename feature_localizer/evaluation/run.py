@@ -320,7 +320,7 @@ def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
     hold within the run: one variant after the other, SIFT's flight mode over frame mode on
     survey_30hz was 5.7× and 6.7× in two runs of the same hour, its tracked frames 10.2–17.7 ms
     in median from one minute to the next. Not frame by frame: a variant's data left the
-    caches while the others ran, and ORB's tracked frames took 40 % longer
+    caches while the others ran, and ORB's tracking lost a third of its frames/s
     (`SIDE_BY_SIDE_BLOCK`). Each variant's results are those it gives alone.
 
     Raises
@@ -345,6 +345,8 @@ def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
     frames: list[_DecodedFrame] = []
 
     def hand_over() -> None:
+        if not frames:
+            return
         turn = (len(runs[0].records) // block) % len(runs)
         for run in runs[turn:] + runs[:turn]:
             for frame in frames:

@@ -3,16 +3,16 @@
     scripts/with_env python benchmarks/flight_benchmark.py [--scenario survey_30hz]
         [--dataset DIR] [--algorithm ORB SIFT] [--every 1]
 
-For each algorithm, three localizers are given the same frames of one flight, each frame in
-turn (`evaluation.run.evaluate_side_by_side`, so a change of the machine's speed during the run
-hits all three alike): frame mode; flight mode detecting every frame (``tracking=None``); and
-flight mode with its map-anchored tracking (the default). Frames/s are frames over the sum of
-their pipeline times (the frame's ``ms``, as `evaluate` reports it: decoding and undistortion
-are done once for the three and not counted). Beside them, correct and false fixes
-(`evaluation.criteria`), the position RMSE, the share of errors inside their 95 % ellipsoid,
-and, on the frames the third tracked, their RMSE against the second's detections of the same
-frames. ``--dataset`` takes a dataset folder; otherwise ``--scenario`` is rendered (30 s) into
-a temporary one.
+For each algorithm, three localizers are given the same frames of one flight, 30 frames to
+each in turn (`evaluation.run.evaluate_side_by_side`, so a change of the machine's speed during
+the run hits all three alike): frame mode; flight mode detecting every frame
+(``tracking=None``); and flight mode with its map-anchored tracking (the default). Frames/s
+are frames over the sum of their pipeline times (the frame's ``ms``, as `evaluate` reports it:
+decoding and undistortion are done once for the three and not counted). Beside them, correct
+and false fixes (`evaluation.criteria`), the position RMSE, the share of errors inside their
+95 % ellipsoid, and, on the frames the third tracked, their RMSE against the second's
+detections of the same frames. ``--dataset`` takes a dataset folder; otherwise
+``--scenario`` is rendered (30 s) into a temporary one.
 """
 
 from __future__ import annotations
@@ -66,12 +66,12 @@ def table(inputs: EvaluationInputs, algorithms: list[str], every: int) -> list[s
         base = frames_per_second(reports[0])
         for (name, _), report in zip(VARIANTS, reports, strict=True):
             summary, fps = report.summary(), frames_per_second(report)
-            tracked = sum(frame.mode == 'track' for frame in report.frames)
+            tracked = report.flight_counts['modes']['track'] if report.mode == 'flight' else '—'
             lines.append(f'| {report.algorithm} | {name} | {fps:.1f} | {fps / base:.2f} | '
                          f'{100 * summary["correct_rate"]:.0f} | {summary["false_fixes"]} | '
                          f'{100 * summary["position_rmse_rel_height"]:.3f} | '
                          f'{100 * summary["inside_95_ellipsoid"]:.0f} % | '
-                         f'{tracked if report.mode == "flight" else "—"} |')
+                         f'{tracked} |')
         tracked_rmse, detected_rmse, count = tracked_against_detected(reports[2], reports[1])
         notes.append(f'{algorithm}: the {count} tracked frames {100 * tracked_rmse:.3f} % of '
                      f'height, the same frames detected {100 * detected_rmse:.3f} % '

@@ -343,6 +343,7 @@ def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
     total = (inputs.frame_count + every - 1) // every
     pace = CameraPace() if variants[0].paced else None
     frames: list[_DecodedFrame] = []
+    handed_at = block if len(runs) > 1 else 1  # one variant: each frame at once (paced)
 
     def hand_over() -> None:
         if not frames:
@@ -369,7 +370,7 @@ def evaluate_side_by_side(inputs: EvaluationInputs, algorithm: str,
             else:
                 frames.append(_DecodedFrame(index, stamp, image, None,
                                             hints.hints(stamp) if flying else None))
-            if len(frames) >= (block if len(runs) > 1 else 1):
+            if len(frames) >= handed_at:
                 hand_over()
         hand_over()
         damage = None if bag.damage is None else str(bag.damage)

@@ -20,6 +20,7 @@ from feature_localizer.core.map_index import level_scale_matrix, MapIndex
 from feature_localizer.core.prior import (
     given_prior,
     innovation,
+    MotionModel,
     nadir_camera_pose,
     Prior,
     PriorError,
@@ -105,6 +106,33 @@ def test_track_predicts_constant_velocity_exactly():
     assert prior.yaw_deg == pytest.approx(30.0)
     assert prior.sigma_xy_m >= 0.01 * 1.06  # the floor
     assert track.predict(5.0) is None  # too old to predict from
+
+
+def test_track_turns_on_about_every_axis_and_is_surer_of_a_tilt_it_saw_turning():
+    """A roll rate is predicted on (not held), and its σ grows with the unmodelled rate only."""
+    model = MotionModel()
+    track = TrackPredictor(model)
+    covariance = np.diag([1e-6] * 3 + [1e-8] * 3)
+    roll_rate, pitch_rate, yaw_rate = 20.0, -10.0, 30.0  # deg/s
+    for k in range(2):
+        t = k / 30
+        T = RigidTransform.from_rotation_translation(
+            cv2.Rodrigues(np.radians([roll_rate, pitch_rate, yaw_rate]) * t)[0]
+            @ np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 1.0])
+        track.update(t, T, covariance)
+    prior = track.predict(3 / 30)
+    assert prior is not None
+    expected = (cv2.Rodrigues(np.radians([roll_rate, pitch_rate, yaw_rate]) * 3 / 30)[0]
+                @ np.diag([1.0, -1.0, -1.0]))
+    assert np.allclose(prior.T_world_cam.R, expected, atol=1e-9)
+    assert prior.sigma_tilt_deg == pytest.approx(model.floor_tilt_deg)  # sure of the rate
+    one_fix = TrackPredictor(model)
+    one_fix.update(0.0, RigidTransform.from_rotation_translation(expected, [0.0, 0.0, 1.0]),
+                   covariance)
+    held = one_fix.predict(2 / 30)  # no rate known: the tilt may have turned at any
+    assert held is not None and np.allclose(held.T_world_cam.R, expected)
+    assert held.sigma_tilt_deg == pytest.approx(model.floor_tilt_deg
+                                                + model.tilt_rate_sigma_deg_s * 2 / 30)
 
 
 def test_priors_nobody_can_use_are_refused():
@@ -309,9 +337,11 @@ def test_first_fix_from_no_prior_and_relocalization_after_a_kidnap(scene, orb_fl
 
 def test_an_imu_that_disagrees_with_every_match_is_never_trusted_into_a_wrong_pose(
         scene, orb_flight):
-    """An IMU 55° off: its priors fail, the global search still fixes; nothing is wrong.
+    """An IMU 55° off: no wrong pose, and the track follows the views, not the IMU.
 
-    (35° off the views are still matched: the warp's error is within what ORB takes.)
+    Tracked points are warped by the track's own prediction, not by the IMU's attitude, so
+    once two fixes give a velocity, the frames are tracked however wrong the IMU is. (Warped
+    by the IMU's attitude, every tracked frame failed and 6 of the 16 frames were fixed.)
     """
     orb_flight.reset()
     height = scene.height_at_scale(1.5)
@@ -326,8 +356,8 @@ def test_an_imu_that_disagrees_with_every_match_is_never_trusted_into_a_wrong_po
             fixes += 1
             error = pose_error(outcome.result.T_world_cam, truth)
             assert not is_false_fix(error.position_rel_height, error.rotation_deg), k
-    assert modes[0] == 'global' and fixes >= 3  # the global searches fix
-    assert 'lost' in modes  # the priors the bad attitude made failed, the track was dropped
+    assert modes[0] == 'global'
+    assert modes.count('track') >= 12 and fixes >= 14
 
 
 @pytest.mark.slow

@@ -121,7 +121,7 @@ def test_a_prediction_off_by_more_than_lucas_kanade_reaches_is_followed_after_it
     shift = np.median(np.linalg.norm(
         _true_frame_xy(scene, moved, apply_homography(H0, frame_xy)) - frame_xy, axis=1))
     points = AnchoredPoints(config)
-    assert shift > 2 * points.reach_px  # beyond what the pyramid recovers from
+    assert shift > 2 * points.reach_px()  # beyond what the pyramid recovers from
     points.anchor(scene.renderer.render(first), frame_xy, H0)
     assert points.follow(later, H0) is None  # predicted where it was: lost
     points.anchor(scene.renderer.render(first), frame_xy, H0)

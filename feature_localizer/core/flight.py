@@ -326,10 +326,10 @@ class FlightLocalizer:
         if dropped is not None:
             return dropped
         self._take_background_anchor()
-        used = prior or self._prior(stamp, hints)
+        predicted, used = (None, prior) if prior is not None else self._prior(stamp, hints)
         outcome = None
         if prior is None and used is not None:
-            outcome = self._tracked(frame, stamp, used)
+            outcome = self._tracked(frame, stamp, used, predicted)
         if outcome is None:
             outcome = (self._with_prior(frame, used) if used is not None
                        else self._global(frame, hints))
@@ -370,7 +370,8 @@ class FlightLocalizer:
 
     # ---- tracking -------------------------------------------------------------------------
 
-    def _tracked(self, frame: ImageArray, stamp: float, prior: Prior) -> FlightResult | None:
+    def _tracked(self, frame: ImageArray, stamp: float, prior: Prior,
+                 predicted: Prior | None = None) -> FlightResult | None:
         """Localize from the last detection's points followed into ``frame``, or None.
 
         None when there is no track, a re-anchor is due, the frame comes more than
@@ -379,6 +380,13 @@ class FlightLocalizer:
         (counted): the frame is then detected. The tracking time is the frame's ``detect``
         stage (it takes the detection's place). The pose's covariance is its own plus the
         anchoring fix's, whose error the tracked points carry.
+
+        The points are warped by ``predicted``, the track's own prediction, when there is
+        one, and by ``prior`` otherwise: between two frames the track's rates carry the view
+        to within a pixel or two, while an attitude sensor's absolute tilt, which sharpens
+        ``prior``, is off by its bias in every frame (1° on the envelope flight: 8.6 px in
+        median against 0.6 px with the track's own, `tracking.AnchoredPoints.follow`), and so
+        is a rangefinder's height, by its noise. ``prior`` gates the tracked pose.
 
         A re-anchor that falls due (`tracking.AnchoredPoints.wants_anchor`) detects the frame
         instead; with `TrackingConfig.background`, one that will soon be due
@@ -404,10 +412,10 @@ class FlightLocalizer:
             self._background.start((frame, prior), self._detection_settings())
         timer = StageTimer()
         gray = to_gray_uint8(frame)
-        followed = self._followed(gray, prior, timer)
+        followed = self._followed(gray, prior, predicted or prior, timer)
         if ((followed is None or not followed[0].localized) and self._background.pending
                 and self._take_background_anchor(wait=True) and points.active):
-            followed = self._followed(gray, prior, timer)  # from the new anchor
+            followed = self._followed(gray, prior, predicted or prior, timer)  # new anchor
         if followed is None:
             self.counts.track_lost += 1
             return None
@@ -419,16 +427,17 @@ class FlightLocalizer:
         points.keep_inliers(inlier_mask, outcome.result.spread)
         return outcome
 
-    def _followed(self, gray: NDArray[np.uint8], prior: Prior, timer: StageTimer
-                  ) -> tuple[FlightResult, NDArray[np.bool_]] | None:
+    def _followed(self, gray: NDArray[np.uint8], prior: Prior, warp_prior: Prior,
+                  timer: StageTimer) -> tuple[FlightResult, NDArray[np.bool_]] | None:
         """Follow the points into ``gray`` and localize (gated); the outcome, the inliers' mask.
 
+        The points are warped to where ``warp_prior`` puts them; ``prior`` gates the pose.
         None when they could not be followed (`tracking.AnchoredPoints.follow`).
         """
         assert self._points is not None
         localizer = self.localizer
-        search = (self._search_frame_px(prior), 3.0 * prior.sigma_yaw_deg)
-        followed = self._points.follow(gray, self._predicted_homography(prior), *search)
+        search = (self._search_frame_px(warp_prior), 3.0 * warp_prior.sigma_yaw_deg)
+        followed = self._points.follow(gray, self._predicted_homography(warp_prior), *search)
         timer.lap('detect')
         if followed is None:
             return None
@@ -522,18 +531,24 @@ class FlightLocalizer:
                 self.track.reset()
                 self._lost = True
 
-    def _prior(self, stamp: float, hints: Hints | None) -> Prior | None:
+    def _prior(self, stamp: float, hints: Hints | None) -> tuple[Prior | None, Prior | None]:
+        """Return the frame's priors: the track's own (None: no velocity known), and the used.
+
+        The one used is sharpened by ``hints`` (`Prior.with_attitude`, `Prior.with_height`);
+        the track's own is what tracked points are warped by (`_followed`).
+        """
         prior = self.track.predict(stamp)
+        predicted = prior if prior is not None and self.track.knows_velocity else None
         if prior is None and self._initial is not None:
             prior, self._initial = self._initial, None
         elif prior is None and self.track.last_stamp is not None:
             self.track.reset()  # the last fix is too old to predict from
             self._lost = True
         if prior is None:
-            return None
+            return None, None
         if hints is not None:
             prior = self._sharpened(prior, hints)
-        return prior
+        return predicted, prior
 
     def _sharpened(self, prior: Prior, hints: Hints) -> Prior:
         try:

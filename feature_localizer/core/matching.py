@@ -165,15 +165,18 @@ class DescriptorMatcher:
         """Return each frame descriptor's nearest map descriptors in its neighbourhood.
 
         `GUIDED_NEIGHBOURS` of them (rows and distances; -1 and inf where fewer). The
-        neighbourhood is the 3 × 3 block of grid cells (side at least 2·``radius``) around
+        neighbourhood is the 3 × 3 block of grid cells (side at least ``radius``) around
         the cell of its predicted place: it holds every map feature within ``radius`` of it,
-        and the search costs the neighbourhood's features, not the map's.
+        and the search costs the neighbourhood's features, not the map's. Cells of side
+        ``radius`` rather than twice that: a quarter of the candidates, and the distances
+        come as arrays (`cv2.batchDistance`), not one Python object per neighbour; a
+        prior-aided ORB detection on survey_30hz matched in 19 ms against 36 (median).
         """
         assert self._map_descriptors is not None
         k = GUIDED_NEIGHBOURS
         train = np.full((len(frame), k), -1, np.int64)
         distance = np.full((len(frame), k), np.inf, np.float32)
-        side = max(2.0 * radius, GUIDED_CELL_MIN_PX)
+        side = max(radius, GUIDED_CELL_MIN_PX)
         map_cells = np.floor(points / side).astype(np.int64)
         order = np.lexsort((map_cells[:, 1], map_cells[:, 0]))
         cells, starts, counts = np.unique(map_cells[order], axis=0, return_index=True,
@@ -182,24 +185,21 @@ class DescriptorMatcher:
                    for (x, y), start, count in zip(cells, starts, counts, strict=True)}
         query_cells, group = np.unique(np.floor(predicted / side).astype(np.int64), axis=0,
                                        return_inverse=True)
-        brute = cv2.BFMatcher(self.norm, crossCheck=False)
+        rows_of = np.argsort(group.ravel(), kind='stable')
+        bounds = np.searchsorted(group.ravel()[rows_of], np.arange(len(query_cells) + 1))
+        distance_type = cv2.CV_32S if self._binary else cv2.CV_32F
         for index, (x, y) in enumerate(query_cells):
             parts = [by_cell[x + dx, y + dy] for dx in (-1, 0, 1) for dy in (-1, 0, 1)
                      if (x + dx, y + dy) in by_cell]
             candidates = np.concatenate(parts) if parts else np.zeros(0, np.int64)
             if len(candidates) < 2:
                 continue
-            rows = np.flatnonzero(group.ravel() == index)
+            rows = rows_of[bounds[index]:bounds[index + 1]]
             count = min(k, len(candidates))
-            found = brute.knnMatch(frame[rows], self._map_descriptors[candidates], k=count)
-            if all(len(matches) == count for matches in found):  # the usual case, at once
-                train[rows, :count] = candidates[np.array(
-                    [[m.trainIdx for m in matches] for matches in found], np.int64)]
-                distance[rows, :count] = [[m.distance for m in matches] for matches in found]
-                continue
-            for row, matches in zip(rows, found, strict=True):
-                train[row, :len(matches)] = candidates[[m.trainIdx for m in matches]]
-                distance[row, :len(matches)] = [m.distance for m in matches]
+            nearest, found = cv2.batchDistance(frame[rows], self._map_descriptors[candidates],
+                                               distance_type, normType=self.norm, K=count)
+            train[rows, :count] = candidates[found]
+            distance[rows, :count] = nearest
         return train, distance
 
     def _checked(self, frame: NDArray[Any], frame_idx: NDArray[Any], map_idx: NDArray[Any],

@@ -2,7 +2,7 @@
 
 A `Prior` is a predicted camera pose with standard deviations for horizontal position, height,
 heading (yaw, the image x axis on the ground) and tilt (the optical axis from nadir). It comes
-from the localizer's own past fixes (`TrackPredictor`: constant velocity in position and yaw),
+from the localizer's own past fixes (`TrackPredictor`: constant velocity and turn rate),
 from an initial pose someone gave, and is sharpened by sensors: an IMU's attitude replaces its
 tilt, a rangefinder's height its height (`Prior.with_attitude`, `Prior.with_height`). A prior
 only steers matching (where to look, how to warp) and gates the result; the published pose is
@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import math
 
+import cv2
 import numpy as np
 
 from feature_localizer.core.ground_truth import heading_deg, wrap_deg
@@ -198,10 +199,15 @@ class MotionModel:
     ----------
     accel_sigma_m_s2 : float
         Unmodelled acceleration (the prediction keeps the last velocity), m/s².
-    yaw_accel_sigma_deg_s2 : float
-        Unmodelled yaw acceleration, deg/s².
+    yaw_accel_sigma_deg_s2, tilt_accel_sigma_deg_s2 : float
+        Unmodelled angular acceleration about the vertical and about a horizontal axis
+        (the prediction keeps the last turn rate), deg/s². With a turn rate known, the tilt
+        is as sure as its floor for a few frames, not 2° more a frame of a 30 Hz camera:
+        the window of a prior-aided detection on survey_30hz shrank from about 95 to 55 map
+        pixels, and ORB's guided match from 56 to 36 ms (median).
     tilt_rate_sigma_deg_s : float
-        How fast the tilt may change (the prediction keeps the last tilt), deg/s.
+        How fast the tilt may change when no turn rate is known (one fix: the prediction
+        keeps its tilt), deg/s.
     floor_rel_height : float
         Smallest horizontal and vertical σ, as a share of height (fixes' covariances are
         calibrated, but a window needs room).
@@ -219,6 +225,7 @@ class MotionModel:
 
     accel_sigma_m_s2: float = 3.0
     yaw_accel_sigma_deg_s2: float = 180.0
+    tilt_accel_sigma_deg_s2: float = 180.0
     tilt_rate_sigma_deg_s: float = 60.0
     floor_rel_height: float = 0.01
     floor_yaw_deg: float = 1.0
@@ -234,10 +241,17 @@ class _Fix:
     sigma_xy_m: float
     sigma_z_m: float
     sigma_yaw_deg: float
+    sigma_tilt_deg: float
 
 
 class TrackPredictor:
-    """Constant-velocity prediction (position and yaw) from the last two fixes."""
+    """Constant-velocity prediction from the last two fixes: position, and attitude.
+
+    The attitude turns on at the rate between the two fixes, about all three axes (ω =
+    log(R₂ R₁ᵀ)/Δt, as `fix_velocity`), not only about the vertical: holding the tilt, a
+    frame of survey_30hz (roll and pitch within 10°) was predicted 1.6 px off in median and
+    5 px at the 90th percentile of frames; turning it on, 0.1 and 1.3 px.
+    """
 
     def __init__(self, model: MotionModel | None = None) -> None:
         self.model = model or MotionModel()
@@ -257,11 +271,18 @@ class TrackPredictor:
         """Pose of the last fix, or None."""
         return self._fixes[-1].T_world_cam if self._fixes else None
 
+    @property
+    def knows_velocity(self) -> bool:
+        """Whether the last two fixes are close enough in time to give a velocity."""
+        return (len(self._fixes) == 2
+                and self._fixes[1].stamp - self._fixes[0].stamp <= self.model.max_gap_s)
+
     def update(self, stamp: float, T_world_cam: RigidTransform, covariance: FloatArray) -> None:
         """Add a fix (its 6×6 covariance, `pose_refinement`)."""
         C = np.asarray(covariance, np.float64)
         fix = _Fix(stamp, T_world_cam, float(np.sqrt(max(C[0, 0], C[1, 1]))),
-                   float(np.sqrt(C[2, 2])), math.degrees(float(np.sqrt(C[5, 5]))))
+                   float(np.sqrt(C[2, 2])), math.degrees(float(np.sqrt(C[5, 5]))),
+                   math.degrees(float(np.sqrt(max(C[3, 3], C[4, 4])))))
         if self._fixes and stamp <= self._fixes[-1].stamp:
             self._fixes.clear()  # time went back: a new track
         self._fixes = (self._fixes + [fix])[-2:]
@@ -275,21 +296,24 @@ class TrackPredictor:
         dt = stamp - last.stamp
         if dt < 0 or dt > model.horizon_s:
             return None
-        velocity, yaw_rate = np.zeros(3), 0.0
-        sigma_v, sigma_yaw_rate = 0.0, 0.0
-        if len(self._fixes) == 2 and last.stamp - self._fixes[0].stamp <= model.max_gap_s:
+        velocity, turn_rate = np.zeros(3), np.zeros(3)
+        sigma_v, sigma_yaw_rate, sigma_tilt_rate = 0.0, 0.0, 0.0
+        if self.knows_velocity:
             first = self._fixes[0]
             span = last.stamp - first.stamp
             velocity = (last.T_world_cam.t - first.T_world_cam.t) / span
-            yaw_rate = wrap_deg(heading_deg(last.T_world_cam)
-                                - heading_deg(first.T_world_cam)) / span
+            turn, _ = cv2.Rodrigues(np.asarray(last.T_world_cam.R @ first.T_world_cam.R.T,
+                                               np.float64))
+            turn_rate = np.asarray(turn, np.float64).reshape(3) / span
             sigma_v = math.hypot(last.sigma_xy_m, first.sigma_xy_m) / span
             sigma_yaw_rate = math.hypot(last.sigma_yaw_deg, first.sigma_yaw_deg) / span
+            sigma_tilt_rate = math.hypot(last.sigma_tilt_deg, first.sigma_tilt_deg) / span
         else:  # one fix: no velocity known, allow for a brisk one
             sigma_v = 0.5 * float(last.T_world_cam.t[2])
             sigma_yaw_rate = 45.0
         position = last.T_world_cam.t + velocity * dt
-        rotation = rotation_about_z(yaw_rate * dt) @ last.T_world_cam.R
+        turned, _ = cv2.Rodrigues(turn_rate * dt)
+        rotation = np.asarray(turned, np.float64) @ last.T_world_cam.R
         height = max(float(position[2]), 1e-3)
         floor = model.floor_rel_height * height
         drift = 0.5 * model.accel_sigma_m_s2 * dt ** 2
@@ -300,7 +324,12 @@ class TrackPredictor:
         sigma_yaw = max(model.floor_yaw_deg, math.sqrt(
             last.sigma_yaw_deg ** 2 + (sigma_yaw_rate * dt) ** 2
             + (0.5 * model.yaw_accel_sigma_deg_s2 * dt ** 2) ** 2))
-        sigma_tilt = model.floor_tilt_deg + model.tilt_rate_sigma_deg_s * dt
+        if self.knows_velocity:  # turning on at the last rate, as yaw does
+            sigma_tilt = max(model.floor_tilt_deg, math.sqrt(
+                last.sigma_tilt_deg ** 2 + (sigma_tilt_rate * dt) ** 2
+                + (0.5 * model.tilt_accel_sigma_deg_s2 * dt ** 2) ** 2))
+        else:
+            sigma_tilt = model.floor_tilt_deg + model.tilt_rate_sigma_deg_s * dt
         try:
             return Prior(RigidTransform.from_rotation_translation(rotation, position),
                          sigma_xy, sigma_z, sigma_yaw, sigma_tilt, 'track')

@@ -56,7 +56,12 @@ class TrackingConfig:
         as accurate (ORB tracked RMSE 0.089 against 0.098 % of height; SIFT 0.042 against
         0.045) at 20 % less tracking time.
     pyramid_levels : int
-        Levels of its image pyramid above the frame.
+        Most levels of its image pyramid above the frame. A frame is tracked on the fewest
+        whose reach (`AnchoredPoints.reach_px`) is `motion_margin` times the motion the last
+        tracked frame's points made from where they were predicted, and on all of them again
+        if too few points follow.
+    motion_margin : float
+        See ``pyramid_levels``; 0: always all levels.
     max_scale_step, max_turn_deg : float
         Largest predicted change of height (a share) and of attitude (degrees) from the last
         fix to the frame that is tracked rather than detected. Any turn, by default: an
@@ -89,6 +94,7 @@ class TrackingConfig:
     forward_backward_px: float = 0.5
     window_px: int = 15
     pyramid_levels: int = 2
+    motion_margin: float = 3.0
     max_scale_step: float = 0.1
     max_turn_deg: float = 180.0
     max_points: int = 300
@@ -106,9 +112,10 @@ class TrackingConfig:
         for name in ('min_kept_share', 'min_spread_share'):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)}')
-        if not self.forward_backward_px > 0.0 or self.window_px < 3 or self.pyramid_levels < 0:
+        if (not self.forward_backward_px > 0.0 or self.window_px < 3 or self.pyramid_levels < 0
+                or not self.motion_margin >= 0.0):
             raise ValueError('forward_backward_px must be > 0, window_px ≥ 3, '
-                             'pyramid_levels ≥ 0')
+                             'pyramid_levels ≥ 0 and motion_margin ≥ 0')
         if not (self.max_scale_step > 0.0 and self.max_turn_deg > 0.0
                 and self.max_gap_s > 0.0):
             raise ValueError('max_scale_step, max_turn_deg and max_gap_s must be > 0')
@@ -154,6 +161,7 @@ class AnchoredPoints:
         self._first_spread: float | None = None
         self._due = False
         self._soon = False
+        self._motion_px: float | None = None  # the last tracked frame's, from its prediction
 
     @property
     def active(self) -> bool:
@@ -217,6 +225,7 @@ class AnchoredPoints:
         self._first_spread = None
         self._due = provisional
         self._soon = False
+        self._motion_px = None
 
     def reset(self) -> None:
         """Drop the points (the next frame needs a detection)."""
@@ -231,14 +240,33 @@ class AnchoredPoints:
         self._first_spread = None
         self._due = False
         self._soon = False
+        self._motion_px = None
 
-    @property
-    def reach_px(self) -> float:
+    def reach_px(self, levels: int | None = None) -> float:
         """How far off a prediction Lucas–Kanade recovers from, frame pixels.
 
-        Half its window at the pyramid's top level.
+        Half its window at the top of a pyramid of ``levels`` (default: all of them).
         """
-        return float(self.config.window_px / 2 * 2 ** self.config.pyramid_levels)
+        top = self.config.pyramid_levels if levels is None else levels
+        return float(self.config.window_px / 2 * 2 ** top)
+
+    def levels_needed(self) -> int:
+        """Pyramid levels for the next frame: the fewest that reach far enough.
+
+        Far enough is `TrackingConfig.motion_margin` times the 95th percentile of how far the
+        last tracked frame's points moved from where the prediction put them (the prediction
+        misses the next frame by about as much: survey_30hz, 0.2 px in median); all levels
+        for the first frame after an anchor, or with a margin of 0. Each level costs as much
+        as the frame itself (OpenCV iterates every point on each): at the frame alone, a
+        frame's two Lucas–Kanade calls took 3.7 ms against 7.0 on all three levels (300
+        points, 15 px window).
+        """
+        config = self.config
+        if self._motion_px is None or config.motion_margin == 0.0:
+            return config.pyramid_levels
+        needed = config.motion_margin * self._motion_px
+        return next((levels for levels in range(config.pyramid_levels)
+                     if self.reach_px(levels) >= needed), config.pyramid_levels)
 
     def follow(self, gray: NDArray[np.uint8], predicted_to_map: FloatArray | None = None,
                search_px: float = 0.0, search_deg: float = 0.0
@@ -270,34 +298,24 @@ class AnchoredPoints:
 
         warped = warp(guess)
         turn = search_deg > LUCAS_KANADE_TURN_DEG
-        if turn or search_px > self.reach_px:
+        if turn or search_px > self.reach_px():
             motion = image_motion(warped, gray, turn)
             if motion is not None:
                 guess = motion @ guess
                 warped = warp(guess)
         warped = gain_matched(warped, gray)  # the exposure may have changed since the anchor
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
-        window = (config.window_px, config.window_px)
-        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, *LUCAS_KANADE_STOP)
-        forward, ok_forward, _ = cv2.calcOpticalFlowPyrLK(
-            warped, gray, start, None, winSize=window,
-            maxLevel=config.pyramid_levels, criteria=criteria)
-        back, ok_back, _ = cv2.calcOpticalFlowPyrLK(
-            gray, warped, forward, None, winSize=window,
-            maxLevel=config.pyramid_levels, criteria=criteria)
-        moved = forward.reshape(-1, 2).astype(np.float64)
-        error = np.linalg.norm(back.reshape(-1, 2) - start.reshape(-1, 2), axis=1)
-        keep = ((ok_forward.ravel() == 1) & (ok_back.ravel() == 1)
-                & (error <= config.forward_backward_px)
-                & (moved[:, 0] >= 0) & (moved[:, 0] <= width - 1)
-                & (moved[:, 1] >= 0) & (moved[:, 1] <= height - 1))
-        kept = int(keep.sum())
-        if kept < max(config.min_points, config.min_kept_share
-                   * self._in_view(np.asarray(guess, np.float64), gray)):
+        least = max(config.min_points, config.min_kept_share
+                    * self._in_view(np.asarray(guess, np.float64), gray))
+        levels = self.levels_needed() if search_px <= self.reach_px() else config.pyramid_levels
+        moved, keep = self._lucas_kanade(warped, gray, start, levels)
+        if int(keep.sum()) < least and levels < config.pyramid_levels:
+            moved, keep = self._lucas_kanade(warped, gray, start, config.pyramid_levels)
+        if int(keep.sum()) < least:
             self.reset()
             return None
-        to_now, _ = cv2.findHomography(self._anchor_xy[keep], moved[keep], 0)
-        if to_now is None:
+        to_now: NDArray[Any] | None = cv2.findHomography(self._anchor_xy[keep], moved[keep], 0)[0]
+        if to_now is None:  # degenerate points (OpenCV returns None, though typed otherwise)
             self.reset()
             return None
         self._to_last = np.asarray(to_now, np.float64)
@@ -305,7 +323,33 @@ class AnchoredPoints:
         self._map_xy = self._map_xy[keep]
         self._frame_xy = moved[keep]
         self._since_anchor += 1
+        self._motion_px = float(np.percentile(
+            np.linalg.norm(moved[keep] - start.reshape(-1, 2)[keep], axis=1), 95))
         return self._frame_xy.copy(), self._map_xy.copy()
+
+    def _lucas_kanade(self, warped: NDArray[np.uint8], gray: NDArray[np.uint8],
+                      start: NDArray[np.float32], levels: int
+                      ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Track ``start`` (pixels of ``warped``) into ``gray`` on ``levels`` pyramid levels.
+
+        The points' pixels in ``gray``, and which of them to keep: tracked both ways, back
+        within `TrackingConfig.forward_backward_px` of their start, and inside the frame.
+        """
+        config = self.config
+        height, width = gray.shape
+        window = (config.window_px, config.window_px)
+        criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, *LUCAS_KANADE_STOP)
+        forward, ok_forward, _ = cv2.calcOpticalFlowPyrLK(
+            warped, gray, start, None, winSize=window, maxLevel=levels, criteria=criteria)
+        back, ok_back, _ = cv2.calcOpticalFlowPyrLK(
+            gray, warped, forward, None, winSize=window, maxLevel=levels, criteria=criteria)
+        moved = forward.reshape(-1, 2).astype(np.float64)
+        error = np.linalg.norm(back.reshape(-1, 2) - start.reshape(-1, 2), axis=1)
+        keep = ((ok_forward.ravel() == 1) & (ok_back.ravel() == 1)
+                & (error <= config.forward_backward_px)
+                & (moved[:, 0] >= 0) & (moved[:, 0] <= width - 1)
+                & (moved[:, 1] >= 0) & (moved[:, 1] <= height - 1))
+        return moved, keep
 
     def _in_view(self, anchor_to_frame: FloatArray, gray: NDArray[np.uint8]) -> int:
         """How many of the anchored points ``anchor_to_frame`` puts inside ``gray``.

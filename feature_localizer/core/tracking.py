@@ -51,10 +51,12 @@ class TrackingConfig:
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
-        Side of Lucas–Kanade's window, pixels. 15 rather than OpenCV's 21: the warp of the
-        anchor by the prediction leaves small residual motion, and on survey_30hz 15 px was
-        as accurate (ORB tracked RMSE 0.089 against 0.098 % of height; SIFT 0.042 against
-        0.045) at 20 % less tracking time.
+        Side of Lucas–Kanade's window, pixels. 11 rather than OpenCV's 21: the warp of the
+        anchor by the prediction leaves motion of a pixel or less. Side by side on four
+        flights (2026-12-20), against 15: ORB's tracked RMSE 0.106 against 0.123 % of height
+        on survey_30hz, 0.235 against 0.320 on envelope, 0.054 against 0.052 on
+        hover_rotate; SIFT's 0.036 against 0.044, 0.098 against 0.091, 0.020 against 0.016;
+        a tracked frame 2–15 % faster (ORB on survey_30hz: 7.6 against 8.3 ms, median).
     pyramid_levels : int
         Most levels of its image pyramid above the frame. A frame is tracked on the fewest
         whose reach (`AnchoredPoints.reach_px`) is `motion_margin` times the motion the last
@@ -92,7 +94,7 @@ class TrackingConfig:
     min_points: int = 30
     min_kept_share: float = 0.4
     forward_backward_px: float = 0.5
-    window_px: int = 15
+    window_px: int = 11
     pyramid_levels: int = 2
     motion_margin: float = 3.0
     max_scale_step: float = 0.1
@@ -258,8 +260,8 @@ class AnchoredPoints:
         misses the next frame by about as much: survey_30hz, 0.2 px in median); all levels
         for the first frame after an anchor, or with a margin of 0. Each level costs as much
         as the frame itself (OpenCV iterates every point on each): at the frame alone, a
-        frame's two Lucas–Kanade calls took 3.7 ms against 7.0 on all three levels (300
-        points, 15 px window).
+        frame's two Lucas–Kanade calls took 2.2 ms against 4.3 on all three levels (300
+        points, 11 px window; 3.7 against 7.0 with 15 px).
         """
         config = self.config
         if self._motion_px is None or config.motion_margin == 0.0:

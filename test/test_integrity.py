@@ -12,6 +12,7 @@ from feature_localizer.core.integrity import (
     check_pose,
     halved,
     inlier_spread,
+    inlier_view_deg,
     IntegrityConfig,
     PoseEvidence,
     protection_level,
@@ -127,6 +128,7 @@ def evidence(**changes):
     ({'inliers': 19, 'matches': 19}, 'support', '19 inliers of 19 matches'),
     ({'inliers': 40, 'matches': 400}, 'support', '40 inliers of 400 matches'),
     ({'spread': 0.1}, 'spread', '10 %'),
+    ({'view_deg': 10.5}, 'spread', '10.5° of view'),
     ({'blur': 3.5}, 'blur', '3.5× as directional'),
     ({'rival': Rival(60, 0.4)}, 'uniqueness', '60 inliers against 100'),
     ({'covariance': np.eye(6) * 0.03 ** 2}, 'uncertainty', 'protection level 0.072 m'),
@@ -134,6 +136,18 @@ def evidence(**changes):
 def test_each_check_rejects_with_its_name_and_a_reason(changes, check, words):
     failure = check_pose(evidence(**changes), IntegrityConfig(), min_inliers=12)
     assert failure is not None and failure.check == check and words in failure.reason
+
+
+def test_the_view_inliers_span_is_the_side_of_their_hull_in_radians_of_focal_length():
+    K = np.array([[500.0, 0.0, 376.0], [0.0, 400.0, 240.0], [0.0, 0.0, 1.0]])
+    rng = np.random.default_rng(2)
+    inside = rng.uniform([100, 100], [200, 180], size=(200, 2))  # within a 100 × 80 px box
+    corners = np.array([[100.0, 100.0], [200.0, 100.0], [200.0, 180.0], [100.0, 180.0]])
+    square_rad = np.sqrt(100 * 80 / (500.0 * 400.0))
+    assert inlier_view_deg(np.vstack([corners, inside]), K) == pytest.approx(
+        np.degrees(square_rad))
+    assert inlier_view_deg(inside, K) < np.degrees(square_rad)  # their hull is smaller
+    assert inlier_view_deg(corners[:2], K) == 0.0
 
 
 def test_what_passes_and_what_switching_off_lets_through():
@@ -147,7 +161,8 @@ def test_what_passes_and_what_switching_off_lets_through():
 
 
 @pytest.mark.parametrize('field, value', [('min_inliers', 3), ('min_inlier_share', 1.5),
-                                          ('min_spread', 1.5), ('max_blur_ratio', 0.5),
+                                          ('min_spread', 1.5), ('min_view_deg', 180.0),
+                                          ('max_blur_ratio', 0.5),
                                           ('rival_share', 0.0),
                                           ('rival_shift', -1.0), ('protection_sigmas', 0.0),
                                           ('alert_limit', 0.0)])

@@ -18,7 +18,18 @@ pixel. The checks below are about what the pixels can vouch for, not about the t
     The inliers are not crowded into one patch of what the frame sees of the map: the area of
     their convex hull over the area of the map's outline in the frame (clipped to the frame) is
     at least ``min_spread``. Where the map fills a sliver of the frame (flying high over a map
-    taken low) a correct fix needs inliers over most of that sliver.
+    taken low) a correct fix needs inliers over most of that sliver. Nor into a narrow cone of
+    view: the hull, as the side of a square of the same solid angle (`inlier_view_deg`),
+    spans at least ``min_view_deg``. Seen through a narrow cone a plane looks almost the same
+    from a camera tilted by θ and moved sideways by height · tan θ, and the covariance, which
+    takes the points' errors as independent, does not know how little that is pinned down
+    when hundreds of keypoints crowd into a patch (their patches overlap, and so do their
+    errors): on z_sweep 2.3 m up, the map a quarter of the frame wide, an ORB fix from 280
+    inliers spanning 10.5° was 4.4° off in tilt and 7.5 % of the height off sideways, its
+    covariance 3.6 σ short of that (the true pose fitted the matches as well, 0.511 against
+    0.505 px RMS); fixes spanning 11.9–12.7° were 2–3 % off, with a NEES of 10 where 3 is
+    expected, and from 13° on they were within their covariance. SIFT's narrowest on that
+    flight spanned 12.5°, right to 1.1 %.
 ``blur``
     The frame is not smeared along one direction more than the map's view of the same ground:
     the anisotropy of the image's structure tensor (the ratio of its eigenvalues, the gradient
@@ -52,6 +63,7 @@ pixel. The checks below are about what the pixels can vouch for, not about the t
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import cv2
 import numpy as np
@@ -85,6 +97,8 @@ class IntegrityConfig:
         Smallest share of the ratio-test matches that are inliers.
     min_spread : float
         Smallest inlier hull area over the area of the frame that sees the map.
+    min_view_deg : float
+        Smallest view the inliers' hull spans, degrees (`inlier_view_deg`).
     max_blur_ratio : float
         Largest accepted anisotropy of the frame over the map's (`blur_ratio`).
     rival_share : float
@@ -104,6 +118,7 @@ class IntegrityConfig:
     min_inliers: int = 20
     min_inlier_share: float = 0.2
     min_spread: float = 0.15
+    min_view_deg: float = 12.0
     max_blur_ratio: float = 2.0
     rival_share: float = 0.5
     rival_shift: float = 0.1
@@ -119,6 +134,8 @@ class IntegrityConfig:
                              f'{self.min_inlier_share:g}')
         if not 0.0 <= self.min_spread <= 1.0:
             raise ValueError(f'min_spread must be in [0, 1], got {self.min_spread:g}')
+        if not 0.0 <= self.min_view_deg < 180.0:
+            raise ValueError(f'min_view_deg must be in [0, 180), got {self.min_view_deg:g}')
         if not self.max_blur_ratio >= 1.0:
             raise ValueError(f'max_blur_ratio must be at least 1, got {self.max_blur_ratio:g}')
         if not 0.0 < self.rival_share <= 1.0:
@@ -147,13 +164,27 @@ def inlier_spread(frame_inliers_xy: FloatArray, H: FloatArray,
     ``H`` maps frame pixels to map pixels; the map's outline goes into the frame through
     ``H⁻¹`` and is clipped to the frame. 0 when fewer than three inliers or no overlap.
     """
+    area = map_area_in_frame(H, frame_size, map_size)
+    if len(frame_inliers_xy) < 3 or area <= 0.0:
+        return 0.0
+    return min(1.0, _hull_area(frame_inliers_xy) / float(area))
+
+
+def inlier_view_deg(frame_inliers_xy: FloatArray, K: FloatArray) -> float:
+    """How wide a view the inliers span: their hull as the side of a square, degrees.
+
+    The hull's area in undistorted frame pixels over f_x f_y is its solid angle (near the
+    optical axis); the side is that angle's square root. 0 with fewer than three inliers.
+    """
     if len(frame_inliers_xy) < 3:
         return 0.0
-    hull = cv2.convexHull(np.asarray(frame_inliers_xy, np.float32))
-    area = map_area_in_frame(H, frame_size, map_size)
-    if area <= 0.0:
-        return 0.0
-    return min(1.0, float(cv2.contourArea(hull)) / float(area))
+    K = np.asarray(K, np.float64)
+    return float(np.degrees(np.sqrt(_hull_area(frame_inliers_xy) / (K[0, 0] * K[1, 1]))))
+
+
+def _hull_area(xy: FloatArray) -> float:
+    """Area of the convex hull of points ``xy`` (shape (N, 2), N ≥ 3), pixels²."""
+    return float(cv2.contourArea(cv2.convexHull(np.asarray(xy, np.float32))))
 
 
 def map_area_in_frame(H: FloatArray, frame_size: tuple[int, int],
@@ -299,6 +330,8 @@ class PoseEvidence:
     rival: Rival | None
     #: `blur_ratio` of the frame and the map.
     blur: float = 1.0
+    #: `inlier_view_deg` of its inliers (infinite: not measured).
+    view_deg: float = math.inf
 
 
 def check_pose(evidence: PoseEvidence, config: IntegrityConfig,
@@ -323,6 +356,10 @@ def check_pose(evidence: PoseEvidence, config: IntegrityConfig,
     if spread < config.min_spread:
         return IntegrityFailure('spread', f'inliers crowded into {100 * spread:.0f} % of the '
                                           f'view of the map (< {100 * config.min_spread:.0f} %)')
+    if evidence.view_deg < config.min_view_deg:
+        return IntegrityFailure('spread', f'inliers span {evidence.view_deg:.1f}° of view '
+                                          f'(< {config.min_view_deg:g}°): the tilt is not '
+                                          'pinned down apart from a sideways shift')
     if evidence.blur > config.max_blur_ratio:
         return IntegrityFailure('blur', f'the frame is {evidence.blur:.1f}× as directional as '
                                         "the map's view of the same ground (motion blur?)")

@@ -45,6 +45,7 @@ from feature_localizer.core.integrity import (
     check_pose,
     halved,
     inlier_spread,
+    inlier_view_deg,
     IntegrityConfig,
     IntegrityFailure,
     PoseEvidence,
@@ -392,7 +393,9 @@ class Localizer:
             covariance = covariance.plus(shared_covariance)
         spread = inlier_spread(frame_points, H, self.frame_camera.size,
                                self.map_view.camera.size)
-        rejected = self._integrity_failure(space, found, H, T_world_cam, covariance, spread)
+        view = inlier_view_deg(frame_points, self.frame_camera.K)
+        rejected = self._integrity_failure(space, found, H, T_world_cam, covariance, spread,
+                                           view)
         timer.lap('refine')  # refinement, covariance and the integrity checks
         if rejected is not None:
             return LocalizationResult(**counts, H=H, decomposition=choice,
@@ -407,7 +410,7 @@ class Localizer:
 
     def _integrity_failure(self, space: MatchSpace, found: FeatureMatch, H: FloatArray,
                            T_world_cam: RigidTransform, covariance: PoseCovariance,
-                           spread: float) -> IntegrityFailure | None:
+                           spread: float, view_deg: float) -> IntegrityFailure | None:
         """Run the integrity checks on a refined pose (`integrity`); None if it passes.
 
         The rival placement is sought among the matcher's own pixels; blur compares the frame
@@ -422,7 +425,7 @@ class Localizer:
                                 space.view_size, map_size, self.homography_config)
         blur = blur_ratio(space.frame_gray, space.map_half, space.frame_to_level(H))
         evidence = PoseEvidence(float(T_world_cam.t[2]), covariance.covariance, spread,
-                                estimate.inliers, len(found.frame_xy), rival, blur)
+                                estimate.inliers, len(found.frame_xy), rival, blur, view_deg)
         return check_pose(evidence, self.integrity, self.homography_config.min_inliers)
 
     def _decompose(self, H: FloatArray, map_inliers_xy: FloatArray) -> DecompositionChoice:

@@ -156,7 +156,7 @@ class AnchoredPoints:
         self._anchor_xy = np.zeros((0, 2), np.float64)
         self._map_xy = np.zeros((0, 2), np.float64)
         self._frame_xy = np.zeros((0, 2), np.float64)
-        self._to_last = np.eye(3)  # anchor frame → the last tracked frame
+        self._to_last: FloatArray | None = np.eye(3)  # anchor → last tracked (`_anchor_to_last`)
         self._anchor_to_map = np.eye(3)
         self._anchored_xy = np.zeros((0, 2), np.float64)  # every point the anchor kept
         self._since_anchor = 0
@@ -290,7 +290,7 @@ class AnchoredPoints:
             self.reset()
             return None
         height, width = gray.shape
-        guess = (self._to_last if predicted_to_map is None
+        guess = (self._anchor_to_last() if predicted_to_map is None
                  else np.linalg.solve(predicted_to_map, self._anchor_to_map))
 
         def warp(anchor_to_frame: NDArray[np.floating[Any]]) -> NDArray[np.uint8]:
@@ -316,11 +316,7 @@ class AnchoredPoints:
         if int(keep.sum()) < least:
             self.reset()
             return None
-        to_now: NDArray[Any] | None = cv2.findHomography(self._anchor_xy[keep], moved[keep], 0)[0]
-        if to_now is None:  # degenerate points (OpenCV returns None, though typed otherwise)
-            self.reset()
-            return None
-        self._to_last = np.asarray(to_now, np.float64)
+        self._to_last = None  # fitted when a frame comes without a prediction
         self._anchor_xy = self._anchor_xy[keep]
         self._map_xy = self._map_xy[keep]
         self._frame_xy = moved[keep]
@@ -328,6 +324,19 @@ class AnchoredPoints:
         self._motion_px = float(np.percentile(
             np.linalg.norm(moved[keep] - start.reshape(-1, 2)[keep], axis=1), 95))
         return self._frame_xy.copy(), self._map_xy.copy()
+
+    def _anchor_to_last(self) -> FloatArray:
+        """Return the homography from the anchor frame to the last tracked one (the points).
+
+        Fitted (least squares) only when it is asked for: flight mode warps every frame by
+        its prior's prediction, and the fit cost a third of a millisecond a frame.
+        """
+        if self._to_last is None:
+            fitted: NDArray[Any] | None = cv2.findHomography(self._anchor_xy, self._frame_xy,
+                                                             0)[0]
+            # None for degenerate points (OpenCV returns it, though typed otherwise)
+            self._to_last = np.eye(3) if fitted is None else np.asarray(fitted, np.float64)
+        return self._to_last
 
     def _lucas_kanade(self, warped: NDArray[np.uint8], gray: NDArray[np.uint8],
                       start: NDArray[np.float32], levels: int

@@ -74,15 +74,24 @@ class FlightFeed:
         self.poses = node.create_publisher(PoseStamped, '/mav/pose_ground_truth',
                                            GROUND_TRUTH_QOS)
         self._announced = AnnouncedNodes(node)
+        self._outputs: list = []
+
+    def listen(self, subscription):
+        """Count the test's ``subscription`` to an evaluator output among the links; return it."""
+        self._outputs.append(subscription)
+        return subscription
 
     def matched(self) -> bool:
-        """Whether each link to the evaluator is matched on both sides.
+        """Whether each link to the evaluator is matched on both sides, and back.
 
         This feed's publishers see the evaluator's subscriptions, and the evaluator has said
         that its subscriptions see them (`readiness`): on a busy machine the two sides are
-        seconds apart, and a frame sent before the second was lost.
+        seconds apart, and a frame sent before the second was lost. The test's subscriptions
+        to the evaluator's outputs (`listen`) see its publishers too, or what it publishes
+        first may be lost on the way back.
         """
         return (all(p.get_subscription_count() > 0 for p in (self.images, self.infos, self.poses))
+                and all(s.get_publisher_count() > 0 for s in self._outputs)
                 and not self._announced.missing([f'/{EVALUATOR}']))
 
     def frame(self, index: int, shift_s: float = 0.0) -> float:
@@ -143,10 +152,12 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
 
     node = rclpy.create_node('evaluator_faults', context=ros_context)
     stats, errors, diagnostics = [], [], []
-    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 100)
-    node.create_subscription(LocalizationError, f'/{EVALUATOR}/error', errors.append, 100)
-    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 100)
     feed = FlightFeed(node, hover)
+    feed.listen(node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append,
+                                         100))
+    feed.listen(node.create_subscription(LocalizationError, f'/{EVALUATOR}/error',
+                                         errors.append, 100))
+    node.create_subscription(DiagnosticArray, '/diagnostics', diagnostics.append, 100)
     csv_path = tmp_path / 'rows.csv'
     evaluator = start_process(
         installed_executable(EVALUATOR), '--ros-args', '-p', f'dataset:={hover}',
@@ -178,16 +189,23 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
             assert spin_until([node], processed, 60), evaluator.log()
         return stamps
 
+    def errors_for(stamps):
+        """Whether every frame of ``stamps`` has had its error.
+
+        Not a count: a frame sent again before the evaluator had seen it may have two.
+        """
+        return lambda: {round(s, 6) for s in stamps} <= {round(stamp_of(e), 6) for e in errors}
+
     first = send(range(5))  # no ground truth yet: their errors must wait for it
     assert errors == []
     feed.ground_truth(extra={40: 'nan', 80: 'zero', 120: 'ahead', 160: 'nan'})
-    assert spin_until([node], lambda: len(errors) >= 5, 60), evaluator.log()
+    assert spin_until([node], errors_for(first), 60), evaluator.log()
     later = send(range(5, 10))
-    assert spin_until([node], lambda: len(errors) >= 10, 60), evaluator.log()
+    assert spin_until([node], errors_for(first + later), 60), evaluator.log()
     # the stream goes back 50 s and stays there (as a looping replay's clock would)
     feed.ground_truth(shift_s=-50.0)
     restarted = send(range(10, 15), shift_s=-50.0)
-    assert spin_until([node], lambda: len(errors) >= 15, 60), evaluator.log()
+    assert spin_until([node], errors_for(first + later + restarted), 60), evaluator.log()
     assert spin_until([node], lambda: skips_reported(
         diagnostics, EVALUATOR, 'broken ground-truth pose') >= 3, 30)
     # the visualisation decodes only the newest ground truth, at its next tick: make the newest
@@ -230,9 +248,11 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
 
     node = rclpy.create_node('evaluator_truth_behind', context=ros_context)
     stats, errors = [], []
-    node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 100)
-    node.create_subscription(LocalizationError, f'/{EVALUATOR}/error', errors.append, 100)
     feed = FlightFeed(node, hover)
+    feed.listen(node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append,
+                                         100))
+    feed.listen(node.create_subscription(LocalizationError, f'/{EVALUATOR}/error',
+                                         errors.append, 100))
     evaluator = start_process(
         installed_executable(EVALUATOR), '--ros-args', '-p', f'dataset:={hover}',
         '-p', 'truth_wait:=1.5', '-r', 'image_rect:=/cam0/image_rect',
@@ -258,10 +278,11 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
         sample = next(samples, None)
         if sample is not None:
             feed.pose(*sample)
-        return len(errors) >= len(stamps)
+        # every frame's error, not a count: a frame sent again may have two
+        return {round(s, 6) for s in stamps} <= {round(stamp_of(e), 6) for e in errors}
 
     assert spin_until([node], dribbled, 120), evaluator.log()
-    assert sorted(stamp_of(e) for e in errors) == pytest.approx(stamps)
+    assert sorted({stamp_of(e) for e in errors}) == pytest.approx(stamps)
     assert max(e.position_rel_height for e in errors) < 0.01
     assert evaluator.interrupt() == 0
     assert 'localized without ground truth' not in evaluator.output()[1]
@@ -331,8 +352,9 @@ def test_the_evaluator_takes_truth_camera_models_and_parameters_while_a_frame_is
     try:
         node = rclpy.create_node('evaluator_feed', context=ros_context)
         stats = []
-        node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append, 100)
         feed = FlightFeed(node, hover)
+        feed.listen(node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats',
+                                             stats.append, 100))
         assert spin_until([node], feed.matched, 60)
         client = parameter_client(node, EVALUATOR, spin_until)
         busy = HeldLock(evaluator._lock, limit_s=60)

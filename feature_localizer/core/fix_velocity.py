@@ -46,6 +46,15 @@ class Twist:
     interval_s: float
 
 
+def angular_velocity_world(R_1: FloatArray, R_2: FloatArray, dt: float) -> FloatArray:
+    """Mean angular velocity (rad/s, world axes) turning ``R_1`` into ``R_2`` in ``dt``.
+
+    ω = log(R₂ R₁ᵀ)/Δt (module docstring).
+    """
+    rotation, _ = cv2.Rodrigues(np.asarray(R_2 @ R_1.T, np.float64))
+    return np.asarray(rotation, np.float64).reshape(3) / dt
+
+
 def twist_between(stamp_1: float, T_1: RigidTransform, covariance_1: FloatArray,
                   stamp_2: float, T_2: RigidTransform, covariance_2: FloatArray) -> Twist:
     """Mean velocity from fix 1 to fix 2 in fix 2's axes (module docstring).
@@ -59,9 +68,8 @@ def twist_between(stamp_1: float, T_1: RigidTransform, covariance_1: FloatArray,
     dt = stamp_2 - stamp_1
     if not dt > 0.0:
         raise ValueError(f'fixes must be in time order, got Δt = {dt:g} s')
-    rotation, _ = cv2.Rodrigues(np.asarray(T_2.R @ T_1.R.T, np.float64))
     linear_world = (T_2.t - T_1.t) / dt
-    angular_world = np.asarray(rotation, np.float64).reshape(3) / dt
+    angular_world = angular_velocity_world(T_1.R, T_2.R, dt)
     R_t = T_2.R.T
     A = np.zeros((6, 6))
     A[:3, :3] = A[3:, 3:] = R_t

@@ -17,6 +17,7 @@ import math
 import cv2
 import numpy as np
 
+from feature_localizer.core.fix_velocity import angular_velocity_world
 from feature_localizer.core.ground_truth import heading_deg, wrap_deg
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
@@ -302,9 +303,7 @@ class TrackPredictor:
             first = self._fixes[0]
             span = last.stamp - first.stamp
             velocity = (last.T_world_cam.t - first.T_world_cam.t) / span
-            turn, _ = cv2.Rodrigues(np.asarray(last.T_world_cam.R @ first.T_world_cam.R.T,
-                                               np.float64))
-            turn_rate = np.asarray(turn, np.float64).reshape(3) / span
+            turn_rate = angular_velocity_world(first.T_world_cam.R, last.T_world_cam.R, span)
             sigma_v = math.hypot(last.sigma_xy_m, first.sigma_xy_m) / span
             sigma_yaw_rate = math.hypot(last.sigma_yaw_deg, first.sigma_yaw_deg) / span
             sigma_tilt_rate = math.hypot(last.sigma_tilt_deg, first.sigma_tilt_deg) / span

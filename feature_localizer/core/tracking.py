@@ -300,7 +300,8 @@ class AnchoredPoints:
 
         warped = warp(guess)
         turn = search_deg > LUCAS_KANADE_TURN_DEG
-        if turn or search_px > self.reach_px():
+        unsure = search_px > self.reach_px()  # the prediction may be off beyond the pyramid
+        if turn or unsure:
             motion = image_motion(warped, gray, turn)
             if motion is not None:
                 guess = motion @ guess
@@ -309,7 +310,7 @@ class AnchoredPoints:
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
         least = max(config.min_points, config.min_kept_share
                     * self._in_view(np.asarray(guess, np.float64), gray))
-        levels = self.levels_needed() if search_px <= self.reach_px() else config.pyramid_levels
+        levels = config.pyramid_levels if unsure else self.levels_needed()
         moved, keep = self._lucas_kanade(warped, gray, start, levels)
         if int(keep.sum()) < least and levels < config.pyramid_levels:
             moved, keep = self._lucas_kanade(warped, gray, start, config.pyramid_levels)

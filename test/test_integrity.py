@@ -8,6 +8,7 @@ import pytest
 
 from feature_localizer.core.homography import HomographyConfig
 from feature_localizer.core.integrity import (
+    anisotropy,
     blur_ratio,
     check_pose,
     halved,
@@ -77,6 +78,16 @@ def test_a_frame_smeared_along_one_direction_is_told_from_the_map_and_a_grainy_g
     assert blur_ratio(seen_ground, halved(ground), frame_to_map) == pytest.approx(1.0, abs=0.1)
     assert blur_ratio(seen_rows, halved(rows), frame_to_map) == pytest.approx(1.0, abs=0.1)
     assert blur_ratio(cv2.filter2D(seen_ground, -1, smear), halved(ground), frame_to_map) > 3.0
+
+
+def test_anisotropy_without_a_mask_is_over_every_pixel():
+    rng = np.random.default_rng(3)
+    image = cv2.GaussianBlur(rng.uniform(0, 255, (120, 160)).astype(np.uint8), (0, 0), 1.5)
+    every = np.ones(image.shape, bool)
+    part = np.zeros(image.shape, bool)
+    part[10:80, 20:150] = True
+    assert anisotropy(image) == pytest.approx(anisotropy(image, every), rel=1e-6)
+    assert anisotropy(image, part) != pytest.approx(anisotropy(image), rel=1e-6)
 
 
 def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():

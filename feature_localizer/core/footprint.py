@@ -43,10 +43,12 @@ def five_points(width: int, height: int) -> FloatArray:
 def apply_homography(H: ArrayLike, points_xy: ArrayLike) -> FloatArray:
     """Map points (shape (N, 2)) by a 3×3 homography; points sent to infinity become NaN."""
     pts = np.asarray(points_xy, dtype=np.float64).reshape(-1, 2)
-    homogeneous = np.column_stack([pts, np.ones(len(pts))]) @ np.asarray(H, np.float64).T
+    M = np.asarray(H, np.float64)
+    homogeneous = pts @ M[:, :2].T + M[:, 2]  # H · (x, y, 1), without stacking the ones
     w = homogeneous[:, 2:3]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        out: FloatArray = np.where(np.abs(w) > 1e-12, homogeneous[:, :2] / w, np.nan)
+    # NaN rather than a near-zero w: dividing by NaN raises no warning (no errstate to enter,
+    # which cost as much as the rest: this runs a dozen times a tracked frame)
+    out: FloatArray = homogeneous[:, :2] / np.where(np.abs(w) > 1e-12, w, np.nan)
     return out
 
 
@@ -82,6 +84,8 @@ def clipped_to_half_plane(polygon: ArrayLike, plane: ArrayLike) -> FloatArray:
     points = np.asarray(polygon, np.float64).reshape(-1, 2)
     a, b, c = np.asarray(plane, np.float64)
     value = points @ np.array([a, b]) + c
+    if np.all(value >= 0):
+        return points.copy()  # wholly on the kept side (the usual case: one test, not a loop)
     kept = []
     for i in range(len(points)):
         j = (i + 1) % len(points)

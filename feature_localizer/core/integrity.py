@@ -235,11 +235,15 @@ def rival_placement(frame_xy: FloatArray, map_xy: FloatArray, inlier_mask: NDArr
     return Rival(int(mask.sum()), shift / size if size > 0 else np.inf)
 
 
-def anisotropy(image: NDArray[np.uint8], mask: NDArray[np.bool_]) -> float:
-    """Eigenvalue ratio (≥ 1) of the structure tensor of ``image`` summed over ``mask``."""
+def anisotropy(image: NDArray[np.uint8], mask: NDArray[np.bool_] | None = None) -> float:
+    """Eigenvalue ratio (≥ 1) of the structure tensor of ``image`` summed over ``mask``.
+
+    No ``mask``: over every pixel (without copying them out).
+    """
     pixels = np.asarray(image, np.float32)
-    gx = cv2.Sobel(pixels, cv2.CV_32F, 1, 0, ksize=3)[mask]
-    gy = cv2.Sobel(pixels, cv2.CV_32F, 0, 1, ksize=3)[mask]
+    gx = cv2.Sobel(pixels, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(pixels, cv2.CV_32F, 0, 1, ksize=3)
+    gx, gy = (gx.ravel(), gy.ravel()) if mask is None else (gx[mask], gy[mask])
     tensor = np.array([[gx @ gx, gx @ gy], [gx @ gy, gy @ gy]], np.float64)
     low, high = np.linalg.eigvalsh(tensor)
     return float(high / low) if low > 0 else np.inf
@@ -275,9 +279,13 @@ def blur_ratio(frame: NDArray[np.uint8], map_half: NDArray[np.uint8], H: FloatAr
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
     seen = _seen_pixels(H_half, map_half.shape[1], map_half.shape[0], width, height)
     # 7 × 7: the gradient's reach (5 × 5) and pyrDown's kernel at half resolution (3 × 3)
-    mask = cv2.erode(seen, np.ones((7, 7), np.uint8)) == 255
-    if mask.sum() < 100:
+    mask: NDArray[np.bool_] | None = cv2.erode(seen, np.ones((7, 7), np.uint8)) == 255
+    assert mask is not None
+    seen_count = int(np.count_nonzero(mask))
+    if seen_count < 100:
         return 1.0
+    if seen_count == mask.size:
+        mask = None  # the map fills the frame (the usual case): every pixel
     return anisotropy(frame_half, mask) / anisotropy(np.asarray(warped, np.uint8), mask)
 
 

@@ -113,7 +113,9 @@ class PoseCovariance:
 def is_usable_covariance(covariance: FloatArray) -> bool:
     """Whether a covariance matrix is finite, symmetric and positive definite."""
     C = np.asarray(covariance, np.float64)
-    if not np.all(np.isfinite(C)) or not np.allclose(C, C.T, rtol=1e-9, atol=1e-18):
+    # np.allclose(C, C.T, rtol=1e-9, atol=1e-18), written out (allclose's own checks cost
+    # more than the test, twice a tracked frame)
+    if not np.all(np.isfinite(C)) or not np.all(np.abs(C - C.T) <= 1e-18 + 1e-9 * np.abs(C.T)):
         return False
     return bool(np.all(np.linalg.eigvalsh(C) > 0.0))
 

@@ -25,6 +25,8 @@ from feature_localizer.io.image_messages import to_opencv
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
 
 EVALUATOR = 'extractor_descriptor_evaluator_node'
+#: How often a frame the evaluator has not processed yet is sent again (s).
+RESEND_S = 1.0
 
 
 @pytest.fixture(scope='module')
@@ -171,8 +173,10 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
     def send(indices, shift_s=0.0):
         """Publish frames one at a time, each once the one before has been processed.
 
-        The first frame is sent again until it is processed: the camera model it comes with
-        may reach the evaluator after it.
+        The first frame is sent again, once a second, until it is processed: the camera
+        model it comes with may reach the evaluator after it. Not at every poll of the wait:
+        a 361 KB frame every 50 ms, on a machine too busy for the evaluator to keep up, kept
+        it from getting any (1 run in 8 to 16 beside four busy loops).
         """
         stamps = []
         for index in indices:
@@ -180,10 +184,13 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
             stamp = feed.frame(index, shift_s)
             stamps.append(stamp)
             resend = not stats
+            sent_at = [time.monotonic()]
 
-            def processed(stamp=stamp, seen=seen, resend=resend, index=index):
-                if resend and stamp not in {stamp_of(s) for s in stats}:
+            def processed(stamp=stamp, seen=seen, resend=resend, index=index, sent_at=sent_at):
+                if (resend and stamp not in {stamp_of(s) for s in stats}
+                        and time.monotonic() - sent_at[0] >= RESEND_S):
                     feed.frame(index, shift_s)
+                    sent_at[0] = time.monotonic()
                 return stamp in {stamp_of(s) for s in stats} - seen
 
             assert spin_until([node], processed, 60), evaluator.log()

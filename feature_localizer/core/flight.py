@@ -656,20 +656,23 @@ class FlightLocalizer:
         features = magnified_features(algorithm, view, magnify)
         if magnify > 1:  # the window's map, magnified as the view is
             x0, y0, x1, y1 = bounds.astype(int)
-            window_features = magnified_features(algorithm, level.image[y0:y1 + 1, x0:x1 + 1],
-                                                 magnify, (x0, y0))
+            magnified = magnified_features(algorithm, level.image[y0:y1 + 1, x0:x1 + 1],
+                                           magnify, (x0, y0))
+            window_xy, window_descriptors = magnified.points_xy, magnified.descriptors
         else:
             limit = min(MAX_WINDOW_FEATURES, WINDOW_FEATURES_PER_VIEW_FEATURE * len(features))
-            window_features = _subset(level.features, _strongest(level, window, limit))
+            kept = _strongest(level, window, limit)
+            # rows of the level's arrays: no keypoint objects (8 000 of them took 1.2 ms)
+            window_xy, window_descriptors = level.points_xy[kept], level.features.descriptors[kept]
         timer.lap('detect')
         space = MatchSpace(to_gray_uint8(frame), (view.shape[1], view.shape[0]), level.image,
                            level.half_image, _inverse(to_view), _inverse(from_map))
         matcher = DescriptorMatcher(localizer.algorithm.norm, localizer.matcher_config)
-        matcher.set_map(window_features.descriptors)
+        matcher.set_map(window_descriptors)
         # guided: a view feature's candidates lie within the margin of where the prior puts it
         level_from_view = from_map @ _inverse(crop @ to_level_gsd)
         guide = (level_from_view, max(margin / level.factor, MIN_GUIDE_RADIUS))
-        found = self._match(features, window_features, level, space, timer, matcher, guide)
+        found = self._match(features, window_xy, level, space, timer, matcher, guide)
         outcome = self._solved(features, len(window), found, space, timer, mode, level, prior)
         return self._gated(outcome)
 
@@ -748,7 +751,7 @@ class FlightLocalizer:
                 space = MatchSpace(gray, (view.shape[1], view.shape[0]), level.image,
                                    level.half_image, _inverse(to_view),
                                    _inverse(level.from_map))
-                found = self._match(features, level.features, level, space, timer,
+                found = self._match(features, level.points_xy, level, space, timer,
                                     self._global_matcher(level))
                 yield self._solved(features, len(level.features), found, space, timer, mode,
                                    level, None)
@@ -784,24 +787,26 @@ class FlightLocalizer:
 
     # ---- shared ---------------------------------------------------------------------------
 
-    def _match(self, features: Features, map_features: Features, level: MapLevel,
+    def _match(self, features: Features, map_xy: FloatArray, level: MapLevel,
                space: MatchSpace, timer: StageTimer, matcher: DescriptorMatcher,
                guide: tuple[FloatArray, float] | None = None) -> FeatureMatch:
         """Match and fit the homography.
 
-        ``guide`` (view → level, a radius in level pixels) restricts each feature's candidates
-        to those near where it predicts it (`DescriptorMatcher.match_near`).
+        ``matcher`` holds the map features' descriptors, ``map_xy`` their level pixels (row
+        for row). ``guide`` (view → level, a radius in level pixels) restricts each feature's
+        candidates to those near where it predicts it (`DescriptorMatcher.match_near`).
         """
+        features_xy = features.points_xy
         if guide is None:
             matches = matcher.match(features.descriptors)
         else:
             level_from_view, radius = guide
             matches = matcher.match_near(features.descriptors,
-                                         apply_homography(level_from_view, features.points_xy),
-                                         map_features.points_xy, radius)
+                                         apply_homography(level_from_view, features_xy),
+                                         map_xy, radius)
         timer.lap('match')
-        view_xy = features.points_xy[matches.frame_idx]
-        level_xy = map_features.points_xy[matches.map_idx]
+        view_xy = features_xy[matches.frame_idx]
+        level_xy = map_xy[matches.map_idx]
         estimate = estimate_homography(view_xy, level_xy, space.view_size, level.size,
                                        self.localizer.homography_config)
         timer.lap('homography')
@@ -909,10 +914,6 @@ def _strongest(level: MapLevel, rows: NDArray[np.int64], limit: int) -> NDArray[
     rank = np.arange(len(order)) - np.repeat(start, count)
     quota = np.repeat(np.ceil(count * (limit / len(rows))), count)
     return np.sort(rows[order[rank < quota]])
-
-
-def _subset(features: Features, rows: NDArray[np.int64]) -> Features:
-    return Features(tuple(features.keypoints[i] for i in rows), features.descriptors[rows])
 
 
 def ground_facing_part(corners: FloatArray, H: FloatArray) -> FloatArray | None:

@@ -52,6 +52,14 @@ def stamp_of(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
+def every_frame_has_its_error(stamps, errors) -> bool:
+    """Whether each frame stamped in ``stamps`` has had a `LocalizationError` in ``errors``.
+
+    Not a count: a frame sent again before the evaluator had seen it may have two.
+    """
+    return {round(s, 6) for s in stamps} <= {round(stamp_of(e), 6) for e in errors}
+
+
 class FlightFeed:
     """Publishes a dataset's undistorted frames and ground truth as the graph would."""
 
@@ -197,11 +205,7 @@ def test_the_evaluator_waits_for_late_truth_survives_broken_truth_and_clock_jump
         return stamps
 
     def errors_for(stamps):
-        """Whether every frame of ``stamps`` has had its error.
-
-        Not a count: a frame sent again before the evaluator had seen it may have two.
-        """
-        return lambda: {round(s, 6) for s in stamps} <= {round(stamp_of(e), 6) for e in errors}
+        return lambda: every_frame_has_its_error(stamps, errors)
 
     first = send(range(5))  # no ground truth yet: their errors must wait for it
     assert errors == []
@@ -285,8 +289,7 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
         sample = next(samples, None)
         if sample is not None:
             feed.pose(*sample)
-        # every frame's error, not a count: a frame sent again may have two
-        return {round(s, 6) for s in stamps} <= {round(stamp_of(e), 6) for e in errors}
+        return every_frame_has_its_error(stamps, errors)
 
     assert spin_until([node], dribbled, 120), evaluator.log()
     assert sorted({stamp_of(e) for e in errors}) == pytest.approx(stamps)

@@ -279,13 +279,12 @@ def blur_ratio(frame: NDArray[np.uint8], map_half: NDArray[np.uint8], H: FloatAr
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
     seen = _seen_pixels(H_half, map_half.shape[1], map_half.shape[0], width, height)
     # 7 × 7: the gradient's reach (5 × 5) and pyrDown's kernel at half resolution (3 × 3)
-    mask: NDArray[np.bool_] | None = cv2.erode(seen, np.ones((7, 7), np.uint8)) == 255
-    assert mask is not None
-    seen_count = int(np.count_nonzero(mask))
+    eroded = cv2.erode(seen, np.ones((7, 7), np.uint8)) == 255
+    seen_count = int(np.count_nonzero(eroded))
     if seen_count < 100:
         return 1.0
-    if seen_count == mask.size:
-        mask = None  # the map fills the frame (the usual case): every pixel
+    # None where the map fills the frame (the usual case): every pixel, none copied out
+    mask = None if seen_count == eroded.size else eroded
     return anisotropy(frame_half, mask) / anisotropy(np.asarray(warped, np.uint8), mask)
 
 

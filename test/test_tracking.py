@@ -145,6 +145,11 @@ def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
     points.anchor(frame, xy, np.eye(3))
     blank = np.full_like(frame, 128)  # nothing to track on: the points are lost
     assert points.follow(blank) is None and not points.active
+    on_a_line = np.column_stack([np.linspace(40, 700, 100), np.full(100, 240.0)])
+    points.anchor(frame, on_a_line, np.eye(3))
+    assert points.follow(frame, np.eye(3)) is not None  # a prediction: the line is followed
+    # without one, the last frame's homography is fitted from points on one line: there is none
+    assert points.follow(frame) is None and not points.active
     with pytest.raises(ValueError, match='min_kept_share'):
         TrackingConfig(min_kept_share=1.5)
     with pytest.raises(ValueError, match='max_turn_deg'):

@@ -280,9 +280,10 @@ class AnchoredPoints:
         homography does. ``search_px`` and ``search_deg``: how far off the prediction may be,
         frame pixels and degrees of heading (3 σ); beyond `reach_px` or `LUCAS_KANADE_TURN_DEG`,
         the shift (and turn) left between the warped anchor and ``gray`` is measured first
-        (`image_motion`) and taken out. None (and the points dropped) when they
-        cannot be followed: no points, a frame of another size, too few or too small a share
-        left. A re-anchor that is only due (`wants_anchor`) does not stop them.
+        (`image_motion`) and taken out. None (and the points dropped) when they cannot be
+        followed: no points, a frame of another size, too few or too small a share left, or
+        (without a prediction) points left on one line. A re-anchor that is only due
+        (`wants_anchor`) does not stop them.
         """
         config = self.config
         anchor = self._anchor_gray
@@ -292,6 +293,9 @@ class AnchoredPoints:
         height, width = gray.shape
         guess = (self._anchor_to_last() if predicted_to_map is None
                  else np.linalg.solve(predicted_to_map, self._anchor_to_map))
+        if guess is None:  # the points left say nothing of where the anchor went
+            self.reset()
+            return None
 
         def warp(anchor_to_frame: NDArray[np.floating[Any]]) -> NDArray[np.uint8]:
             return np.asarray(cv2.warpPerspective(anchor, anchor_to_frame, (width, height),
@@ -326,17 +330,20 @@ class AnchoredPoints:
             np.linalg.norm(moved[keep] - start.reshape(-1, 2)[keep], axis=1), 95))
         return self._frame_xy.copy(), self._map_xy.copy()
 
-    def _anchor_to_last(self) -> FloatArray:
+    def _anchor_to_last(self) -> FloatArray | None:
         """Return the homography from the anchor frame to the last tracked one (the points).
 
         Fitted (least squares) only when it is asked for: flight mode warps every frame by
-        its prior's prediction, and the fit cost a third of a millisecond a frame.
+        its prior's prediction, and the fit cost a third of a millisecond a frame. None when
+        the points are degenerate (on one line): there is then no homography to warp by.
         """
         if self._to_last is None:
             fitted: NDArray[Any] | None = cv2.findHomography(self._anchor_xy, self._frame_xy,
                                                              0)[0]
             # None for degenerate points (OpenCV returns it, though typed otherwise)
-            self._to_last = np.eye(3) if fitted is None else np.asarray(fitted, np.float64)
+            if fitted is None:
+                return None
+            self._to_last = np.asarray(fitted, np.float64)
         return self._to_last
 
     def _lucas_kanade(self, warped: NDArray[np.uint8], gray: NDArray[np.uint8],

@@ -80,14 +80,27 @@ def test_a_frame_smeared_along_one_direction_is_told_from_the_map_and_a_grainy_g
     assert blur_ratio(cv2.filter2D(seen_ground, -1, smear), halved(ground), frame_to_map) > 3.0
 
 
-def test_anisotropy_without_a_mask_is_over_every_pixel():
+def test_anisotropy_is_the_structure_tensors_eigenvalue_ratio_over_the_mask():
+    """Against the tensor summed in float64 from float64 Sobel gradients of the pixels."""
     rng = np.random.default_rng(3)
     image = cv2.GaussianBlur(rng.uniform(0, 255, (120, 160)).astype(np.uint8), (0, 0), 1.5)
-    every = np.ones(image.shape, bool)
-    part = np.zeros(image.shape, bool)
-    part[10:80, 20:150] = True
-    assert anisotropy(image) == pytest.approx(anisotropy(image, every), rel=1e-6)
-    assert anisotropy(image, part) != pytest.approx(anisotropy(image), rel=1e-6)
+    image = cv2.filter2D(image, -1, np.full((1, 5), 0.2))  # smeared along x: anisotropic
+    gx = cv2.Sobel(image.astype(np.float64), cv2.CV_64F, 1, 0, ksize=3)
+    gy = cv2.Sobel(image.astype(np.float64), cv2.CV_64F, 0, 1, ksize=3)
+
+    def expected(inside):
+        x, y = gx[inside], gy[inside]
+        low, high = np.linalg.eigvalsh([[x @ x, x @ y], [x @ y, y @ y]])
+        return high / low
+
+    part = np.zeros(image.shape, np.uint8)
+    part[10:80, 20:150] = 255
+    every = np.full(image.shape, 255, np.uint8)
+    assert anisotropy(image) == pytest.approx(expected(every > 0), rel=1e-12)
+    assert anisotropy(image, every) == pytest.approx(anisotropy(image), rel=1e-12)
+    assert anisotropy(image, part) == pytest.approx(expected(part > 0), rel=1e-12)
+    assert anisotropy(image, part) != pytest.approx(anisotropy(image), rel=1e-3)
+    assert anisotropy(image) > 1.5  # the smear shows
 
 
 def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():

@@ -235,17 +235,22 @@ def rival_placement(frame_xy: FloatArray, map_xy: FloatArray, inlier_mask: NDArr
     return Rival(int(mask.sum()), shift / size if size > 0 else np.inf)
 
 
-def anisotropy(image: NDArray[np.uint8], mask: NDArray[np.bool_] | None = None) -> float:
+def anisotropy(image: NDArray[np.uint8], mask: NDArray[np.uint8] | None = None) -> float:
     """Eigenvalue ratio (≥ 1) of the structure tensor of ``image`` summed over ``mask``.
 
-    No ``mask``: over every pixel (without copying them out).
+    ``mask``: the pixels counted are its non-zero ones; without it, every pixel. The 3 × 3
+    Sobel gradients of 8-bit pixels are integers (16 bits hold them), and OpenCV sums their
+    squares in double precision (``cv2.norm``, which takes the mask itself): exact, and no
+    pixel is copied out. The cross term comes from the square of their sum,
+    Σ gx·gy = (Σ (gx + gy)² − Σ gx² − Σ gy²) / 2. A third of the time of float32 gradients
+    multiplied out in numpy, whose float32 sums were off in the fifth digit.
     """
-    pixels = np.asarray(image, np.float32)
-    gx = cv2.Sobel(pixels, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(pixels, cv2.CV_32F, 0, 1, ksize=3)
-    gx, gy = (gx.ravel(), gy.ravel()) if mask is None else (gx[mask], gy[mask])
-    tensor = np.array([[gx @ gx, gx @ gy], [gx @ gy, gy @ gy]], np.float64)
-    low, high = np.linalg.eigvalsh(tensor)
+    gx = cv2.Sobel(image, cv2.CV_16S, 1, 0, ksize=3)
+    gy = cv2.Sobel(image, cv2.CV_16S, 0, 1, ksize=3)
+    xx = cv2.norm(gx, cv2.NORM_L2SQR, mask=mask)
+    yy = cv2.norm(gy, cv2.NORM_L2SQR, mask=mask)
+    xy = (cv2.norm(cv2.add(gx, gy), cv2.NORM_L2SQR, mask=mask) - xx - yy) / 2
+    low, high = np.linalg.eigvalsh(np.array([[xx, xy], [xy, yy]], np.float64))
     return float(high / low) if low > 0 else np.inf
 
 
@@ -277,14 +282,14 @@ def blur_ratio(frame: NDArray[np.uint8], map_half: NDArray[np.uint8], H: FloatAr
     H_half = HALF_FROM_FULL @ np.asarray(H, np.float64) @ FULL_FROM_HALF
     warped = cv2.warpPerspective(map_half, H_half, (width, height),
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
-    seen = _seen_pixels(H_half, map_half.shape[1], map_half.shape[0], width, height)
-    # 7 × 7: the gradient's reach (5 × 5) and pyrDown's kernel at half resolution (3 × 3)
-    eroded = cv2.erode(seen, np.ones((7, 7), np.uint8)) == 255
-    seen_count = int(np.count_nonzero(eroded))
-    if seen_count < 100:
-        return 1.0
-    # None where the map fills the frame (the usual case): every pixel, none copied out
-    mask = None if seen_count == eroded.size else eroded
+    polygon = _seen_polygon(H_half, map_half.shape[1], map_half.shape[0], width, height)
+    mask = None  # the map fills the frame (the usual case): every pixel
+    if not np.array_equal(polygon, _pixel_centres_outline(width, height)):
+        seen = _filled(polygon, width, height)
+        # 7 × 7: the gradient's reach (5 × 5) and pyrDown's kernel at half resolution (3 × 3)
+        mask = np.asarray(cv2.erode(seen, np.ones((7, 7), np.uint8)), np.uint8)
+        if cv2.countNonZero(mask) < 100:
+            return 1.0
     return anisotropy(frame_half, mask) / anisotropy(np.asarray(warped, np.uint8), mask)
 
 
@@ -292,19 +297,40 @@ def _seen_pixels(H: FloatArray, map_width: int, map_height: int, width: int,
                  height: int) -> NDArray[np.uint8]:
     """255 where a pixel of an image of ``width`` × ``height`` sees the map through ``H``.
 
+    The pixels whose centres are inside `_seen_polygon`, filled: the cost grows neither with
+    the map nor with the image's pixels.
+    """
+    return _filled(_seen_polygon(H, map_width, map_height, width, height), width, height)
+
+
+def _pixel_centres_outline(width: int, height: int) -> FloatArray:
+    """Return the outline of an image's pixel centres: its corner pixels' centres."""
+    last_x, last_y = width - 1.0, height - 1.0
+    return np.array([[0.0, 0.0], [last_x, 0.0], [last_x, last_y], [0.0, last_y]])
+
+
+def _seen_polygon(H: FloatArray, map_width: int, map_height: int, width: int,
+                  height: int) -> FloatArray:
+    """Return the part of an image's pixel centres that sees the map through ``H``.
+
     A pixel sees the map when ``H`` (its pixels → map pixels) puts its centre in front of the
     camera (w > 0) and within the map's pixels: five half-planes of the image's pixels,
     since each bound on ``H``'s output times w is linear in them. Their intersection with
-    the image is a convex polygon (`footprint.clipped_to_half_plane`), filled: the cost
-    grows neither with the map nor with the image's pixels.
+    the image is a convex polygon (`footprint.clipped_to_half_plane`); the image's own
+    outline (`_pixel_centres_outline`, equal) when the map fills it. Fewer than three
+    vertices when no pixel sees the map.
     """
     x_row, y_row, w_row = np.asarray(H, np.float64)
     half_planes = (w_row, x_row + 0.5 * w_row, (map_width - 0.5) * w_row - x_row,
                    y_row + 0.5 * w_row, (map_height - 0.5) * w_row - y_row)
-    last_x, last_y = width - 1.0, height - 1.0  # the pixels' centres: what is filled
-    polygon = np.array([[0.0, 0.0], [last_x, 0.0], [last_x, last_y], [0.0, last_y]])
+    polygon = _pixel_centres_outline(width, height)
     for plane in half_planes:
         polygon = clipped_to_half_plane(polygon, plane)
+    return polygon
+
+
+def _filled(polygon: FloatArray, width: int, height: int) -> NDArray[np.uint8]:
+    """255 inside the convex ``polygon`` (pixel centres), 0 elsewhere, ``width`` × ``height``."""
     seen = np.zeros((height, width), np.uint8)
     if len(polygon) >= 3:
         shift = 8  # sub-pixel vertices

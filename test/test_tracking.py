@@ -17,6 +17,7 @@ from feature_localizer.core.prior import nadir_camera_pose
 from feature_localizer.core.tracking import (
     AnchoredPoints,
     image_motion,
+    percentile_95,
     spread_subset,
     TrackingConfig,
 )
@@ -453,3 +454,10 @@ def test_points_that_cannot_be_followed_are_counted_and_the_frame_is_detected(sc
     outcome = flight.localize(blank, 0.15)
     assert flight.counts.track_lost == 1
     assert outcome.mode == 'prior' and not outcome.localized  # detected instead, and no fix
+
+
+def test_percentile_95_is_numpys():
+    rng = np.random.default_rng(5)
+    for count in (1, 2, 3, 20, 21, 300):
+        values = rng.exponential(1.0, count)
+        assert percentile_95(values) == pytest.approx(np.percentile(values, 95), rel=1e-12)

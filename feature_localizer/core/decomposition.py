@@ -93,11 +93,11 @@ def visible_fraction(motion: PlaneMotion, map_normalised: FloatArray) -> float:
     """
     if len(map_normalised) == 0:
         return 0.0
-    m = np.column_stack([map_normalised, np.ones(len(map_normalised))])
-    n_dot_m = m @ motion.normal
-    with np.errstate(divide='ignore', invalid='ignore'):
-        z_frame = (m @ motion.R.T)[:, 2] / n_dot_m + motion.t_over_d[2]
-    ok = (n_dot_m > 0) & (z_frame > 0)
+    m = np.asarray(map_normalised, np.float64).reshape(-1, 2)
+    n, third_row = motion.normal, motion.R[2]
+    n_dot_m = m @ n[:2] + n[2]
+    # z > 0 times n . m > 0: no division (nor the errstate that cost as much as the rest)
+    ok = (n_dot_m > 0) & (m @ third_row[:2] + third_row[2] + motion.t_over_d[2] * n_dot_m > 0)
     return float(ok.mean())
 
 

@@ -65,13 +65,13 @@ def is_convex(points_xy: ArrayLike) -> bool:
     if len(pts) < 3 or not np.all(np.isfinite(pts)):
         return False
     edges = np.roll(pts, -1, axis=0) - pts
-    turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1,
-                                                                                    axis=0)[:, 0]
+    following = np.roll(edges, -1, axis=0)
+    turns = edges[:, 0] * following[:, 1] - edges[:, 1] * following[:, 0]
     if not (np.all(turns > 0) or np.all(turns < 0)):
         return False
-    # consistent turns can still wind twice (a pentagram); the total turning must be one circle
-    angles = np.arctan2(edges[:, 1], edges[:, 0])
-    total = np.sum(np.angle(np.exp(1j * (np.roll(angles, -1) - angles))))
+    # consistent turns can still wind twice (a pentagram); the total turning must be one
+    # circle: each exterior angle, in (-π, π), from the cross and dot products of its edges
+    total = np.sum(np.arctan2(turns, np.einsum('ij,ij->i', edges, following)))
     return bool(abs(abs(total) - 2 * np.pi) < 1e-6)
 
 

@@ -127,6 +127,18 @@ class TrackingConfig:
 DEFAULT_TRACKING = TrackingConfig()
 
 
+def percentile_95(values: FloatArray) -> float:
+    """Return the 95th percentile of ``values`` (not empty), as `numpy.percentile` does.
+
+    Sorted and read off: `numpy.percentile` took 0.2 ms on a tracked frame's 300 values.
+    """
+    ordered = np.sort(np.asarray(values, np.float64).ravel())
+    position = 0.95 * (len(ordered) - 1)
+    low = int(position)
+    high = min(low + 1, len(ordered) - 1)
+    return float(ordered[low] + (ordered[high] - ordered[low]) * (position - low))
+
+
 def is_trackable_step(T_last: RigidTransform, T_next: RigidTransform,
                       config: TrackingConfig) -> bool:
     """Whether a step from camera pose ``T_last`` to ``T_next`` is small enough to track."""
@@ -326,8 +338,8 @@ class AnchoredPoints:
         self._map_xy = self._map_xy[keep]
         self._frame_xy = moved[keep]
         self._since_anchor += 1
-        self._motion_px = float(np.percentile(
-            np.linalg.norm(moved[keep] - start.reshape(-1, 2)[keep], axis=1), 95))
+        self._motion_px = percentile_95(
+            np.linalg.norm(moved[keep] - start.reshape(-1, 2)[keep], axis=1))
         return self._frame_xy.copy(), self._map_xy.copy()
 
     def _anchor_to_last(self) -> FloatArray | None:

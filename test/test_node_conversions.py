@@ -124,3 +124,25 @@ def test_a_serialized_frame_gives_its_stamp_and_the_stages_their_latencies():
         timings.add(frame_timing.timing_message(image.header, 'replay'))
     image.header.stamp.sec = 0
     assert timings.of(image.header.stamp) == {}
+
+
+def test_a_message_nobody_hears_is_not_built_and_one_heard_arrives(ros_context, spin_until):
+    import rclpy
+    from std_msgs.msg import String
+
+    from feature_localizer.nodes.publishing import publish_if_heard
+
+    node = rclpy.create_node('publishing_test', context=ros_context)
+    publisher = node.create_publisher(String, 'heard_or_not', 10)
+    built: list[str] = []
+
+    def build(text: str) -> String:
+        built.append(text)
+        return String(data=text)
+
+    assert not publish_if_heard(publisher, build, 'alone') and built == []
+    received: list[str] = []
+    node.create_subscription(String, 'heard_or_not', lambda m: received.append(m.data), 10)
+    assert spin_until([node], lambda: publisher.get_subscription_count() == 1)
+    assert publish_if_heard(publisher, build, 'heard') and built == ['heard']
+    assert spin_until([node], lambda: received == ['heard'])

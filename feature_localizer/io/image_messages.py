@@ -186,8 +186,16 @@ def to_opencv(msg: Any) -> Array:
     """
     if hasattr(msg, 'format') and not hasattr(msg, 'encoding'):
         return compressed_to_array(msg)
-    array = image_to_array(msg)
-    conversion = _encoding(msg.encoding).to_opencv
+    return opencv_pixels(image_to_array(msg), msg.encoding)
+
+
+def opencv_pixels(array: Array, encoding: str) -> Array:
+    """Return pixels stored as ``encoding`` (`image_to_array`'s) as a grey or BGR array.
+
+    As `to_opencv` returns a message of them: a frame undistorted in-process (stored pixels
+    that `resamplable_pixels` gave) needs no message made and decoded again.
+    """
+    conversion = _encoding(encoding).to_opencv
     return array if conversion is None else cv2.cvtColor(array, conversion)
 
 

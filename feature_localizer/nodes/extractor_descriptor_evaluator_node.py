@@ -73,6 +73,7 @@ from feature_localizer.nodes.parameters import (
     ParameterSpec,
     positive,
 )
+from feature_localizer.nodes.publishing import publish_if_heard
 from feature_localizer.nodes.qos import GROUND_TRUTH_QOS
 
 NODE_NAME = 'extractor_descriptor_evaluator_node'
@@ -216,11 +217,11 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
         """Publish decomposition and pose now; error and CSV row once the truth is there."""
         if result.localized:
             assert result.T_world_cam is not None and result.decomposition is not None
-            self._decomposed.publish(self._decomposition(header, result))
+            publish_if_heard(self._decomposed, self._decomposition, header, result)
             pose = PoseStamped()
             pose.header.stamp, pose.header.frame_id = header.stamp, self.world_frame
             pose.pose = rigid_to_pose(result.T_world_cam)
-            self._pose.publish(pose)
+            publish_if_heard(self._pose, lambda: pose)
             self._publish_with_covariance(pose.header, result)
         deadline = time.monotonic() + self.parameters['truth_wait']
         with self._truth_lock:
@@ -234,10 +235,12 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             self.health.skip('invalid covariance', 'pose published without covariance')
             return
         covariance = result.covariance.covariance
-        self._pose_cov.publish(pose_with_covariance(result.T_world_cam, covariance, header))
+        publish_if_heard(self._pose_cov, pose_with_covariance, result.T_world_cam, covariance,
+                         header)
         T_world_body, body_covariance = attached_frame_covariance(
             result.T_world_cam, covariance, self._T_cam_body)
-        self._body_pose_cov.publish(pose_with_covariance(T_world_body, body_covariance, header))
+        publish_if_heard(self._body_pose_cov, pose_with_covariance, T_world_body,
+                         body_covariance, header)
         stamp = stamp_seconds(header)
         for velocity, publisher, child, T, C in (
                 (self._camera_velocity, self._odometry, self.parameters['camera_frame'],
@@ -248,14 +251,14 @@ class ExtractorDescriptorEvaluatorNode(LocalizationNode):
             if twist is None:
                 self.health.count(f'{child} fixes without velocity')
                 continue
-            publisher.publish(odometry_message(T, C, twist, header, child))
+            publish_if_heard(publisher, odometry_message, T, C, twist, header, child)
 
     def _finish(self, item: _Awaiting, truth: RigidTransform | None) -> None:
         result = item.result
         error = (pose_error(result.T_world_cam, truth)
                  if result.T_world_cam is not None and truth is not None else None)
         if error is not None:
-            self._error.publish(self._error_message(item.header, error))
+            publish_if_heard(self._error, self._error_message, item.header, error)
         elif result.localized:
             self.health.count('localized without ground truth')
         if self._csv is not None and self._csv_file is not None:

@@ -92,7 +92,7 @@ from feature_localizer.core.tracking import TrackingConfig
 from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.errors import ConfigError, FeatureLocalizerError
 from feature_localizer.io.dataset import load_dataset, load_map_files
-from feature_localizer.io.image_messages import resamplable_pixels, to_opencv
+from feature_localizer.io.image_messages import opencv_pixels, resamplable_pixels, to_opencv
 from feature_localizer.io.pose_messages import stamp_seconds
 from feature_localizer.msg import FrameStatistics, FrameTiming
 from feature_localizer.nodes import frame_timing
@@ -109,6 +109,7 @@ from feature_localizer.nodes.parameters import (
     ParameterSpec,
     raising,
 )
+from feature_localizer.nodes.publishing import publish_if_heard
 from feature_localizer.nodes.qos import image_input_qos, reliability_parameter
 from feature_localizer.nodes.readiness import InputsMatched
 from feature_localizer.resources import resident_mib
@@ -444,7 +445,7 @@ class LocalizationNode(Node):
 
     def _process(self, msg: Image, received_ns: int, taken_ns: int) -> None:
         try:
-            frame = to_opencv(msg if self.undistorter is None else self._undistorted(msg))
+            frame = to_opencv(msg) if self.undistorter is None else self._undistorted(msg)
             moments = frame_timing.FrameMoments(
                 received_ns, taken_ns,
                 None if self.undistorter is None else (time.time_ns() - taken_ns) / 1e6)
@@ -475,18 +476,17 @@ class LocalizationNode(Node):
             self.health.count('frames not localized')
         stats = self._statistics(msg.header, algorithm, result, outcome, moments)
         if result.footprint_xy is not None:
-            polygon = PolygonStamped()
-            polygon.header = msg.header
-            polygon.polygon.points = [Point32(x=float(x), y=float(y), z=0.0)
-                                      for x, y in result.footprint_xy]
-            self._footprint.publish(polygon)
-        if self._matches.get_subscription_count() > 0:
-            self._matches.publish(self._annotated(msg.header, frame, algorithm, result))
+            publish_if_heard(self._footprint, _footprint_message, msg.header, result)
+        publish_if_heard(self._matches, self._annotated, msg.header, frame, algorithm, result)
         self.publish_result(msg.header, algorithm, result, stats)
-        self._stats.publish(stats)  # last: the frame is done (a paced replay sends the next)
+        # last: the frame is done (a paced replay sends the next)
+        publish_if_heard(self._stats, lambda: stats)
 
-    def _undistorted(self, msg: Image) -> Image:
-        """Return the raw frame undistorted in-process, as image_undistort_node publishes it.
+    def _undistorted(self, msg: Image) -> Any:
+        """Return the raw frame undistorted in-process, grey or BGR (`opencv_pixels`).
+
+        What `to_opencv` gives of image_undistort_node's message, without the message made
+        and decoded again (two copies of the frame: 0.07 ms beside the remap's 0.6, 752 × 480).
 
         Raises
         ------
@@ -498,7 +498,7 @@ class LocalizationNode(Node):
         """
         assert self.undistorter is not None
         pixels, encoding = resamplable_pixels(msg)
-        return image_message(self.undistorter.undistort_image(pixels), encoding, msg.header)
+        return opencv_pixels(self.undistorter.undistort_image(pixels), encoding)
 
     def _localize_in_flight(self, frame: Any, stamp: float) -> FlightResult:
         """Localize in flight mode (the caller holds the lock)."""
@@ -665,6 +665,16 @@ class LocalizationNode(Node):
             return RigidTransform.from_measured_pose(mount[:3], mount[3:])
         return (self.dataset.mocap.T_body_cam if self.dataset is not None
                 else RigidTransform.identity())
+
+
+def _footprint_message(header: Header, result: LocalizationResult) -> PolygonStamped:
+    """Return the frame's footprint on the map (map pixels, z = 0) under ``header``."""
+    assert result.footprint_xy is not None
+    polygon = PolygonStamped()
+    polygon.header = header
+    polygon.polygon.points = [Point32(x=float(x), y=float(y), z=0.0)
+                              for x, y in result.footprint_xy]
+    return polygon
 
 
 def _in_process_undistorter(camchain: str, camera: str) -> Undistorter | None:

@@ -104,27 +104,33 @@ def test_anisotropy_is_the_structure_tensors_eigenvalue_ratio_over_the_mask():
 
 
 def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():
-    """The filled polygon against each pixel's centre through H."""
-    from feature_localizer.core.integrity import _seen_pixels
+    """The filled polygon against each pixel's centre through H; the outline when all see it."""
+    from feature_localizer.core.integrity import _filled, _pixel_centres_outline, _seen_polygon
 
     rng = np.random.default_rng(8)
     width, height, map_w, map_h = 376, 240, 900, 700
     xs, ys = np.meshgrid(np.arange(width, dtype=float), np.arange(height, dtype=float))
     kinds = set()
-    for _ in range(200):
-        # a frame turned, scaled and shifted on the map, some seeing its edge or the horizon
+    inside = np.array([[1.0, 0.0, 200.0], [0.0, 1.0, 150.0], [0.0, 0.0, 1.0]])
+    for k in range(201):
+        # a frame turned, scaled and shifted on the map, some seeing its edge or the horizon;
+        # the last well inside it
         angle, scale = rng.uniform(0, 2 * np.pi), rng.uniform(0.5, 2.0)
         H = np.array([[scale * np.cos(angle), -scale * np.sin(angle), rng.uniform(-400, 900)],
                       [scale * np.sin(angle), scale * np.cos(angle), rng.uniform(-400, 700)],
                       [rng.uniform(-2e-3, 2e-3), rng.uniform(-2e-3, 2e-3), 1.0]])
+        H = inside if k == 200 else H
         w = H[2, 0] * xs + H[2, 1] * ys + H[2, 2]
         with np.errstate(divide='ignore', invalid='ignore'):
             mx = (H[0, 0] * xs + H[0, 1] * ys + H[0, 2]) / w
             my = (H[1, 0] * xs + H[1, 1] * ys + H[1, 2]) / w
             truth = ((w > 0) & (mx >= -0.5) & (mx <= map_w - 0.5) & (my >= -0.5)
                      & (my <= map_h - 0.5))
-        seen = _seen_pixels(H, map_w, map_h, width, height) == 255
+        polygon = _seen_polygon(H, map_w, map_h, width, height)
+        seen = _filled(polygon, width, height) == 255
         assert seen.shape == truth.shape
+        # the blur check's shortcut: the outline itself exactly when every pixel sees the map
+        assert np.array_equal(polygon, _pixel_centres_outline(width, height)) == truth.all()
         kinds.add((bool(truth.all()), bool(truth.any()), bool((w <= 0).any())))
         # they differ only along the outline (the rasterizer's rounding): within two pixels
         band = np.ones((5, 5), np.uint8)
@@ -132,6 +138,7 @@ def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():
         outer = cv2.dilate(truth.astype(np.uint8), band).astype(bool)
         assert seen[inner].all() and not seen[~outer].any()
     assert (False, True, True) in kinds and (False, True, False) in kinds  # both were met
+    assert (True, True, False) in kinds
 
 
 def test_protection_level_is_k_sigma_along_the_worst_direction():

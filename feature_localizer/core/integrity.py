@@ -242,8 +242,9 @@ def anisotropy(image: NDArray[np.uint8], mask: NDArray[np.uint8] | None = None) 
     Sobel gradients of 8-bit pixels are integers (16 bits hold them), and OpenCV sums their
     squares in double precision (``cv2.norm``, which takes the mask itself): exact, and no
     pixel is copied out. The cross term comes from the square of their sum,
-    Σ gx·gy = (Σ (gx + gy)² − Σ gx² − Σ gy²) / 2. A third of the time of float32 gradients
-    multiplied out in numpy, whose float32 sums were off in the fifth digit.
+    Σ gx·gy = (Σ (gx + gy)² − Σ gx² − Σ gy²) / 2. On survey_30hz's blur checks 0.10–0.12 ms
+    a call against 0.27 for float32 gradients multiplied out in numpy, whose float32 sums
+    were off in the fifth digit.
     """
     gx = cv2.Sobel(image, cv2.CV_16S, 1, 0, ksize=3)
     gy = cv2.Sobel(image, cv2.CV_16S, 0, 1, ksize=3)
@@ -291,16 +292,6 @@ def blur_ratio(frame: NDArray[np.uint8], map_half: NDArray[np.uint8], H: FloatAr
         if cv2.countNonZero(mask) < 100:
             return 1.0
     return anisotropy(frame_half, mask) / anisotropy(np.asarray(warped, np.uint8), mask)
-
-
-def _seen_pixels(H: FloatArray, map_width: int, map_height: int, width: int,
-                 height: int) -> NDArray[np.uint8]:
-    """255 where a pixel of an image of ``width`` × ``height`` sees the map through ``H``.
-
-    The pixels whose centres are inside `_seen_polygon`, filled: the cost grows neither with
-    the map nor with the image's pixels.
-    """
-    return _filled(_seen_polygon(H, map_width, map_height, width, height), width, height)
 
 
 def _pixel_centres_outline(width: int, height: int) -> FloatArray:

@@ -121,10 +121,14 @@ def test_evaluator_graph_on_a_replayed_bag(hover_dataset, ros_context, spin_unti
         qos = qos_profile_sensor_data if key == 'matches' else 1000
         node.create_subscription(kind, topic, got[key].append, qos)
     results_csv = tmp_path / 'results.csv'
-    # the thesis's graph, with image_undistort_node (test_flight_nodes: without it)
+    # the thesis's graph, with image_undistort_node (test_flight_nodes: without it). Errors
+    # wait for their truth up to a minute of silence, not the default 2 s: beside a graph
+    # looping a bag and this suite, the replay's mocap stalled for 2.3 s, two frames' errors
+    # went out without their truth, and every pose is to have its error here
     graph = start_process(feature_localizer_command(), 'launch', 'evaluator', '--dataset',
                           hover_dataset, '--set', f'{EVALUATOR}:results_csv={results_csv}',
-                          '--linger', '3', '--undistort-node')
+                          '--set', f'{EVALUATOR}:truth_wait=60.0', '--linger', '3',
+                          '--undistort-node')
 
     # what follows is asserted over the frames the graph got to, however busy the machine: on
     # one beside `make main` 32 of the 241 frames were posed (ORB, then AKAZE), so it waits for

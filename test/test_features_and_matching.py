@@ -193,6 +193,20 @@ def test_quality_gates_reject_implausible_homographies_with_a_reason(H, reason):
     assert estimate.H is None and reason in estimate.failure
 
 
+def test_the_condition_number_is_of_the_centred_unit_homography_whatever_its_scale():
+    from feature_localizer.core.homography import _normalised_condition
+
+    size = (200, 100)  # centred at (100, 50), its longer side 2 units: 100 px a unit
+    to_unit = np.array([[0.01, 0, -1.0], [0, 0.01, -0.5], [0, 0, 1]])
+    stretch = np.diag([4.0, 1.0, 1.0])  # four times as wide, in unit coordinates
+    H = np.linalg.inv(to_unit) @ stretch @ to_unit
+    assert _normalised_condition(H, size, size) == pytest.approx(4.0, rel=1e-12)
+    assert _normalised_condition(-3.0 * H, size, size) == pytest.approx(4.0, rel=1e-12)
+    assert _normalised_condition(np.eye(3), size, size) == pytest.approx(1.0, rel=1e-12)
+    singular = np.array([[1.0, 2.0, 0.0], [2.0, 4.0, 0.0], [0.0, 0.0, 1.0]])
+    assert _normalised_condition(singular, size, size) > 1e12  # rounding leaves it finite
+
+
 def test_too_few_matches_is_a_failure_not_an_exception():
     estimate = estimate_homography(np.zeros((5, 2)), np.zeros((5, 2)), (752, 480), (752, 480))
     assert estimate.H is None and estimate.failure == 'too few matches (5 < 12)'

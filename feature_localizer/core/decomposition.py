@@ -17,6 +17,7 @@ smallest tilt between the cameras) decide what the normal leaves open.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import cv2
 import numpy as np
@@ -167,8 +168,8 @@ def choose(
 
 
 def _angle_deg(a: FloatArray, b: FloatArray) -> float:
-    cosine = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
-    return float(np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0))))
+    cosine = float(a @ b) / (math.sqrt(float(a @ a)) * math.sqrt(float(b @ b)))
+    return math.degrees(math.acos(min(max(cosine, -1.0), 1.0)))
 
 
 def _rotation_angle_deg(R: FloatArray) -> float:

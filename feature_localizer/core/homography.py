@@ -7,6 +7,7 @@ Estimation failure is a value: `HomographyEstimate.failure` says why, ``H`` is t
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import cv2
 import numpy as np
@@ -169,7 +170,7 @@ def quality_failure(H: FloatArray, inliers: int, frame_size: tuple[int, int],
     if not np.all(np.isfinite(H)) or abs(H[2, 2]) < 1e-12:
         return 'degenerate homography (non-finite or H[2,2] = 0)'
     corners = frame_corners(*frame_size)
-    homogeneous_w = (np.column_stack([corners, np.ones(4)]) @ H.T)[:, 2] / H[2, 2]
+    homogeneous_w = (corners @ H[2, :2] + H[2, 2]) / H[2, 2]
     if np.any(homogeneous_w <= 0):
         return 'frame outline crosses the horizon of the map camera'
     outline = apply_homography(H, corners)
@@ -187,10 +188,18 @@ def quality_failure(H: FloatArray, inliers: int, frame_size: tuple[int, int],
 
 def _normalised_condition(H: FloatArray, frame_size: tuple[int, int],
                           map_size: tuple[int, int]) -> float:
+    """Condition number of ``H`` between coordinates centred on each image, its longer side 2.
+
+    Its singular values' ratio, which no scale of ``H`` changes (so none is taken out); inf if
+    the smallest is 0.
+    """
     def to_unit(size: tuple[int, int]) -> FloatArray:
         s = 2.0 / max(size)
         return np.array([[s, 0, -s * size[0] / 2], [0, s, -s * size[1] / 2], [0, 0, 1]])
 
-    Hn = to_unit(map_size) @ H @ np.linalg.inv(to_unit(frame_size))
-    singular = np.linalg.svd(Hn / np.cbrt(np.linalg.det(Hn)), compute_uv=False)
-    return float(singular[0] / singular[-1])
+    def from_unit(size: tuple[int, int]) -> FloatArray:  # to_unit's inverse
+        s = max(size) / 2.0
+        return np.array([[s, 0, size[0] / 2], [0, s, size[1] / 2], [0, 0, 1]])
+
+    singular = np.linalg.svd(to_unit(map_size) @ H @ from_unit(frame_size), compute_uv=False)
+    return float(singular[0] / singular[-1]) if singular[-1] > 0 else math.inf

@@ -9,7 +9,7 @@ import os
 import numpy as np
 from numpy.typing import NDArray
 
-from feature_localizer.core.camera_model import CameraModel
+from feature_localizer.core.camera_model import CameraModel, mean_focal_length
 from feature_localizer.core.footprint import plane_to_image
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 from feature_localizer.core.yaml_config import load_yaml_mapping, read_matrix
@@ -104,7 +104,7 @@ class MapView:
 def _axis_gsd(T_world_cam: RigidTransform, K: FloatArray) -> float:
     down = -float(T_world_cam.R[2, 2])
     distance = float(T_world_cam.t[2]) / down if down > 1e-6 else math.inf
-    return distance / float(np.mean(np.diag(K)[:2]))
+    return distance / mean_focal_length(K)
 
 
 def load_map_pose(path: str | os.PathLike[str]) -> RigidTransform:

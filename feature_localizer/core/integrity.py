@@ -312,9 +312,11 @@ def _seen_polygon(H: FloatArray, map_width: int, map_height: int, width: int,
     vertices when no pixel sees the map.
     """
     x_row, y_row, w_row = np.asarray(H, np.float64)
-    half_planes = (w_row, x_row + 0.5 * w_row, (map_width - 0.5) * w_row - x_row,
-                   y_row + 0.5 * w_row, (map_height - 0.5) * w_row - y_row)
+    half_planes = np.array([w_row, x_row + 0.5 * w_row, (map_width - 0.5) * w_row - x_row,
+                            y_row + 0.5 * w_row, (map_height - 0.5) * w_row - y_row])
     polygon = _pixel_centres_outline(width, height)
+    if np.all(polygon @ half_planes[:, :2].T + half_planes[:, 2] >= 0):
+        return polygon  # every corner on every kept side: one product, not five clippings
     for plane in half_planes:
         polygon = clipped_to_half_plane(polygon, plane)
     return polygon

@@ -105,7 +105,8 @@ def test_anisotropy_is_the_structure_tensors_eigenvalue_ratio_over_the_mask():
 
 def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():
     """The filled polygon against each pixel's centre through H; the outline when all see it."""
-    from feature_localizer.core.integrity import _filled, _pixel_centres_outline, _seen_polygon
+    from feature_localizer.core.footprint import frame_corners
+    from feature_localizer.core.integrity import _filled, _seen_polygon
 
     rng = np.random.default_rng(8)
     width, height, map_w, map_h = 376, 240, 900, 700
@@ -130,7 +131,7 @@ def test_the_pixels_that_see_the_map_are_those_whose_centres_land_on_it():
         seen = _filled(polygon, width, height) == 255
         assert seen.shape == truth.shape
         # the blur check's shortcut: the outline itself exactly when every pixel sees the map
-        assert np.array_equal(polygon, _pixel_centres_outline(width, height)) == truth.all()
+        assert np.array_equal(polygon, frame_corners(width, height)) == truth.all()
         kinds.add((bool(truth.all()), bool(truth.any()), bool((w <= 0).any())))
         # they differ only along the outline (the rasterizer's rounding): within two pixels
         band = np.ones((5, 5), np.uint8)

@@ -285,19 +285,13 @@ def blur_ratio(frame: NDArray[np.uint8], map_half: NDArray[np.uint8], H: FloatAr
                                  flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
     polygon = _seen_polygon(H_half, map_half.shape[1], map_half.shape[0], width, height)
     mask = None  # the map fills the frame (the usual case): every pixel
-    if not np.array_equal(polygon, _pixel_centres_outline(width, height)):
+    if not np.array_equal(polygon, frame_corners(width, height)):
         seen = _filled(polygon, width, height)
         # 7 × 7: the gradient's reach (5 × 5) and pyrDown's kernel at half resolution (3 × 3)
         mask = np.asarray(cv2.erode(seen, np.ones((7, 7), np.uint8)), np.uint8)
         if cv2.countNonZero(mask) < 100:
             return 1.0
     return anisotropy(frame_half, mask) / anisotropy(np.asarray(warped, np.uint8), mask)
-
-
-def _pixel_centres_outline(width: int, height: int) -> FloatArray:
-    """Return the outline of an image's pixel centres: its corner pixels' centres."""
-    last_x, last_y = width - 1.0, height - 1.0
-    return np.array([[0.0, 0.0], [last_x, 0.0], [last_x, last_y], [0.0, last_y]])
 
 
 def _seen_polygon(H: FloatArray, map_width: int, map_height: int, width: int,
@@ -307,14 +301,14 @@ def _seen_polygon(H: FloatArray, map_width: int, map_height: int, width: int,
     A pixel sees the map when ``H`` (its pixels → map pixels) puts its centre in front of the
     camera (w > 0) and within the map's pixels: five half-planes of the image's pixels,
     since each bound on ``H``'s output times w is linear in them. Their intersection with
-    the image is a convex polygon (`footprint.clipped_to_half_plane`); the image's own
-    outline (`_pixel_centres_outline`, equal) when the map fills it. Fewer than three
-    vertices when no pixel sees the map.
+    the image is a convex polygon (`footprint.clipped_to_half_plane`); the outline of the
+    image's pixel centres (`footprint.frame_corners`, equal) when the map fills it. Fewer
+    than three vertices when no pixel sees the map.
     """
     x_row, y_row, w_row = np.asarray(H, np.float64)
     half_planes = np.array([w_row, x_row + 0.5 * w_row, (map_width - 0.5) * w_row - x_row,
                             y_row + 0.5 * w_row, (map_height - 0.5) * w_row - y_row])
-    polygon = _pixel_centres_outline(width, height)
+    polygon = frame_corners(width, height)
     if np.all(polygon @ half_planes[:, :2].T + half_planes[:, 2] >= 0):
         return polygon  # every corner on every kept side: one product, not five clippings
     for plane in half_planes:

@@ -38,6 +38,30 @@ def test_half_turn_about_x_gives_the_known_quaternion():
     np.testing.assert_allclose(np.abs(q), [1, 0, 0, 0], atol=1e-15)
 
 
+@pytest.mark.parametrize('axis', range(3))
+def test_near_half_turns_take_each_branch_and_come_back(axis):
+    """Every one of Shepperd's four branches: 179 degrees about x, y and z, and a small turn."""
+    for angle in (math.radians(179.0), math.radians(3.0)):
+        quat = np.zeros(4)
+        quat[axis], quat[3] = math.sin(angle / 2), math.cos(angle / 2)
+        q = matrix_to_quat_xyzw(quat_xyzw_to_matrix(quat))
+        np.testing.assert_allclose(q, quat, atol=1e-14)
+
+
+def test_a_measured_pose_has_an_exact_rotation_without_projection():
+    """No projection onto SO(3) is needed: a normalised quaternion's matrix is one."""
+    rng = np.random.default_rng(5)
+    for quat in rng.normal(size=(50, 4)):
+        quat /= np.linalg.norm(quat)
+        noisy = np.float32(quat).astype(np.float64)  # unit only to float32 rounding
+        T = RigidTransform.from_measured_pose([0.5, -1.0, 2.0], noisy)
+        np.testing.assert_allclose(T.R.T @ T.R, np.eye(3), atol=1e-15)
+        assert math.isclose(np.linalg.det(T.R), 1.0, abs_tol=1e-15)
+        np.testing.assert_allclose(T.R, nearest_rotation(T.R), atol=1e-15)
+        np.testing.assert_allclose(T.R, quat_xyzw_to_matrix(quat), atol=1e-7)
+        np.testing.assert_array_equal(T.t, [0.5, -1.0, 2.0])
+
+
 @pytest.mark.parametrize('index', range(40))
 def test_matrix_quaternion_round_trip_recovers_random_rotations(index):
     R = random_rotations(40)[index]

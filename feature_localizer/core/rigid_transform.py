@@ -8,6 +8,7 @@ pose of frame ``b`` in frame ``a``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -27,6 +28,9 @@ MEASURED_QUATERNION_TOLERANCE = 0.01
 def quat_xyzw_to_matrix(quat_xyzw: ArrayLike) -> FloatArray:
     """Return the rotation matrix of a quaternion.
 
+    The matrix of a unit quaternion is orthonormal with determinant +1 up to rounding, so it
+    needs no projection onto SO(3) afterwards.
+
     Parameters
     ----------
     quat_xyzw : array_like, shape (4,)
@@ -43,11 +47,21 @@ def quat_xyzw_to_matrix(quat_xyzw: ArrayLike) -> FloatArray:
         If the quaternion is not finite or has zero norm.
 
     """
-    q = np.asarray(quat_xyzw, dtype=np.float64).reshape(4)
-    norm = np.linalg.norm(q)
-    if not np.isfinite(norm) or norm < 1e-12:
-        raise ValueError(f'not a rotation quaternion: {q.tolist()}')
-    x, y, z, w = q / norm
+    x, y, z, w = _four_floats(quat_xyzw)
+    norm = math.hypot(x, y, z, w)  # scaled inside: no 1e-300 squares to 0, no 1e300 to inf
+    if not math.isfinite(norm) or norm < 1e-12:
+        raise ValueError(f'not a rotation quaternion: {[x, y, z, w]}')
+    return _unit_quaternion_matrix(x / norm, y / norm, z / norm, w / norm)
+
+
+def _four_floats(quat_xyzw: ArrayLike) -> list[float]:
+    """Return the four components as Python floats (a ValueError for another shape)."""
+    values: list[float] = np.asarray(quat_xyzw, dtype=np.float64).reshape(4).tolist()
+    return values
+
+
+def _unit_quaternion_matrix(x: float, y: float, z: float, w: float) -> FloatArray:
+    """Return the rotation matrix of the unit quaternion ``[x, y, z, w]`` (scalar arithmetic)."""
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
         [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -72,25 +86,25 @@ def matrix_to_quat_xyzw(R: ArrayLike) -> FloatArray:
     ndarray, shape (4,), float64
 
     """
-    m = np.asarray(R, dtype=np.float64).reshape(3, 3)
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    candidates = (trace, m[0, 0], m[1, 1], m[2, 2])
-    k = int(np.argmax(candidates))
-    if k == 0:
-        s = 2.0 * np.sqrt(1.0 + trace)
-        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, s / 4]
-    elif k == 1:
-        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-        q = [s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
-    elif k == 2:
-        s = 2.0 * np.sqrt(1.0 - m[0, 0] + m[1, 1] - m[2, 2])
-        q = [(m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = (
+        np.asarray(R, dtype=np.float64).reshape(3, 3).tolist())  # scalar arithmetic: fast
+    trace = m00 + m11 + m22
+    largest = max(trace, m00, m11, m22)
+    if largest == trace:
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = [(m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, s / 4]
+    elif largest == m00:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        q = [s / 4, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s]
+    elif largest == m11:
+        s = 2.0 * math.sqrt(1.0 - m00 + m11 - m22)
+        q = [(m01 + m10) / s, s / 4, (m12 + m21) / s, (m02 - m20) / s]
     else:
-        s = 2.0 * np.sqrt(1.0 - m[0, 0] - m[1, 1] + m[2, 2])
-        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4, (m[1, 0] - m[0, 1]) / s]
-    quat = np.array(q)
-    quat /= np.linalg.norm(quat)
-    return -quat if quat[3] < 0 else quat
+        s = 2.0 * math.sqrt(1.0 - m00 - m11 + m22)
+        q = [(m02 + m20) / s, (m12 + m21) / s, s / 4, (m10 - m01) / s]
+    norm = math.hypot(*q)
+    sign = -1.0 if q[3] < 0 else 1.0
+    return np.array([sign * v / norm for v in q])
 
 
 def nearest_rotation(M: ArrayLike) -> FloatArray:
@@ -155,15 +169,12 @@ class RigidTransform:
     @classmethod
     def from_rotation_translation(cls, R: ArrayLike, t: ArrayLike) -> RigidTransform:
         """Make the transform of a rotation (shape (3, 3)) and a translation (shape (3,))."""
-        t_vec = np.asarray(t, dtype=np.float64).reshape(3)
-        if not np.all(np.isfinite(t_vec)):
-            raise ValueError('translation has non-finite entries')
-        return cls(nearest_rotation(R), t_vec.copy())
+        return cls(nearest_rotation(R), _finite_translation(t))
 
     @classmethod
     def from_pose(cls, position: ArrayLike, quat_xyzw: ArrayLike) -> RigidTransform:
         """Make the transform of a pose: ``position`` (shape (3,)), ``quat_xyzw`` (shape (4,))."""
-        return cls.from_rotation_translation(quat_xyzw_to_matrix(quat_xyzw), position)
+        return cls(quat_xyzw_to_matrix(quat_xyzw), _finite_translation(position))
 
     @classmethod
     def from_measured_pose(cls, position: ArrayLike, quat_xyzw: ArrayLike) -> RigidTransform:
@@ -172,7 +183,8 @@ class RigidTransform:
         Unlike `from_pose` (for hand-written files, where any non-zero scale of a quaternion is
         accepted), the quaternion must be of unit length within
         `MEASURED_QUATERNION_TOLERANCE`: this is the one check every reader of mocap and pose
-        messages applies before using a sample.
+        messages applies before using a sample. Scalar arithmetic throughout: ground truth
+        comes at the mocap rate, into processes whose other threads need the interpreter.
 
         Raises
         ------
@@ -180,17 +192,16 @@ class RigidTransform:
             Saying what is wrong: a non-finite number, or a quaternion not of unit length.
 
         """
-        values = np.concatenate([np.asarray(position, np.float64).reshape(3),
-                                 np.asarray(quat_xyzw, np.float64).reshape(4)])
-        if not np.all(np.isfinite(values)):
-            raise ValueError(f'pose has non-finite values: {values.tolist()}')
-        quat = values[3:]
-        scale = float(np.abs(quat).max())  # scaled first, so a 1e-300 does not square to 0
-        norm = scale * float(np.linalg.norm(quat / scale)) if scale > 0 else 0.0
+        t = np.asarray(position, dtype=np.float64).reshape(3)
+        quat = _four_floats(quat_xyzw)
+        values = [*t.tolist(), *quat]
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f'pose has non-finite values: {values}')
+        norm = math.hypot(*quat)  # scaled inside, so a 1e-300 does not square to 0
         if abs(norm - 1.0) > MEASURED_QUATERNION_TOLERANCE:
-            raise ValueError(f'quaternion [x, y, z, w] = {quat.tolist()} has norm {norm:.3g}, '
-                             'not 1')
-        return cls.from_pose(values[:3], values[3:])
+            raise ValueError(f'quaternion [x, y, z, w] = {quat} has norm {norm:.3g}, not 1')
+        x, y, z, w = (v / norm for v in quat)
+        return cls(_unit_quaternion_matrix(x, y, z, w), t.copy())
 
     @property
     def quat_xyzw(self) -> FloatArray:
@@ -216,3 +227,11 @@ class RigidTransform:
         """Map points from frame ``b`` into frame ``a``; shape (3,) or (N, 3) in and out."""
         pts = np.asarray(points, dtype=np.float64)
         return pts @ self.R.T + self.t
+
+
+def _finite_translation(t: ArrayLike) -> FloatArray:
+    """Return a translation as a new float64 array, shape (3,); ValueError if not finite."""
+    t_vec = np.array(t, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(t_vec)):
+        raise ValueError('translation has non-finite entries')
+    return t_vec

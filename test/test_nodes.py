@@ -321,6 +321,30 @@ def test_the_replay_waits_for_the_nodes_it_is_told_to_until_their_inputs_are_mat
     node.destroy_node()
 
 
+def test_a_node_says_its_inputs_are_matched_again_for_a_listener_that_missed_it(
+        ros_context, spin_until):
+    """The word is repeated (`readiness.REPEAT_PERIOD_S`): a volatile subscription made after
+    the first announcement, which transient-local durability cannot reach, still hears it."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Empty, String
+
+    from feature_localizer.nodes import readiness
+
+    node = rclpy.create_node('repeating_test', context=ros_context)
+    matched = readiness.InputsMatched(node)
+    matched.watch(node.create_subscription(Empty, '/repeating_test/input', lambda _: None, 1))
+    node.create_publisher(Empty, '/repeating_test/input', 1)
+    assert spin_until([node], lambda: matched.announced, 30)
+    listener = rclpy.create_node('late_listener', context=ros_context)
+    heard = []
+    listener.create_subscription(String, readiness.TOPIC, lambda m: heard.append(m.data),
+                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    assert spin_until([node, listener], lambda: '/repeating_test' in heard, 30)
+    listener.destroy_node()
+    node.destroy_node()
+
+
 def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context, spin_until,
                                                     start_process):
     """SIFT takes longer than the 20 Hz camera's frame period: at the bag's times it drops."""

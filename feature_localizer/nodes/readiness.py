@@ -6,8 +6,12 @@ matched does not reach it (a best-effort frame is lost; a frame or a pose that c
 late misses its partner). bag_replay_node sees its own publishers' side of each link, but not
 whether, say, the undistortion node's output has reached the evaluator. So each node on the way
 from the bag to the poses says when every one of its inputs has a matched publisher
-(`rclpy.subscription.Subscription.get_publisher_count`): it publishes its fully qualified name,
-once, on `TOPIC` (transient local, so a replay that starts listening later still hears it).
+(`rclpy.subscription.Subscription.get_publisher_count`): it publishes its fully qualified name
+on `TOPIC` (transient local, so a replay that starts listening later still hears it), and again
+every `REPEAT_PERIOD_S`: a reliable, transient-local sample published while the reader's side of
+the link is still matching can be lost (seen here: the evaluator's word, published with the
+replay's subscription matched on its side, never reached the replay, in one of 14 starts of the
+composed evaluator graph; eProsima/Fast-DDS#3822 reports such losses), a repeat is not.
 bag_replay_node's ``wait_for_nodes`` waits for those names (`AnnouncedNodes`).
 
 This is about starting together; an input that loses its publisher later is the nodes'
@@ -31,6 +35,8 @@ QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: How often a node looks at its inputs until they are all matched, seconds.
 CHECK_PERIOD_S = 0.05
+#: How often a node says it again once they are, seconds.
+REPEAT_PERIOD_S = 1.0
 
 
 class InputsMatched:
@@ -43,7 +49,8 @@ class InputsMatched:
         self._node = node
         self._inputs: list[Subscription] = []
         self._out = node.create_publisher(String, TOPIC, QOS)
-        self._timer: Timer | None = node.create_timer(CHECK_PERIOD_S, self._check)
+        self._announced = False
+        self._timer: Timer = node.create_timer(CHECK_PERIOD_S, self._check)
 
     def watch(self, subscription: Subscription) -> Subscription:
         """Count ``subscription`` among the inputs; return it."""
@@ -53,14 +60,18 @@ class InputsMatched:
     @property
     def announced(self) -> bool:
         """Whether the node has said its inputs are matched."""
-        return self._timer is None
+        return self._announced
 
     def _check(self) -> None:
-        if self._timer is None or not all(s.get_publisher_count() > 0 for s in self._inputs):
+        if self._announced or not all(s.get_publisher_count() > 0 for s in self._inputs):
             return
-        self._out.publish(String(data=self._node.get_fully_qualified_name()))
+        self._announce()
+        self._announced = True
         self._node.destroy_timer(self._timer)
-        self._timer = None
+        self._timer = self._node.create_timer(REPEAT_PERIOD_S, self._announce)
+
+    def _announce(self) -> None:
+        self._out.publish(String(data=self._node.get_fully_qualified_name()))
 
 
 class AnnouncedNodes:

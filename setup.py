@@ -19,7 +19,7 @@ HERE = Path(__file__).resolve().parent
 #: ``feature_localizer.nodes.NODE``).
 NODES = ('bag_replay_node', 'image_undistort_node', 'picture_align_node',
          'extractor_descriptor_evaluator_node', 'position_rotation_transform_node',
-         'camera_visualisation_node', 'mavlink_bridge_node')
+         'camera_visualisation_node', 'mavlink_bridge_node', 'node_container')
 SHARE = f'share/{PACKAGE}'
 
 

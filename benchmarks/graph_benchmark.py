@@ -1,7 +1,8 @@
 """The node graph against the core pipeline on the same bag: throughput and added latency.
 
     scripts/with_env python benchmarks/graph_benchmark.py [--seconds 30] [--algorithm ORB]
-        [--scenario hover_rotate] [--mode frame] [--undistortion both] [--long-run 300]
+        [--scenario hover_rotate] [--mode frame] [--undistortion both] [--processes both]
+        [--long-run 300]
 
 - Offline: read the bag's frames, undistort, localize (the core `Localizer`, as the evaluator
   node runs it) in one process: frames per second.
@@ -10,7 +11,9 @@
   rate is the cost of running as a graph (transport, message conversion, five processes on
   two cores); beyond its capacity the graph drops frames. ``--undistortion`` runs the graph
   with image_undistort_node (``node``), with the localizing node undistorting in-process
-  (``in_process``, one process and one transfer of each frame fewer), or both in turn.
+  (``in_process``, one process and one transfer of each frame fewer), or both in turn; and
+  (``--processes``) with one process per node, with every node but the evaluator composed into
+  one (``launch --compose``), or both.
 - Graph, paced: replay as fast as the graph takes frames (``launch --paced``: bag_replay_node's
   ``pace_topic`` is the evaluator's ``~/stats``, two frames out at a time, every frame delivered
   reliably), so that nothing is dropped and the
@@ -190,6 +193,9 @@ def main() -> None:
     parser.add_argument('--mode', choices=('frame', 'flight'), default='frame')
     parser.add_argument('--undistortion', choices=('node', 'in_process', 'both'),
                         default='both')
+    parser.add_argument('--processes', choices=('separate', 'composed', 'both'),
+                        default='both', help='one process per node, every node but the '
+                                             'evaluator in one (launch --compose), or both')
     parser.add_argument('--rates', type=float, nargs='+', default=[1.0, 1.25, 1.5, 2.0, 3.0],
                         help='replay rates to measure the graph at')
     parser.add_argument('--slow-rate', type=float, default=0.5)
@@ -199,7 +205,9 @@ def main() -> None:
     if args.long_run is not None:
         long_run(args)
         return
-    variants = {'node': [False], 'in_process': [True], 'both': [False, True]}[args.undistortion]
+    in_process = {'node': [False], 'in_process': [True], 'both': [False, True]}
+    composed = {'separate': [False], 'composed': [True], 'both': [False, True]}
+    variants = list(itertools.product(in_process[args.undistortion], composed[args.processes]))
     rows: list[tuple[str, str]] = []
     with tempfile.TemporaryDirectory() as scratch:
         dataset = Path(scratch) / args.scenario
@@ -209,25 +217,27 @@ def main() -> None:
         offline_fps, localized, offline_ms = offline(dataset, args.algorithm, args.mode)
         rows.append(('offline read + undistort + localize (frames/s)', f'{offline_fps:.1f}'))
         rows.append(('localizer time per frame offline, median (ms)', f'{offline_ms:.1f}'))
-        for in_process in variants:
+        for in_process, composed in variants:
             how = 'undistorting in-process' if in_process else 'with image_undistort_node'
+            how += ', composed' if composed else ''
+            composing = ('--compose',) if composed else ()
             graph_fps = {}
             for rate in args.rates:
                 poses = run_graph(dataset, args.algorithm, args.mode, rate, False,
-                                  in_process)['pose']
+                                  in_process, composing)['pose']
                 graph_fps[rate] = (len(poses) - 1) / (poses[-1][1] - poses[0][1])
                 rows.append((f'graph {how}, replay at {rate:g}× = {camera_hz * rate:g} '
                              'frames/s in (poses/s)', f'{graph_fps[rate]:.1f}'))
             rows.append((f'graph {how} at its best / offline',
                          f'{max(graph_fps.values()) / offline_fps:.2f}'))
             paced = run_graph(dataset, args.algorithm, args.mode, 1.0, False, in_process,
-                              ('--paced',))['pose']
+                              ('--paced', *composing))['pose']
             paced_fps = (len(paced) - 1) / (paced[-1][1] - paced[0][1])
             rows.append((f'graph {how}, replay paced by the graph (poses/s; poses)',
                          f'{paced_fps:.1f}; {len(paced)}'))
             rows.append((f'graph {how}, paced / offline', f'{paced_fps / offline_fps:.2f}'))
             stats = [m for m in run_graph(dataset, args.algorithm, args.mode, args.slow_rate,
-                                          True, in_process)['stats']
+                                          True, in_process, composing)['stats']
                      if math.isfinite(m.latency_ms)]
             poses = sum(m.localized for m in stats)
             rows.append((f'graph {how} at {args.slow_rate:g}×: poses / frames timed',

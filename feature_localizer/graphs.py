@@ -11,6 +11,10 @@ one transfer of each frame fewer, which on two cores takes a third off the laten
 graph adds beyond the localizer's own time (docs/performance.md). ``undistort_in_process=False``
 puts the thesis's image_undistort_node back between them, as it must for compressed frames.
 
+``compose`` (`processes`) runs every node but the localizing one in one process, with one
+executor (`node_container`): two processes instead of four or five, and the messages among the
+nodes of one process cross no transport.
+
 ``paced`` plays the frames as fast as the localizing node takes them (bag_replay_node's
 ``pace_topic`` on the node's ``~/stats``) rather than at the camera's rate, and makes every
 subscription to the frames reliable, so that none is lost on its way (``image_reliability``).
@@ -27,6 +31,8 @@ from pathlib import Path
 from feature_localizer.io.dataset import load_dataset
 
 GRAPHS = ('picture_align', 'evaluator')
+#: The graphs' localizing nodes: with ``compose``, each keeps a process of its own.
+LOCALIZING_NODES = ('picture_align_node', 'extractor_descriptor_evaluator_node')
 
 
 @dataclass(frozen=True)
@@ -36,6 +42,19 @@ class NodeSpec:
     executable: str
     parameters: dict[str, str | list[str]] = field(default_factory=dict)
     remappings: list[tuple[str, str]] = field(default_factory=list)
+
+
+def processes(specs: list[NodeSpec], compose: bool) -> list[list[NodeSpec]]:
+    """Return the graph's nodes grouped into processes: one each, or composed.
+
+    Composed (`node_container`), the localizing node keeps its own process (its worker needs a
+    core and the interpreter) and every other node shares one.
+    """
+    if not compose:
+        return [[spec] for spec in specs]
+    alone = [[spec] for spec in specs if spec.executable in LOCALIZING_NODES]
+    together = [spec for spec in specs if spec.executable not in LOCALIZING_NODES]
+    return [*alone, *([together] if together else [])]
 
 
 def parameter_file(graph: str) -> str:

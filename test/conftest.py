@@ -16,7 +16,7 @@ REPO = Path(__file__).resolve().parents[1]
 #: The node executables setup.py declares (what `ros2 run feature_localizer NODE` finds).
 NODE_EXECUTABLES = ('bag_replay_node', 'image_undistort_node', 'picture_align_node',
                     'extractor_descriptor_evaluator_node', 'position_rotation_transform_node',
-                    'camera_visualisation_node', 'mavlink_bridge_node')
+                    'camera_visualisation_node', 'mavlink_bridge_node', 'node_container')
 
 # Keep discovery on this machine and away from other test runs on it: one DDS domain per run.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

@@ -323,8 +323,11 @@ def test_the_replay_waits_for_the_nodes_it_is_told_to_until_their_inputs_are_mat
 
 def test_a_node_says_its_inputs_are_matched_again_for_a_listener_that_missed_it(
         ros_context, spin_until):
-    """The word is repeated (`readiness.REPEAT_PERIOD_S`): a volatile subscription made after
-    the first announcement, which transient-local durability cannot reach, still hears it."""
+    """The word is repeated (`readiness.REPEAT_PERIOD_S`).
+
+    A volatile subscription made after the first announcement, which transient-local
+    durability does not serve, still hears it.
+    """
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Empty, String

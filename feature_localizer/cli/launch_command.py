@@ -1,7 +1,8 @@
 """``feature-localizer launch``: start a node graph as processes where ``ros2 launch`` is missing.
 
 Each node runs as its installed executable (``lib/feature_localizer/<node>``, as ``ros2 run``
-starts it) with the graph's parameter file and the dataset's settings. The graph ends when the
+starts it) with the graph's parameter file and the dataset's settings; with ``--compose``, every
+node but the localizing one shares one `node_container` process instead. The graph ends when the
 bag has been played (plus ``--linger`` seconds for the last frames), when a node fails, or on
 SIGINT (Ctrl-C), SIGTERM or SIGHUP; every node is then interrupted (SIGINT, as ``ros2 launch``
 does), waited for, and killed if it does not end within `STOP_TIMEOUT_S`. A launcher killed
@@ -24,7 +25,7 @@ import time
 from types import FrameType
 
 from feature_localizer.cli.common import CommandError, non_negative
-from feature_localizer.graphs import graph_nodes, GRAPHS, NodeSpec, parameter_file
+from feature_localizer.graphs import graph_nodes, GRAPHS, NodeSpec, parameter_file, processes
 from feature_localizer.package_files import package_file, PackageFileNotFoundError
 from feature_localizer.ros_environment import require_ros
 
@@ -63,6 +64,9 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help='play the frames as fast as the localizing node takes them (its '
                              '~/stats paces the replay, frames delivered reliably) instead of '
                              "at the camera's rate")
+    parser.add_argument('--compose', action='store_true',
+                        help='run every node but the localizing one in one process '
+                             '(node_container, one executor) instead of one process each')
     parser.add_argument('--keep-running', action='store_true',
                         help='do not end the graph when the bag is played')
     parser.set_defaults(run=run)
@@ -80,22 +84,22 @@ def run(args: argparse.Namespace) -> int:
     if not params_file.is_file():
         raise CommandError(f'{params_file}: no such parameter file')
     overrides = _overrides(args.set, {spec.executable for spec in specs})
-    processes: dict[str, subprocess.Popen[bytes]] = {}
+    started: dict[str, subprocess.Popen[bytes]] = {}
     interrupted = None
     previous = {sig: signal.signal(sig, _raise_stop) for sig in STOP_SIGNALS}
     try:
-        for spec in specs:
-            processes[spec.executable] = subprocess.Popen(
-                _command(spec, params_file, overrides.get(spec.executable, [])),
+        for group in processes(specs, args.compose):
+            started[_process_name(group)] = subprocess.Popen(
+                _command(group, params_file, overrides),
                 preexec_fn=_die_with_parent(os.getpid()))
-        print(f'{args.graph}: started {", ".join(processes)}', flush=True)
-        status = _supervise(processes, args.linger, args.keep_running)
+        print(f'{args.graph}: started {", ".join(started)}', flush=True)
+        status = _supervise(started, args.linger, args.keep_running)
     except (_StopGraphError, KeyboardInterrupt) as stop:
         interrupted, status = str(stop) or 'SIGINT', 0
     finally:
         for sig in STOP_SIGNALS:  # the stopping itself is not interrupted
             signal.signal(sig, signal.SIG_IGN)
-        _stop(processes)
+        _stop(started)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if interrupted:
@@ -127,11 +131,12 @@ def _supervise(processes: dict[str, subprocess.Popen[bytes]], linger: float,
             code = process.poll()
             if code is None:
                 continue
-            if name == 'bag_replay_node' and code == 0 and not keep_running:
+            replay = 'bag_replay_node' in name  # its own process, or in a container
+            if replay and code == 0 and not keep_running:
                 time.sleep(linger)  # the last frames are still on their way through the graph
                 print('graph: bag played, stopping', flush=True)
                 return 0
-            if code != 0 or name != 'bag_replay_node':
+            if code != 0 or not replay:
                 print(f'graph: {name} exited with status {code}, stopping', file=sys.stderr,
                       flush=True)
                 return 1
@@ -151,8 +156,30 @@ def _stop(processes: dict[str, subprocess.Popen[bytes]]) -> None:
             process.wait()
 
 
-def _command(spec: NodeSpec, params_file: Path, overrides: list[str]) -> list[str]:
-    command = [*_executable(spec.executable), '--ros-args', '--params-file', str(params_file)]
+def _process_name(group: list[NodeSpec]) -> str:
+    """Return a process's name in the messages: its node's, or the container's with its nodes."""
+    if len(group) == 1:
+        return group[0].executable
+    return f"node_container ({', '.join(spec.executable for spec in group)})"
+
+
+def _command(group: list[NodeSpec], params_file: Path,
+             overrides: dict[str, list[str]]) -> list[str]:
+    """Return the command line of a process: one node's executable, or a container's."""
+    if len(group) == 1:
+        spec = group[0]
+        return [*_executable(spec.executable),
+                *_ros_args(spec, params_file, overrides.get(spec.executable, []))]
+    command = _executable('node_container')
+    for spec in group:
+        command += ['--node', spec.executable,
+                    *_ros_args(spec, params_file, overrides.get(spec.executable, []))]
+    return command
+
+
+def _ros_args(spec: NodeSpec, params_file: Path, overrides: list[str]) -> list[str]:
+    """Return a node's ROS arguments: the parameter file, its parameters, its remappings."""
+    command = ['--ros-args', '--params-file', str(params_file)]
     for name, value in spec.parameters.items():
         text = ('[' + ', '.join(f"'{v}'" for v in value) + ']' if isinstance(value, list)
                 else str(value))

@@ -173,8 +173,9 @@ class BagReplayNode(Node):
     #: such a node has nothing to finish.
     _constructed = False
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **options: Any) -> None:
+        """Build the node; ``options`` go to rclpy's ``Node`` (`node_container`: cli_args)."""
+        super().__init__(NODE_NAME, **options)
         self.parameters = NodeParameters(self, PARAMETERS)
         p = self.parameters
         self.start_offset, self.loop = p['start_offset'], p['loop']

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Sequence
+from typing import Any
 
 from geometry_msgs.msg import Point, PoseStamped
 from rclpy.node import Node
@@ -58,8 +59,9 @@ PARAMETERS = (
 class CameraVisualisationNode(Node):
     """Draws the three cameras and the estimated path."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **options: Any) -> None:
+        """Build the node; ``options`` go to rclpy's ``Node`` (`node_container`: cli_args)."""
+        super().__init__(NODE_NAME, **options)
         parameters = NodeParameters(self, PARAMETERS)
         self.world_frame = parameters['world_frame']
         self.path_length = parameters['path_length']

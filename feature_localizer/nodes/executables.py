@@ -46,7 +46,8 @@ def run(node: str) -> int:
 
 def __getattr__(name: str) -> Callable[[], int]:
     """Return the console-script entry point of node ``name`` (module attribute lookup)."""
-    if not name.endswith('_node') or importlib.util.find_spec(f'{__package__}.{name}') is None:
+    if (not (name.endswith('_node') or name == 'node_container')
+            or importlib.util.find_spec(f'{__package__}.{name}') is None):
         raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
 
     def entry_point() -> int:

@@ -67,8 +67,9 @@ PARAMETERS = (
 class ImageUndistortNode(Node):
     """Republishes every frame undistorted, with the matching CameraInfo."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **options: Any) -> None:
+        """Build the node; ``options`` go to rclpy's ``Node`` (`node_container`: cli_args)."""
+        super().__init__(NODE_NAME, **options)
         self.parameters = NodeParameters(self, PARAMETERS, self._apply)
         camchain, camera = self.parameters['camchain_file'], self.parameters['camera']
         self.health = NodeHealth(self)

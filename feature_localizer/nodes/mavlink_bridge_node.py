@@ -105,8 +105,9 @@ PARAMETERS = (
 class MavlinkBridgeNode(Node):
     """Forwards poses with covariance to the autopilot while its heartbeat is heard."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **options: Any) -> None:
+        """Build the node; ``options`` go to rclpy's ``Node`` (`node_container`: cli_args)."""
+        super().__init__(NODE_NAME, **options)
         self.parameters = NodeParameters(self, PARAMETERS)
         os.environ['MAVLINK20'] = '1'  # ODOMETRY is a MAVLink 2 message
         from pymavlink import mavutil

@@ -29,7 +29,7 @@ output says where it died.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 import faulthandler
 import os
@@ -55,6 +55,8 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 SPIN_SLICE_S = 0.1
 #: Longest wait at shutdown for subscribers to acknowledge the last messages, all publishers.
 DELIVERY_TIMEOUT_S = 2.0
+#: Seconds the other nodes of a process spin on once its nodes that end by themselves have.
+DRAIN_S = 1.0
 #: Environment variable choosing the executor: ``events`` (default) or ``single``.
 EXECUTOR_VARIABLE = 'FEATURE_LOCALIZER_EXECUTOR'
 
@@ -102,10 +104,32 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
         The process exit status.
 
     """
+    return run_nodes({name: make_node}, args)
+
+
+def run_nodes(makers: Mapping[str, Callable[[], Node]], args: Sequence[str] | None = None,
+              drain_s: float = DRAIN_S) -> int:
+    """Run several nodes in this process as `run_node` runs one, spun by one executor.
+
+    They are built in order (``makers``: node name, for the log, and what builds it). The
+    process ends on a stop signal, or once every node that ends by itself (an ``exit_requested``
+    event) has asked to: the others then spin ``drain_s`` seconds more, so that they take and
+    pass on what it sent last (the replay's last mocap samples, for a transform node beside it),
+    and all are finished and destroyed in order. A node that fails to start (a
+    `FeatureLocalizerError`) is logged under its name and ends the process with status 1; the
+    nodes built before it are destroyed.
+
+    Returns
+    -------
+    int
+        The process exit status.
+
+    """
     faulthandler.enable(all_threads=True)
     request = StopRequest()
-    node: Node | None = None
+    nodes: list[Node] = []
     executor: Executor | None = None
+    name = next(iter(makers), 'node')
     with stop_signals_handled(request):
         try:
             rclpy.init(args=None if args is None else list(args),
@@ -116,13 +140,13 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
         except _StartInterruptedError:
             return 0
         try:
-            node = make_node()
+            for name in makers:  # the name is the one logged if this node fails to start
+                nodes.append(makers[name]())
             request.starting = False
             executor = new_executor()
-            executor.add_node(node)
-            node_done: threading.Event = getattr(node, 'exit_requested', threading.Event())
-            while not (request.event.is_set() or node_done.is_set()) and ok():
-                executor.spin_once(timeout_sec=SPIN_SLICE_S)
+            for node in nodes:
+                executor.add_node(node)
+            _spin(executor, nodes, request.event, drain_s)
         except FeatureLocalizerError as err:
             request.starting = False
             rclpy.logging.get_logger(name).fatal(str(err))
@@ -133,10 +157,26 @@ def run_node(make_node: Callable[[], Node], name: str, args: Sequence[str] | Non
             request.starting = False
             if executor is not None:
                 executor.shutdown(timeout_sec=1.0)
-            if node is not None:
+            for node in nodes:
                 finish_and_destroy(node)
             try_shutdown()
     return 0
+
+
+def _spin(executor: Executor, nodes: Sequence[Node], stop: threading.Event,
+          drain_s: float) -> None:
+    """Spin until ``stop``, shutdown, or the nodes that end by themselves have (then drain)."""
+    ending = [done for done in (getattr(node, 'exit_requested', None) for node in nodes)
+              if isinstance(done, threading.Event)]
+    drain_until: float | None = None
+    while not stop.is_set() and ok():
+        if drain_until is None and ending and all(done.is_set() for done in ending):
+            if len(ending) == len(nodes):
+                return
+            drain_until = time.monotonic() + drain_s
+        if drain_until is not None and time.monotonic() >= drain_until:
+            return
+        executor.spin_once(timeout_sec=SPIN_SLICE_S)
 
 
 def new_executor() -> Executor:

@@ -11,6 +11,7 @@ dropped and counted, never republished; ``/diagnostics`` reports the counts.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 from geometry_msgs.msg import PoseStamped, TransformStamped
 from rclpy.node import Node
@@ -46,8 +47,9 @@ PARAMETERS = (
 class PositionRotationTransformNode(Node):
     """Republishes each valid mocap pose as a world-frame camera pose."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **options: Any) -> None:
+        """Build the node; ``options`` go to rclpy's ``Node`` (`node_container`: cli_args)."""
+        super().__init__(NODE_NAME, **options)
         self.parameters = NodeParameters(self, PARAMETERS)
         transform_file = self.parameters['transform_file']
         input_type = self.parameters['input_type']

@@ -8,7 +8,7 @@
 #   make test-quick    the edit-test loop: the tests that need neither ROS nor minutes (< 1 min)
 #   make test-toolkit  the ROS-free tests in a venv of their own where only `pip install -e .`
 #                      put the toolkit: no ROS wheels, no colcon build
-#   make test-graph    the node and node-graph tests (CI runs them against Kilted too)
+#   make test-graph    the node, node-graph and container tests (CI runs them against Kilted too)
 #
 # ROS_DISTRO=kilted (with VENV, BUILD_BASE and INSTALL_BASE of its own) sets up the same package
 # against the Kilted wheels. Versions are pinned by requirements/$(ROS_DISTRO)-constraints.txt;
@@ -58,7 +58,7 @@ test-quick: $(BUILD_STAMP)
 
 test-graph: $(BUILD_STAMP)
 	VENV=$(VENV_ABS) scripts/with_env $(INSTALL_BASE) pytest -q test/test_nodes.py \
-		test/test_node_graph.py test/test_flight_nodes.py
+		test/test_node_graph.py test/test_flight_nodes.py test/test_node_container.py
 
 test-toolkit: $(TOOLKIT_STAMP)
 	PATH="$(abspath $(TOOLKIT_VENV))/bin:$$PATH" $(TOOLKIT_VENV)/bin/pytest -q -m 'not ros'

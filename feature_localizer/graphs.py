@@ -17,7 +17,9 @@ nodes of one process cross no transport.
 
 ``paced`` plays the frames as fast as the localizing node takes them (bag_replay_node's
 ``pace_topic`` on the node's ``~/stats``) rather than at the camera's rate, and makes every
-subscription to the frames reliable, so that none is lost on its way (``image_reliability``).
+subscription to the frames reliable, so that none is lost on its way (``image_reliability``),
+and has the localizing node keep as many frames waiting as the replay sends ahead
+(``frame_queue``), so that none is replaced before the worker takes it.
 
 Every node reads its section of the graph's parameter file (``config/<graph>.yaml``); what
 depends on the dataset folder (bag, camchain, mocap transform, map) is set from it.
@@ -31,6 +33,9 @@ from pathlib import Path
 from feature_localizer.io.dataset import load_dataset
 
 GRAPHS = ('picture_align', 'evaluator')
+#: Paced: the frames the replay sends beyond the newest one the localizing node has reported,
+#: and as many kept waiting by the node (``frame_queue``), so that none is replaced unseen.
+PACED_FRAMES_AHEAD = 2
 #: The graphs' localizing nodes: with ``compose``, each keeps a process of its own.
 LOCALIZING_NODES = ('picture_align_node', 'extractor_descriptor_evaluator_node')
 
@@ -103,9 +108,12 @@ def graph_nodes(graph: str, dataset: str | Path, undistort_in_process: bool | No
     frames_in: dict[str, str | list[str]] = {}
     if paced:
         replay.parameters['pace_topic'] = f'/{localizing_node}/stats'
+        replay.parameters['pace_ahead'] = str(PACED_FRAMES_AHEAD)
         frames_in['image_reliability'] = 'reliable'
     front: list[NodeSpec] = []
     localizing: dict[str, str | list[str]] = {'dataset': root, **frames_in}
+    if paced:
+        localizing['frame_queue'] = str(PACED_FRAMES_AHEAD)
     if undistort_in_process:
         localizing['undistort_camchain'] = camchain
         rect = [('image_raw', image_topic)]

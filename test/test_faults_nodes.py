@@ -330,6 +330,71 @@ class HeldLock:
         self._thread.join()
 
 
+@pytest.mark.parametrize(('frame_queue', 'taken'), [(1, [1, 4]), (2, [1, 3, 4])])
+def test_frames_beyond_the_mailbox_replace_the_oldest_and_are_counted(
+        hover, ros_context, spin_until, frame_queue, taken):
+    """``frame_queue`` frames wait for a busy worker; each newer one replaces the oldest.
+
+    A paced graph keeps as many as its replay sends ahead (`graphs.PACED_FRAMES_AHEAD`): with
+    one, a paced composed graph dropped every other frame of a bag from its 18th on.
+    """
+    import threading
+
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from feature_localizer.msg import FrameStatistics
+    from feature_localizer.nodes.extractor_descriptor_evaluator_node import (
+        ExtractorDescriptorEvaluatorNode,
+    )
+
+    evaluator = ExtractorDescriptorEvaluatorNode(
+        context=ros_context, parameter_overrides=[Parameter('dataset', value=str(hover)),
+                                                  Parameter('frame_queue', value=frame_queue)],
+        cli_args=['--ros-args', '-r', 'image_rect:=/cam0/image_rect',
+                  '-r', 'camera_info_rect:=/cam0/camera_info_rect'])
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(evaluator)
+    spinning = threading.Thread(target=executor.spin, daemon=True)
+    spinning.start()
+    try:
+        node = rclpy.create_node('mailbox_feed', context=ros_context)
+        stats = []
+        feed = FlightFeed(node, hover)
+        feed.listen(node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats',
+                                             stats.append, 100))
+        assert spin_until([node], feed.matched, 60)
+        # the camera model first, then frame 0 as usual: the localizer is built
+        from std_msgs.msg import Header
+
+        from feature_localizer.nodes.conversions import model_to_camera_info
+
+        feed.infos.publish(model_to_camera_info(feed.model, Header(frame_id='cam0')))
+        assert spin_until([node], lambda: evaluator._model_heard is not None, 30)
+        feed.frame(0)
+        assert spin_until([node], lambda: len(stats) == 1, 60)
+        first = len(stats)
+        heard = evaluator.health.counter('frames in')
+        busy = HeldLock(evaluator._lock, limit_s=60)
+        stamps = {1: feed.frame(1)}
+        # the worker has taken frame 1 and waits for the lock, as through a long frame
+        assert spin_until([node], lambda: evaluator.health.counter('frames in') == heard + 1
+                          and not evaluator._mailbox, 30)
+        stamps.update({i: feed.frame(i) for i in (2, 3, 4)})
+        assert spin_until([node], lambda: evaluator.health.counter('frames in') == heard + 4, 30)
+        assert busy.held
+        busy.release()
+        assert spin_until([node], lambda: len(stats) >= first + len(taken), 60)
+        got = [s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 for s in stats[first:]]
+        assert got == pytest.approx([stamps[i] for i in taken])
+        assert evaluator.health.counter('frames dropped') == 3 - frame_queue
+        node.destroy_node()
+    finally:
+        executor.shutdown()
+        evaluator.destroy_node()
+
+
 def test_the_evaluator_takes_truth_camera_models_and_parameters_while_a_frame_is_localized(
         hover, ros_context, spin_until):
     """The evaluator, in this process, its worker's lock held as through a long frame.

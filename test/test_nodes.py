@@ -390,7 +390,8 @@ def test_a_paced_replay_gives_a_slow_node_every_frame(small_dataset, ros_context
 @pytest.mark.parametrize('undistort_in_process', [True, False])
 @pytest.mark.parametrize('graph', ['picture_align', 'evaluator'])
 def test_a_paced_graph_takes_its_frames_reliably(small_dataset, graph, undistort_in_process):
-    from feature_localizer.graphs import graph_nodes
+    """Reliable frames, and the localizing node keeps as many waiting as the replay sends ahead."""
+    from feature_localizer.graphs import graph_nodes, PACED_FRAMES_AHEAD
 
     plain = {spec.executable: spec for spec in graph_nodes(graph, small_dataset,
                                                            undistort_in_process)}
@@ -405,9 +406,11 @@ def test_a_paced_graph_takes_its_frames_reliably(small_dataset, graph, undistort
     for name, spec in paced.items():
         changed = {key: value for key, value in spec.parameters.items()
                    if plain[name].parameters.get(key) != value}
-        expected = ({'image_reliability': 'reliable'} if name in frames_in
-                    else {'pace_topic': f'/{localizing}/stats'} if name == 'bag_replay_node'
-                    else {})
+        ahead = str(PACED_FRAMES_AHEAD)
+        expected = ({'image_reliability': 'reliable', 'frame_queue': ahead} if name == localizing
+                    else {'image_reliability': 'reliable'} if name in frames_in
+                    else {'pace_topic': f'/{localizing}/stats', 'pace_ahead': ahead}
+                    if name == 'bag_replay_node' else {})
         assert changed == expected, name
         assert spec.remappings == plain[name].remappings
 

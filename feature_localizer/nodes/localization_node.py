@@ -9,12 +9,16 @@ each frame fewer); publishes ``~/stats`` (`FrameStatistics`, the last of what a 
 comes from ``dataset`` (map.png, map_pose.yaml and camchain cam1) or from ``map_image`` +
 ``map_camchain`` (its cam1) + ``map_pose``.
 
-Frames are handed, still serialized, to one worker thread through a one-frame mailbox: when
-matching is slower than the camera, the frame waiting in the mailbox is replaced by the newer
-one and counted as dropped, so nothing queues up, memory stays flat, and a dropped frame costs
-no decoding. No callback of the node's executor waits for the worker: a new camera model or
-setting is a request the worker takes before its next frame, so ground truth, sensors and
-parameter services are served while a frame is localized. ``algorithm`` (and ``max_features``,
+Frames are handed, still serialized, to one worker thread through a mailbox of
+``frame_queue`` frames (default one): when matching is slower than the camera, the oldest frame
+waiting is replaced by the newer one and counted as dropped, so nothing queues up, memory stays
+flat, and a dropped frame costs no decoding. A paced graph keeps as many frames as its replay
+sends ahead of the node's reports (`graphs.PACED_FRAMES_AHEAD`): with one, the replay's next
+frame, sent on the report of the one before, could come before the worker had taken the frame
+waiting, and replace it (seen: every other frame of a paced bag dropped from its 18th on).
+No callback of the node's executor waits for the worker: a new camera model or setting is a
+request the worker takes before its next frame, so ground truth, sensors and parameter
+services are served while a frame is localized. ``algorithm`` (and ``max_features``,
 ``ratio``) can be set while running; an unknown algorithm is refused with the list of known
 ones and the old one stays in use. A frame that cannot be used (undecodable, of another size
 than its camera model, before any camera model) is skipped and counted by reason on
@@ -49,6 +53,7 @@ fields), from the replay's and the undistortion's ``/frame_timing`` reports
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -194,6 +199,10 @@ PARAMETERS = (
                   'camera_info_rect from that node)', read_only=True),
     ParameterSpec('undistort_camera', 'cam0', 'entry of undistort_camchain', read_only=True,
                   check=non_empty),
+    ParameterSpec('frame_queue', 1, 'frames kept waiting for the worker; a newer one beyond '
+                  'them replaces the oldest, counted as dropped (1: only the newest, for a '
+                  "live camera; a paced graph: its replay's pace_ahead)", read_only=True,
+                  low=1, high=100),
     reliability_parameter('image_reliability', 'frame (image_raw or image_rect)',
                           'every frame sent reaches the node, as a paced replay needs'),
     ParameterSpec('T_body_cam', [], "the camera's pose in the body frame, [x, y, z, qx, qy, "
@@ -272,7 +281,8 @@ class LocalizationNode(Node):
         self._model_heard: CameraModel | None = None  # the last usable camera_info_rect
         self._sensors = SensorBuffer(self.T_body_cam, horizon_s=SENSOR_HORIZON_S)
         self._sensor_lock = threading.Lock()    # guards the sensor buffer
-        self._mailbox: tuple[bytes, int] | None = None  # a frame, and when it came (ns)
+        #: frames waiting for the worker, and when each came (ns)
+        self._mailbox: deque[tuple[bytes, int]] = deque(maxlen=p['frame_queue'])
         self._timings = frame_timing.FrameTimings()
         self._mail = threading.Condition()
         self._prepare_wanted = True  # build the localizers before the first frame
@@ -369,9 +379,9 @@ class LocalizationNode(Node):
         self.health.heard('frames')
         self.health.count('frames in')
         with self._mail:
-            if self._mailbox is not None:
-                self.health.count('frames dropped')
-            self._mailbox = (msg, time.time_ns())
+            if len(self._mailbox) == self._mailbox.maxlen:
+                self.health.count('frames dropped')  # the oldest, which the append replaces
+            self._mailbox.append((msg, time.time_ns()))
             self._mail.notify()
 
     def _request(self, **changes: Any) -> None:
@@ -402,11 +412,10 @@ class LocalizationNode(Node):
     def _work(self) -> None:
         while True:
             with self._mail:
-                while (self._mailbox is None and not self._prepare_wanted
-                       and not self._stopping):
+                while not (self._mailbox or self._prepare_wanted or self._stopping):
                     self._mail.wait()
-                mail, prepare = self._mailbox, self._prepare_wanted
-                self._mailbox, self._prepare_wanted = None, False
+                mail = self._mailbox.popleft() if self._mailbox else None
+                prepare, self._prepare_wanted = self._prepare_wanted, False
                 if self._stopping:
                     return
             if prepare:

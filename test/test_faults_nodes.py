@@ -7,6 +7,7 @@ reads their output only once they have ended (then it is complete).
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 import math
 import os
 from pathlib import Path
@@ -330,6 +331,51 @@ class HeldLock:
         self._thread.join()
 
 
+@contextmanager
+def evaluator_in_this_process(dataset: Path, ros_context, *parameters):
+    """An evaluator built in this process, spun by an executor of its own, as when it runs.
+
+    It takes ``/cam0/image_rect`` and ``/cam0/camera_info_rect`` (`FlightFeed`); ``parameters``
+    (rclpy ``Parameter``) override its defaults. Stopped and destroyed after the block.
+    """
+    import threading
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from feature_localizer.nodes.extractor_descriptor_evaluator_node import (
+        ExtractorDescriptorEvaluatorNode,
+    )
+
+    evaluator = ExtractorDescriptorEvaluatorNode(
+        context=ros_context,
+        parameter_overrides=[Parameter('dataset', value=str(dataset)), *parameters],
+        cli_args=['--ros-args', '-r', 'image_rect:=/cam0/image_rect',
+                  '-r', 'camera_info_rect:=/cam0/camera_info_rect'])
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(evaluator)
+    spinning = threading.Thread(target=executor.spin, daemon=True)
+    spinning.start()
+    try:
+        yield evaluator
+    finally:
+        executor.shutdown()
+        spinning.join()
+        evaluator.destroy_node()
+
+
+def fed_and_heard(node, dataset: Path, spin_until):
+    """A `FlightFeed` to the evaluator and its ``~/stats`` as they come, once all are matched."""
+    from feature_localizer.msg import FrameStatistics
+
+    stats: list = []
+    feed = FlightFeed(node, dataset)
+    feed.listen(node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats', stats.append,
+                                         100))
+    assert spin_until([node], feed.matched, 60)
+    return feed, stats
+
+
 @pytest.mark.parametrize(('frame_queue', 'taken'), [(1, [1, 4]), (2, [1, 3, 4])])
 def test_frames_beyond_the_mailbox_replace_the_oldest_and_are_counted(
         hover, ros_context, spin_until, frame_queue, taken):
@@ -338,38 +384,17 @@ def test_frames_beyond_the_mailbox_replace_the_oldest_and_are_counted(
     A paced graph keeps as many as its replay sends ahead (`graphs.PACED_FRAMES_AHEAD`): with
     one, a paced composed graph dropped every other frame of a bag from its 18th on.
     """
-    import threading
-
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from std_msgs.msg import Header
 
-    from feature_localizer.msg import FrameStatistics
-    from feature_localizer.nodes.extractor_descriptor_evaluator_node import (
-        ExtractorDescriptorEvaluatorNode,
-    )
+    from feature_localizer.nodes.conversions import model_to_camera_info
 
-    evaluator = ExtractorDescriptorEvaluatorNode(
-        context=ros_context, parameter_overrides=[Parameter('dataset', value=str(hover)),
-                                                  Parameter('frame_queue', value=frame_queue)],
-        cli_args=['--ros-args', '-r', 'image_rect:=/cam0/image_rect',
-                  '-r', 'camera_info_rect:=/cam0/camera_info_rect'])
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(evaluator)
-    spinning = threading.Thread(target=executor.spin, daemon=True)
-    spinning.start()
-    try:
+    with evaluator_in_this_process(hover, ros_context,
+                                   Parameter('frame_queue', value=frame_queue)) as evaluator:
         node = rclpy.create_node('mailbox_feed', context=ros_context)
-        stats = []
-        feed = FlightFeed(node, hover)
-        feed.listen(node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats',
-                                             stats.append, 100))
-        assert spin_until([node], feed.matched, 60)
+        feed, stats = fed_and_heard(node, hover, spin_until)
         # the camera model first, then frame 0 as usual: the localizer is built
-        from std_msgs.msg import Header
-
-        from feature_localizer.nodes.conversions import model_to_camera_info
-
         feed.infos.publish(model_to_camera_info(feed.model, Header(frame_id='cam0')))
         assert spin_until([node], lambda: evaluator._model_heard is not None, 30)
         feed.frame(0)
@@ -390,9 +415,6 @@ def test_frames_beyond_the_mailbox_replace_the_oldest_and_are_counted(
         assert got == pytest.approx([stamps[i] for i in taken])
         assert evaluator.health.counter('frames dropped') == 3 - frame_queue
         node.destroy_node()
-    finally:
-        executor.shutdown()
-        evaluator.destroy_node()
 
 
 def test_the_evaluator_takes_truth_camera_models_and_parameters_while_a_frame_is_localized(
@@ -403,34 +425,15 @@ def test_the_evaluator_takes_truth_camera_models_and_parameters_while_a_frame_is
     node's whole executor: on a busy machine, the ground truth fell 9 s behind the frames and
     1 of 28 localized frames got its error (a CI failure of test_node_graph).
     """
-    import threading
-
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from std_msgs.msg import Header
 
-    from feature_localizer.msg import FrameStatistics
     from feature_localizer.nodes.conversions import model_to_camera_info
-    from feature_localizer.nodes.extractor_descriptor_evaluator_node import (
-        ExtractorDescriptorEvaluatorNode,
-    )
 
-    evaluator = ExtractorDescriptorEvaluatorNode(
-        context=ros_context, parameter_overrides=[Parameter('dataset', value=str(hover))],
-        cli_args=['--ros-args', '-r', 'image_rect:=/cam0/image_rect',
-                  '-r', 'camera_info_rect:=/cam0/camera_info_rect'])
-    executor = SingleThreadedExecutor(context=ros_context)  # the node's own, as when it runs
-    executor.add_node(evaluator)
-    spinning = threading.Thread(target=executor.spin, daemon=True)
-    spinning.start()
-    try:
+    with evaluator_in_this_process(hover, ros_context) as evaluator:
         node = rclpy.create_node('evaluator_feed', context=ros_context)
-        stats = []
-        feed = FlightFeed(node, hover)
-        feed.listen(node.create_subscription(FrameStatistics, f'/{EVALUATOR}/stats',
-                                             stats.append, 100))
-        assert spin_until([node], feed.matched, 60)
+        feed, stats = fed_and_heard(node, hover, spin_until)
         client = parameter_client(node, EVALUATOR, spin_until)
         busy = HeldLock(evaluator._lock, limit_s=60)
         reply = client.set_parameters([Parameter('algorithm', value='AKAZE')])
@@ -456,10 +459,6 @@ def test_the_evaluator_takes_truth_camera_models_and_parameters_while_a_frame_is
 
         # the worker takes the new camera model and algorithm with its next frame
         assert spin_until([node], processed_with_akaze, 60)
-    finally:
-        executor.shutdown()
-        spinning.join()
-        evaluator.destroy_node()
 
 
 # --- parameters: one path at start-up and live ---------------------------------------------

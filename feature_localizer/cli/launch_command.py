@@ -85,15 +85,18 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f'{params_file}: no such parameter file')
     overrides = _overrides(args.set, {spec.executable for spec in specs})
     started: dict[str, subprocess.Popen[bytes]] = {}
+    replay = ''  # the process that holds bag_replay_node: its own, or a container
     interrupted = None
     previous = {sig: signal.signal(sig, _raise_stop) for sig in STOP_SIGNALS}
     try:
         for group in processes(specs, args.compose):
-            started[_process_name(group)] = subprocess.Popen(
-                _command(group, params_file, overrides),
-                preexec_fn=_die_with_parent(os.getpid()))
+            name = _process_name(group)
+            if any(spec.executable == 'bag_replay_node' for spec in group):
+                replay = name
+            started[name] = subprocess.Popen(_command(group, params_file, overrides),
+                                             preexec_fn=_die_with_parent(os.getpid()))
         print(f'{args.graph}: started {", ".join(started)}', flush=True)
-        status = _supervise(started, args.linger, args.keep_running)
+        status = _supervise(started, replay, args.linger, args.keep_running)
     except (_StopGraphError, KeyboardInterrupt) as stop:
         interrupted, status = str(stop) or 'SIGINT', 0
     finally:
@@ -123,20 +126,19 @@ def _die_with_parent(parent: int) -> Callable[[], None]:
     return prepare
 
 
-def _supervise(processes: dict[str, subprocess.Popen[bytes]], linger: float,
+def _supervise(processes: dict[str, subprocess.Popen[bytes]], replay: str, linger: float,
                keep_running: bool) -> int:
-    """Wait until the replay is done (or a node fails); return the exit status."""
+    """Wait until process ``replay`` is done (or a node fails); return the exit status."""
     while True:
         for name, process in processes.items():
             code = process.poll()
             if code is None:
                 continue
-            replay = 'bag_replay_node' in name  # its own process, or in a container
-            if replay and code == 0 and not keep_running:
+            if name == replay and code == 0 and not keep_running:
                 time.sleep(linger)  # the last frames are still on their way through the graph
                 print('graph: bag played, stopping', flush=True)
                 return 0
-            if code != 0 or not replay:
+            if code != 0 or name != replay:
                 print(f'graph: {name} exited with status {code}, stopping', file=sys.stderr,
                       flush=True)
                 return 1

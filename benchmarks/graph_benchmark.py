@@ -8,12 +8,12 @@
   node runs it) in one process: frames per second.
 - Graph: `feature-localizer launch evaluator` with the bag replayed at each of ``--rates``;
   poses out per second between the first and the last pose. The best of them over the offline
-  rate is the cost of running as a graph (transport, message conversion, five processes on
-  two cores); beyond its capacity the graph drops frames. ``--undistortion`` runs the graph
+  rate is the cost of running as a graph (transport, message conversion, several processes
+  on two cores); beyond its capacity the graph drops frames. ``--undistortion`` runs the graph
   with image_undistort_node (``node``), with the localizing node undistorting in-process
   (``in_process``, one process and one transfer of each frame fewer), or both in turn; and
-  (``--processes``) with one process per node, with every node but the evaluator composed into
-  one (``launch --compose``), or both.
+  (``--processes``) with every node but the evaluator composed into one process (the
+  launcher's default), with one process per node (``launch --separate``), or both.
 - Graph, paced: replay as fast as the graph takes frames (``launch --paced``: bag_replay_node's
   ``pace_topic`` is the evaluator's ``~/stats``, two frames out at a time, every frame delivered
   reliably), so that nothing is dropped and the
@@ -194,8 +194,9 @@ def main() -> None:
     parser.add_argument('--undistortion', choices=('node', 'in_process', 'both'),
                         default='both')
     parser.add_argument('--processes', choices=('separate', 'composed', 'both'),
-                        default='both', help='one process per node, every node but the '
-                                             'evaluator in one (launch --compose), or both')
+                        default='both', help='one process per node (launch --separate), every '
+                                             "node but the evaluator in one (the launcher's "
+                                             'default), or both')
     parser.add_argument('--rates', type=float, nargs='+', default=[1.0, 1.25, 1.5, 2.0, 3.0],
                         help='replay rates to measure the graph at')
     parser.add_argument('--slow-rate', type=float, default=0.5)
@@ -219,8 +220,8 @@ def main() -> None:
         rows.append(('localizer time per frame offline, median (ms)', f'{offline_ms:.1f}'))
         for in_process, composed in variants:
             how = 'undistorting in-process' if in_process else 'with image_undistort_node'
-            how += ', composed' if composed else ''
-            composing = ('--compose',) if composed else ()
+            how += ', composed' if composed else ', one process per node'
+            composing = () if composed else ('--separate',)
             graph_fps = {}
             for rate in args.rates:
                 poses = run_graph(dataset, args.algorithm, args.mode, rate, False,

@@ -673,7 +673,9 @@ def test_a_graph_of_compressed_frames_is_localized(hover, ros_context, spin_unti
                                                      'cam0', image_to_array(message), 'png')
             bag.write(item.topic, item.timestamp_ns, message)
     # compressed frames are undistorted by image_undistort_node: the graph puts it back
-    node, graph, _ = running_graph(dataset, ros_context, spin_until, start_process, nodes=5)
+    node, graph, children = running_graph(dataset, ros_context, spin_until, start_process)
+    assert any(b'image_undistort_node' in Path(f'/proc/{pid}/cmdline').read_bytes()
+               for pid in children)
     poses = []
     node.create_subscription(PoseStamped, f'/{EVALUATOR}/pose', poses.append, 100)
     assert spin_until([node], lambda: len(poses) >= 10, 120), graph.log()
@@ -715,11 +717,13 @@ def node_pids(launcher: int) -> list[int]:
             .split()]
 
 
-def running_graph(dataset, ros_context, spin_until, start_process, *options, nodes=4):
-    """Start the evaluator graph on a looping bag; return (test node, launcher, node pids).
+def running_graph(dataset, ros_context, spin_until, start_process, *options):
+    """Start the evaluator graph on a looping bag; return (test node, launcher, process pids).
 
-    ``options`` go to ``feature-localizer launch``; ``nodes`` is how many it must start (four:
-    the evaluator undistorts the frames; five with image_undistort_node).
+    ``options`` go to ``feature-localizer launch``. Composed (its default) it starts two
+    processes: the evaluator, and a container with every other node (image_undistort_node
+    too, when the frames need it); ``--separate``, one per node (four: the evaluator
+    undistorts the frames; five with image_undistort_node).
 
     Returns once the evaluator has localized frames, i.e. the whole graph works.
     """
@@ -735,16 +739,19 @@ def running_graph(dataset, ros_context, spin_until, start_process, *options, nod
                           'bag_replay_node:loop=true', *options)
     assert spin_until([node], lambda: len(stats) >= 3, 120), graph.log()
     children = node_pids(graph.process.pid)
-    assert len(children) == nodes
+    separate = '--separate' in options
+    assert len(children) == (4 + ('--undistort-node' in options) if separate else 2)
     return node, graph, children
 
 
-@pytest.mark.parametrize('how', ['SIGINT', 'SIGTERM', 'SIGHUP', 'Ctrl-C to the group',
-                                 'SIGKILL'])
+@pytest.mark.parametrize(('how', 'options'), [
+    ('SIGINT', ()), ('SIGTERM', ()), ('SIGHUP', ()), ('Ctrl-C to the group', ()),
+    ('SIGKILL', ()), ('SIGTERM', ('--separate',)), ('SIGKILL', ('--separate',))])
 def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until,
-                                                   start_process, how):
+                                                   start_process, how, options):
     """Before: SIGTERM or SIGKILL orphaned four nodes; Ctrl-C printed tracebacks."""
-    node, graph, children = running_graph(hover, ros_context, spin_until, start_process)
+    node, graph, children = running_graph(hover, ros_context, spin_until, start_process,
+                                          *options)
     if how == 'Ctrl-C to the group':
         os.killpg(graph.process.pid, signal.SIGINT)  # what a terminal does
     else:
@@ -763,10 +770,15 @@ def test_the_launcher_never_leaves_a_node_running(hover, ros_context, spin_until
         assert f'interrupted ({name}), every node stopped' in stdout
 
 
+@pytest.mark.parametrize(('options', 'process'), [
+    ((), 'node_container (position_rotation_transform_node, camera_visualisation_node, '
+         'bag_replay_node)'),
+    (('--separate',), 'position_rotation_transform_node')])
 def test_a_node_that_dies_takes_the_graph_down_cleanly(hover, ros_context, spin_until,
-                                                      start_process):
-    """A node killed outright: the launcher stops the others and exits 1, naming it."""
-    node, graph, children = running_graph(hover, ros_context, spin_until, start_process)
+                                                      start_process, options, process):
+    """A node's process killed outright: the launcher stops the others, exits 1, naming it."""
+    node, graph, children = running_graph(hover, ros_context, spin_until, start_process,
+                                          *options)
     victim = next(pid for pid in children if Path(f'/proc/{pid}/cmdline').read_bytes()
                   .find(b'position_rotation_transform_node') >= 0)
     os.kill(victim, signal.SIGKILL)
@@ -774,7 +786,7 @@ def test_a_node_that_dies_takes_the_graph_down_cleanly(hover, ros_context, spin_
     assert spin_until([node], lambda: not any(alive(pid) for pid in children), 60)
     node.destroy_node()
     stderr = graph.output()[1]
-    assert 'graph: position_rotation_transform_node exited with status -9, stopping' in stderr
+    assert f'graph: {process} exited with status -9, stopping' in stderr, stderr
     assert 'Traceback' not in stderr
 
 
@@ -814,7 +826,7 @@ def test_nodes_report_their_health_on_diagnostics_while_a_graph_runs(
     from diagnostic_msgs.msg import DiagnosticArray
 
     node, graph, _ = running_graph(hover, ros_context, spin_until, start_process,
-                                   '--undistort-node', nodes=5)  # the thesis's whole graph
+                                   '--undistort-node')  # the thesis's whole graph
     reporters: dict[str, dict[str, str]] = {}
 
     def take(array):

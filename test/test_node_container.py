@@ -1,4 +1,4 @@
-"""node_container: several nodes in one process, and `launch --compose`, as real processes.
+"""node_container: several nodes in one process, and `launch`'s composed graph, as real processes.
 
 The container's command line is split as its docstring says; a replay and a transform node in
 one container pass every mocap sample of a bag on, the last ones included, and end by
@@ -12,6 +12,7 @@ import csv
 import math
 from pathlib import Path
 import shutil
+import time
 
 from conftest import installed_executable
 import numpy as np
@@ -127,10 +128,10 @@ def test_a_replay_and_a_transform_in_one_container_pass_on_every_sample(
 
 def test_the_composed_evaluator_graph_localizes_every_frame_in_two_processes(
         hover, start_process, tmp_path):
-    """``launch --compose --paced``: every frame processed, and each with its ground truth."""
+    """``launch --paced`` (composed: the default): every frame processed, with its ground truth."""
     results = tmp_path / 'results.csv'
     graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
-                          '--dataset', hover, '--compose', '--paced',
+                          '--dataset', hover, '--paced',
                           '--set', f'{EVALUATOR}:results_csv={results}',
                           '--set', f'{EVALUATOR}:truth_wait=60.0')
     assert graph.wait(240) == 0, graph.log()
@@ -150,3 +151,53 @@ def test_the_composed_evaluator_graph_localizes_every_frame_in_two_processes(
     assert all(math.isfinite(float(r['true_z'])) for r in covered)
     assert max(float(r['position_error_rel_height']) for r in localized
                if r in covered) < 0.01
+
+
+def test_a_composed_graph_kept_running_outlives_its_bag(hover, ros_context, spin_until,
+                                                         start_process):
+    """``--keep-running``: the container holding the replay stays up once the bag is played.
+
+    Else it would end a second after the replay (`node_runner.DRAIN_S`), and the transform
+    and visualisation nodes with it, while the graph was meant to keep running: its transform
+    node still turns a mocap pose sent well after that into ground truth.
+    """
+    from geometry_msgs.msg import PoseStamped
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from feature_localizer.core.rigid_transform import RigidTransform
+    from feature_localizer.nodes.conversions import rigid_to_pose
+    from feature_localizer.nodes.node_runner import DRAIN_S
+
+    node = rclpy.create_node('kept_running_test', context=ros_context)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=rclpy.qos.DurabilityPolicy.TRANSIENT_LOCAL)
+    done = []
+    node.create_subscription(String, '/bag_replay_node/done', done.append, latched)
+    truth = []
+    node.create_subscription(PoseStamped, '/mav/pose_ground_truth', truth.append, 100)
+    mocap = node.create_publisher(PoseStamped, load_dataset(hover).mocap_topic, 10)
+    graph = start_process(shutil.which('feature-localizer'), 'launch', 'evaluator',
+                          '--dataset', hover, '--keep-running')
+    assert spin_until([node], lambda: bool(done), 120), graph.log()
+    played = time.monotonic()
+    assert 'played' in done[0].data
+    pids = [int(p) for p in Path(f'/proc/{graph.process.pid}/task/{graph.process.pid}/children')
+            .read_text().split()]
+    assert len(pids) == 2  # the evaluator, and the container with the replay
+    assert not spin_until([node], lambda: any(not Path(f'/proc/{pid}').exists()
+                                              for pid in pids) or graph.process.poll() is not None,
+                          3 * DRAIN_S)
+    assert time.monotonic() - played >= 3 * DRAIN_S
+    sent = PoseStamped()
+    sent.header.stamp.sec, sent.header.frame_id = 1_900_000_000, 'vicon'
+    sent.pose = rigid_to_pose(RigidTransform.from_rotation_translation(np.eye(3), [1.0, 2.0, 3.0]))
+
+    def answered() -> bool:
+        mocap.publish(sent)  # until the transform node hears it
+        return any(m.header.stamp.sec == 1_900_000_000 for m in truth)
+
+    assert spin_until([node], answered, 30), graph.log()
+    assert graph.interrupt(60) == 0, graph.log()
+    node.destroy_node()

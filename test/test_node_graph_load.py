@@ -47,9 +47,10 @@ def resident_kib(pid: int) -> int:
 
 
 def process_name(pid: int) -> str:
+    """The node executable a process runs, or ``node_container``."""
     arguments = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
-    return next((Path(a.decode()).name for a in arguments if a.endswith(b'_node')),
-                arguments[0].decode())
+    return next((Path(a.decode()).name for a in arguments
+                 if a.endswith((b'_node', b'/node_container'))), arguments[0].decode())
 
 
 def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
@@ -78,8 +79,9 @@ def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
     assert spin_until([node], lambda: frames_played() >= 300 and stats
                       and stats[-1].frames_processed >= 50, 120), graph.log()
     nodes = {process_name(pid): pid for pid in children(graph.process.pid)}
-    # replay, evaluator (undistorting the frames itself), mocap transform, visualisation
-    assert len(nodes) == 4 and 'image_undistort_node' not in nodes, nodes
+    # the evaluator (undistorting the frames itself), and the container of the replay, the
+    # mocap transform and the visualisation
+    assert set(nodes) == {EVALUATOR, 'node_container'}, nodes
     early = {name: resident_kib(pid) for name, pid in nodes.items()}
     processed_early = stats[-1].frames_processed
     assert spin_until([node], lambda: frames_played() >= 2000, 120), graph.log()

@@ -1,8 +1,9 @@
 """``feature-localizer launch``: start a node graph as processes where ``ros2 launch`` is missing.
 
 Each node runs as its installed executable (``lib/feature_localizer/<node>``, as ``ros2 run``
-starts it) with the graph's parameter file and the dataset's settings; with ``--compose``, every
-node but the localizing one shares one `node_container` process instead. The graph ends when the
+starts it) with the graph's parameter file and the dataset's settings. Every node but the
+localizing one shares one `node_container` process (`graphs.processes`); ``--separate`` runs
+each node in a process of its own, as the thesis's graph did. The graph ends when the
 bag has been played (plus ``--linger`` seconds for the last frames), when a node fails, or on
 SIGINT (Ctrl-C), SIGTERM or SIGHUP; every node is then interrupted (SIGINT, as ``ros2 launch``
 does), waited for, and killed if it does not end within `STOP_TIMEOUT_S`. A launcher killed
@@ -64,11 +65,13 @@ def add_parser(subcommands: argparse._SubParsersAction[argparse.ArgumentParser])
                         help='play the frames as fast as the localizing node takes them (its '
                              '~/stats paces the replay, frames delivered reliably) instead of '
                              "at the camera's rate")
-    parser.add_argument('--compose', action='store_true',
-                        help='run every node but the localizing one in one process '
-                             '(node_container, one executor) instead of one process each')
+    parser.add_argument('--separate', action='store_true',
+                        help='run each node in a process of its own, as the thesis (default: '
+                             'every node but the localizing one in one node_container process, '
+                             'one executor)')
     parser.add_argument('--keep-running', action='store_true',
-                        help='do not end the graph when the bag is played')
+                        help='do not end the graph when the bag is played (the replay stays '
+                             'up: its exit_when_done is false)')
     parser.set_defaults(run=run)
 
 
@@ -83,13 +86,15 @@ def run(args: argparse.Namespace) -> int:
     params_file = Path(args.params_file) if args.params_file else _package_params(args.graph)
     if not params_file.is_file():
         raise CommandError(f'{params_file}: no such parameter file')
-    overrides = _overrides(args.set, {spec.executable for spec in specs})
+    # kept running, the replay's process (which may hold other nodes) does not end either
+    kept = ['bag_replay_node:exit_when_done=false'] if args.keep_running else []
+    overrides = _overrides([*kept, *args.set], {spec.executable for spec in specs})
     started: dict[str, subprocess.Popen[bytes]] = {}
     replay = ''  # the process that holds bag_replay_node: its own, or a container
     interrupted = None
     previous = {sig: signal.signal(sig, _raise_stop) for sig in STOP_SIGNALS}
     try:
-        for group in processes(specs, args.compose):
+        for group in processes(specs, compose=not args.separate):
             name = _process_name(group)
             if any(spec.executable == 'bag_replay_node' for spec in group):
                 replay = name

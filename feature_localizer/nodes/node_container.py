@@ -11,9 +11,10 @@ Why: on two cores, each node process is another interpreter with its own DDS par
 its own threads, and every message between two of them crosses the shared-memory transport.
 Between nodes of one process Fast DDS delivers without a transport (rclpy has no intra-process
 communication of its own and no loaned messages: ros2/rclpy#889, so each message is still
-serialized once). ``feature-localizer launch --compose`` runs every node of a graph but the
-localizing one in one container, and the localizing node, whose worker needs a core and the
-interpreter, in its own process. Every node stays available as its own executable too.
+serialized once). ``feature-localizer launch`` runs every node of a graph but the localizing
+one in one container, and the localizing node, whose worker needs a core and the interpreter,
+in its own process (``--separate``: each node in its own). Every node stays available as its
+own executable too.
 
 The process ends as `node_runner.run_nodes` says: on a stop signal, or once its nodes that end
 by themselves (the replay, when its bag is played) have, the others spinning a second more to

@@ -82,7 +82,8 @@ def table(inputs: EvaluationInputs, algorithms: list[str], every: int) -> list[s
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--scenario', default='survey_30hz')
+    parser.add_argument('--scenario', default='survey_30hz',
+                        help="a scenario's name (bags/NAME.yaml) or a manifest's path")
     parser.add_argument('--dataset', type=Path, default=None)
     parser.add_argument('--algorithm', nargs='+', default=['ORB', 'SIFT'])
     parser.add_argument('--every', type=int, default=1)
@@ -90,8 +91,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as scratch:
         folder = args.dataset
         if folder is None:
-            folder = Path(scratch) / args.scenario
-            write_flight(load_scenario(args.scenario, duration_s=30.0), folder)
+            scenario = load_scenario(args.scenario, duration_s=30.0)
+            folder = Path(scratch) / scenario.name  # a manifest's path too, not only a name
+            write_flight(scenario, folder)
         inputs = EvaluationInputs.of(load_dataset(folder))
         print(f'{folder.name}: {inputs.frame_count} frames, every {args.every}')
         print('\n'.join(table(inputs, args.algorithm, args.every)))

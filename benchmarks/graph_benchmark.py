@@ -189,7 +189,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seconds', type=float, default=30.0)
     parser.add_argument('--algorithm', default='ORB')
-    parser.add_argument('--scenario', default='hover_rotate')
+    parser.add_argument('--scenario', default='hover_rotate',
+                        help="a scenario's name (bags/NAME.yaml) or a manifest's path")
     parser.add_argument('--mode', choices=('frame', 'flight'), default='frame')
     parser.add_argument('--undistortion', choices=('node', 'in_process', 'both'),
                         default='both')
@@ -211,8 +212,8 @@ def main() -> None:
     variants = list(itertools.product(in_process[args.undistortion], composed[args.processes]))
     rows: list[tuple[str, str]] = []
     with tempfile.TemporaryDirectory() as scratch:
-        dataset = Path(scratch) / args.scenario
         scenario = load_scenario(args.scenario, duration_s=args.seconds)
+        dataset = Path(scratch) / scenario.name  # a manifest's path too, not only a name
         write_flight(scenario, dataset)
         camera_hz = scenario.camera_rate_hz
         offline_fps, localized, offline_ms = offline(dataset, args.algorithm, args.mode)
@@ -262,8 +263,9 @@ def main() -> None:
 def long_run(args: argparse.Namespace) -> None:
     """Loop the bag at 1× for ``args.long_run`` seconds: poses, frames, resident memory."""
     with tempfile.TemporaryDirectory() as scratch:
-        dataset = Path(scratch) / args.scenario
-        write_flight(load_scenario(args.scenario, duration_s=args.seconds), dataset)
+        scenario = load_scenario(args.scenario, duration_s=args.seconds)
+        dataset = Path(scratch) / scenario.name
+        write_flight(scenario, dataset)
         seen = run_graph(dataset, args.algorithm, args.mode, 1.0, False, True,
                          ('--set', 'bag_replay_node:loop=true'), args.long_run)
     replayed, poses = seen['replayed'], seen['pose']

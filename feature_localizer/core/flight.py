@@ -56,6 +56,7 @@ from feature_localizer.core.localizer import (
     StageTimer,
 )
 from feature_localizer.core.map_index import (
+    CELL_SIDE,
     level_scale_matrix,
     MapIndex,
     MapLevel,
@@ -901,18 +902,18 @@ def _strongest(level: MapLevel, rows: NDArray[np.int64], limit: int) -> NDArray[
 
     Every cell keeps the same share of its features, the strongest by response, so the kept
     ones cover the window as all of them did (a high-contrast part of the map does not crowd
-    out the rest, and the inliers' spread is not cut). ``rows`` come as `MapLevel.features_in`
-    gives them, cell by cell and each cell's strongest first, so a cell's share is the head of
-    its run: no sorting (which took 2–5 ms a window of 10 000–23 000 features).
+    out the rest, and the inliers' spread is not cut).
     """
     if len(rows) <= limit:
         return rows
-    cell = level.cell_ids[rows]
-    start = np.flatnonzero(np.concatenate([[True], cell[1:] != cell[:-1]]))
-    count = np.diff(np.append(start, len(rows)))
-    rank = np.arange(len(rows)) - np.repeat(start, count)
+    xy = level.points_xy[rows]
+    cell = ((xy[:, 1] // CELL_SIDE).astype(np.int64) * level.columns
+            + (xy[:, 0] // CELL_SIDE).astype(np.int64))
+    order = np.lexsort((-level.responses[rows], cell))  # by cell, strongest first
+    _, start, count = np.unique(cell[order], return_index=True, return_counts=True)
+    rank = np.arange(len(order)) - np.repeat(start, count)
     quota = np.repeat(np.ceil(count * (limit / len(rows))), count)
-    return np.sort(rows[rank < quota])
+    return np.sort(rows[order[rank < quota]])
 
 
 def ground_facing_part(corners: FloatArray, H: FloatArray) -> FloatArray | None:

@@ -73,8 +73,7 @@ class MapLevel:
     index: int
     image: NDArray[np.uint8]
     features: Features
-    #: Feature rows by cell, cell ``(cx, cy)`` at ``cells[cy * columns + cx]``; each cell's
-    #: strongest first (by detector response; rows in order among equals).
+    #: Feature rows by cell, cell ``(cx, cy)`` at ``cells[cy * columns + cx]``.
     cells: tuple[NDArray[np.int64], ...]
     columns: int
 
@@ -99,10 +98,7 @@ class MapLevel:
         return level_scale_matrix(self.factor)
 
     def features_in(self, x0: float, y0: float, x1: float, y1: float) -> NDArray[np.int64]:
-        """Rows of the features inside the rectangle ``[x0, x1] × [y0, y1]`` (level pixels).
-
-        Cell by cell (`cells`), each cell's strongest first.
-        """
+        """Rows of the features inside the rectangle ``[x0, x1] × [y0, y1]`` (level pixels)."""
         width, height = self.size
         x0, x1 = max(x0, 0.0), min(x1, width - 1.0)
         y0, y1 = max(y0, 0.0), min(y1, height - 1.0)
@@ -124,12 +120,7 @@ class MapLevel:
     @cached_property
     def responses(self) -> FloatArray:
         """Keypoint detector responses (computed once)."""
-        return keypoint_responses(self.features)
-
-    @cached_property
-    def cell_ids(self) -> NDArray[np.int64]:
-        """Each feature's cell, numbered as `cells` (computed once)."""
-        return _cell_ids(self.points_xy, self.columns, self.image.shape[0])
+        return np.array([kp.response for kp in self.features.keypoints], np.float64)
 
 
 @dataclass(frozen=True)
@@ -298,25 +289,13 @@ def _joined(parts: list[tuple[list[Any], NDArray[Any]]], binary: bool) -> Featur
     return Features(tuple(keypoints), np.concatenate([d for kps, d in parts if len(kps)]))
 
 
-def keypoint_responses(features: Features) -> FloatArray:
-    """Return the detector response of each keypoint of ``features``."""
-    return np.array([kp.response for kp in features.keypoints], np.float64)
-
-
-def _cell_ids(xy: FloatArray, columns: int, height: int) -> NDArray[np.int64]:
-    """Return the index cell of each point (level pixels) of an image ``columns`` cells wide."""
-    rows_count = max(1, math.ceil(height / CELL_SIDE))
-    return (np.clip((xy[:, 1] // CELL_SIDE).astype(np.int64), 0, rows_count - 1) * columns
-            + np.clip((xy[:, 0] // CELL_SIDE).astype(np.int64), 0, columns - 1))
-
-
 def _indexed(level: int, image: NDArray[np.uint8], features: Features) -> MapLevel:
     columns = max(1, math.ceil(image.shape[1] / CELL_SIDE))
     rows_count = max(1, math.ceil(image.shape[0] / CELL_SIDE))
-    cell = _cell_ids(features.points_xy, columns, image.shape[0])
-    # by cell, each cell's strongest first: a window's share of every cell is then its head
-    # (`flight._strongest`)
-    order = np.lexsort((-keypoint_responses(features), cell))
+    xy = features.points_xy
+    cell = (np.clip((xy[:, 1] // CELL_SIDE).astype(np.int64), 0, rows_count - 1) * columns
+            + np.clip((xy[:, 0] // CELL_SIDE).astype(np.int64), 0, columns - 1))
+    order = np.argsort(cell, kind='stable')
     bounds = np.searchsorted(cell[order], np.arange(columns * rows_count + 1))
     cells = tuple(order[bounds[i]:bounds[i + 1]].astype(np.int64)
                   for i in range(columns * rows_count))

@@ -164,6 +164,14 @@ def installed_executable(name: str) -> Path:
     return path
 
 
+def child_pids(pid: int) -> list[int]:
+    """Direct child processes of ``pid``, those of any of its threads (Linux /proc)."""
+    found: list[int] = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        found += [int(child) for child in (task / 'children').read_text().split()]
+    return found
+
+
 class Started:
     """A process started by `start_process` in its own process group, its output in files."""
 

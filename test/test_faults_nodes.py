@@ -15,7 +15,7 @@ import shutil
 import signal
 import time
 
-from conftest import installed_executable, parameter_client
+from conftest import child_pids, installed_executable, parameter_client
 import pytest
 
 from feature_localizer.core.undistortion import Undistorter
@@ -712,11 +712,6 @@ def alive(pid: int) -> bool:
     return state != 'Z'
 
 
-def node_pids(launcher: int) -> list[int]:
-    return [int(p) for p in Path(f'/proc/{launcher}/task/{launcher}/children').read_text()
-            .split()]
-
-
 def running_graph(dataset, ros_context, spin_until, start_process, *options):
     """Start the evaluator graph on a looping bag; return (test node, launcher, process pids).
 
@@ -738,7 +733,7 @@ def running_graph(dataset, ros_context, spin_until, start_process, *options):
                           '--dataset', dataset, '--keep-running', '--set',
                           'bag_replay_node:loop=true', *options)
     assert spin_until([node], lambda: len(stats) >= 3, 120), graph.log()
-    children = node_pids(graph.process.pid)
+    children = child_pids(graph.process.pid)
     separate = '--separate' in options
     assert len(children) == (4 + ('--undistort-node' in options) if separate else 2)
     return node, graph, children

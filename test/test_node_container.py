@@ -14,7 +14,7 @@ from pathlib import Path
 import shutil
 import time
 
-from conftest import installed_executable
+from conftest import child_pids, installed_executable
 import numpy as np
 import pytest
 
@@ -183,8 +183,7 @@ def test_a_composed_graph_kept_running_outlives_its_bag(hover, ros_context, spin
     assert spin_until([node], lambda: bool(done), 120), graph.log()
     played = time.monotonic()
     assert 'played' in done[0].data
-    pids = [int(p) for p in Path(f'/proc/{graph.process.pid}/task/{graph.process.pid}/children')
-            .read_text().split()]
+    pids = child_pids(graph.process.pid)
     assert len(pids) == 2  # the evaluator, and the container with the replay
     assert not spin_until([node], lambda: any(not Path(f'/proc/{pid}').exists()
                                               for pid in pids) or graph.process.poll() is not None,

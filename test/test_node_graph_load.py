@@ -15,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 import shutil
 
+from conftest import child_pids
 import pytest
 
 from feature_localizer.sim.scenario import load_scenario
@@ -28,15 +29,6 @@ EVALUATOR = 'extractor_descriptor_evaluator_node'
 def long_dataset(rendered_flight) -> Path:
     """105 s of hover_rotate at 20 Hz: 2 101 frames (about 760 MB of mono8 images)."""
     return rendered_flight('hover_rotate', 105.0)
-
-
-def children(pid: int) -> list[int]:
-    """Direct child processes of ``pid`` (Linux /proc)."""
-    found: list[int] = []
-    for task in Path(f'/proc/{pid}/task').iterdir():
-        text = (task / 'children').read_text().split()
-        found += [int(child) for child in text]
-    return found
 
 
 def resident_kib(pid: int) -> int:
@@ -78,7 +70,7 @@ def test_replay_at_five_times_the_rate_keeps_memory_flat_and_every_node_alive(
 
     assert spin_until([node], lambda: frames_played() >= 300 and stats
                       and stats[-1].frames_processed >= 50, 120), graph.log()
-    nodes = {process_name(pid): pid for pid in children(graph.process.pid)}
+    nodes = {process_name(pid): pid for pid in child_pids(graph.process.pid)}
     # the evaluator (undistorting the frames itself), and the container of the replay, the
     # mocap transform and the visualisation
     assert set(nodes) == {EVALUATOR, 'node_container'}, nodes

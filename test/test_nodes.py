@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from conftest import installed_executable
+from conftest import child_pids, installed_executable
 import numpy as np
 import pytest
 
@@ -480,9 +480,7 @@ def test_ctrl_c_on_the_launcher_stops_every_node_cleanly(small_dataset, ros_cont
                           '--dataset', small_dataset, '--keep-running', '--set',
                           'bag_replay_node:loop=true')
     assert spin_until([node], lambda: len(stats) >= 3, 90), graph.log()
-    children = [int(pid) for pid in
-                Path(f'/proc/{graph.process.pid}/task/{graph.process.pid}/children')
-                .read_text().split()]
+    children = child_pids(graph.process.pid)
     assert len(children) == 2  # the replay, and picture_align undistorting in-process
     assert graph.interrupt(60) == 0, graph.log()
     node.destroy_node()

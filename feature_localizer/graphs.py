@@ -11,9 +11,10 @@ one transfer of each frame fewer, which on two cores takes a third off the laten
 graph adds beyond the localizer's own time (docs/performance.md). ``undistort_in_process=False``
 puts the thesis's image_undistort_node back between them, as it must for compressed frames.
 
-``compose`` (`processes`; `feature-localizer launch`'s default, ``--separate`` not) runs every
-node but the localizing one in one process, with one executor (`node_container`): two processes
-instead of four or five, and the messages among the nodes of one process cross no transport.
+``compose`` (`processes`; what `feature-localizer launch` does unless given ``--separate``) runs
+every node but the localizing one in one process, with one executor (`node_container`): two
+processes instead of four or five, and the messages among the nodes of one process cross no
+transport.
 Paced, the evaluator graph composed was faster than one process per node in 15 of 18
 alternating pairs (docs/performance.md). The ROS launch files still start one process per node.
 

@@ -303,6 +303,46 @@ def test_the_re_anchoring_process_runs_at_a_lower_priority_and_rebuilds_for_new_
     assert os.getpriority(os.PRIO_PROCESS, 0) == own and not _probe_builds  # not here
 
 
+def test_a_prepared_re_anchoring_process_has_built_its_detector_before_the_first_detection():
+    """`prepare` starts the process and builds there, for its settings, without a detection."""
+    from feature_localizer.core.background_detection import BackgroundDetection
+
+    background = BackgroundDetection(_probe, 'the map')
+    try:
+        background.prepare('SIFT')
+        assert not background.pending  # nothing to take: no detection was asked for
+        background.start('frame 1', 'ORB')
+        first = background.poll(wait=True)
+        background.start('frame 2', 'ORB')
+        second = background.poll(wait=True)
+    finally:
+        background.close()
+    assert first is not None and second is not None
+    # built for SIFT by prepare, then for ORB by frame 1 (the second build), kept for frame 2
+    assert first[1][3:] == ('ORB', 2, 'frame 1') and second[1][3:] == ('ORB', 2, 'frame 2')
+    assert first[1][0] == second[1][0]  # one process
+    assert not _probe_builds  # not here
+
+
+def test_a_flight_localizer_starts_its_re_anchoring_process_when_prepared(scene):
+    """Background re-anchoring: `prepare_reanchoring` starts a process before any frame."""
+    import multiprocessing
+
+    before = set(multiprocessing.active_children())
+    in_order = _flight(scene, TrackingConfig())
+    in_order.prepare_reanchoring()
+    assert set(multiprocessing.active_children()) == before  # nothing to start
+    flight = _flight(scene, TrackingConfig(background=True))
+    try:
+        flight.prepare_reanchoring()
+        started = set(multiprocessing.active_children()) - before
+        assert len(started) == 1
+    finally:
+        flight.close()
+        in_order.close()
+    assert not any(process.is_alive() for process in started)
+
+
 def test_a_re_anchoring_process_that_ends_is_reported_once_and_another_started():
     from feature_localizer.core.background_detection import (
         BackgroundDetection,

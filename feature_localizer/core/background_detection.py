@@ -14,11 +14,11 @@ and the result (about 50 KB) cross over.
 `BackgroundDetection` holds at most one detection; its result is taken when done (`poll`), or
 waited for when the track cannot go on without it. The process is started from a fork server
 (`multiprocessing`'s ``forkserver``: a clean interpreter, never a fork of a process with ROS's
-threads), when the first detection is asked for; it builds its detector from ``constants``
-(given once: the map, the camera) and ``settings`` (given with each item: what may change while
-the localizer runs), and builds it again when the settings change. It runs at a lower
-scheduling priority than the process that tracks (`BACKGROUND_NICENESS`) and ignores the
-terminal's Ctrl-C (its parent's end stops it).
+threads), ahead of the first detection (`BackgroundDetection.prepare`) or by it; it builds its
+detector from ``constants`` (given once: the map, the camera) and ``settings`` (given with each
+item: what may change while the localizer runs), and builds it again when the settings change.
+It runs at a lower scheduling priority than the process that tracks (`BACKGROUND_NICENESS`) and
+ignores the terminal's Ctrl-C (its parent's end stops it).
 """
 
 from __future__ import annotations
@@ -72,13 +72,27 @@ class BackgroundDetection(Generic[Item, Result]):
         """
         if self._pending is not None:
             raise ValueError('a detection is already running')
+        self._pending = (item, self._started().submit(_detect, settings, item))
+
+    def prepare(self, settings: Any) -> None:
+        """Start the process and have it build its detector for ``settings``; do not wait.
+
+        Else the first `start` does both: the process's start blocks its caller (the fork
+        server's own start and its imports: 0.4 s, idle, for flight mode's re-anchoring), and
+        the first detection waits for its detector. A detector that fails to build here
+        fails again at the first detection, which says why.
+        """
+        self._started().submit(_prepare, settings)
+
+    def _started(self) -> ProcessPoolExecutor:
+        """Return the process's executor, started if it is not (the process comes with it)."""
         if self._executor is None:
             context = multiprocessing.get_context('forkserver')
             context.set_forkserver_preload([self._make_detector.__module__])
             self._executor = ProcessPoolExecutor(
                 max_workers=1, mp_context=context, initializer=_start_detection_process,
                 initargs=(self._make_detector, self._constants))
-        self._pending = (item, self._executor.submit(_detect, settings, item))
+        return self._executor
 
     def poll(self, wait: bool = False) -> tuple[Item, Result] | None:
         """Return the item and result of a finished detection (waited for if ``wait``), or None.
@@ -133,8 +147,20 @@ def _start_detection_process(make_detector: MakeDetector, constants: Any) -> Non
 
 def _detect(settings: Any, item: Any) -> Any:
     """Detect ``item`` in the detection process (its detector rebuilt for new settings)."""
+    return _detector(settings)(item)
+
+
+def _prepare(settings: Any) -> None:
+    """Build the detection process's detector for ``settings`` (`BackgroundDetection.prepare`)."""
+    _detector(settings)
+
+
+def _detector(settings: Any) -> Callable[[Any], Any]:
+    """Return the detection process's detector for ``settings``, built if they are new."""
     state = _process_state
     if state['detector'] is None or state['settings'] != settings:
+        state['detector'] = None  # a build that fails leaves no detector for other settings
         state['detector'] = state['make'](state['constants'], settings)
         state['settings'] = settings
-    return state['detector'](item)
+    detector: Callable[[Any], Any] = state['detector']
+    return detector

@@ -764,6 +764,18 @@ class FlightLocalizer:
         for scale in self._global_scales(hints):
             self._global_matcher(self.index.level_for(scale))
 
+    def prepare_reanchoring(self) -> None:
+        """Start the background re-anchoring process and have it build its localizer.
+
+        Without waiting for either: else the first re-anchor started the process, and the
+        frame that asked for it waited 0.4 s (idle; the fork server's start and imports, a
+        dozen frames of a 30 Hz camera), and the re-anchor for the process's map index. No
+        effect without `TrackingConfig.background`.
+        """
+        tracking = self.config.tracking
+        if tracking is not None and tracking.background:
+            self._background.prepare(self._detection_settings())
+
     def _global_scales(self, hints: Hints | None) -> list[float]:
         if hints is None or hints.height_m is None or not hints.height_m > 0:
             return list(self.config.global_scales)

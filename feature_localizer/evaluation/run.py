@@ -400,6 +400,8 @@ class _VariantRun:
         self.flight = (FlightLocalizer(self.localizer, FlightConfig(tracking=variant.tracking),
                                        cache_dir=cache_dir)
                        if variant.mode == 'flight' else None)
+        if self.flight is not None:
+            self.flight.prepare_reanchoring()  # a background variant's process, before frames
         self.initial_pose = initial_pose if self.flight is not None else None
         if self.flight is not None and initial_pose is not None:
             self.flight.set_initial_pose(initial_pose)

@@ -559,9 +559,10 @@ class LocalizationNode(Node):
         """Take the requests and build the localizers they need, before the next frame.
 
         At start-up and after each request, so that the first frame (and the first after a
-        change) pays only for its own search: the flight mode's pyramid (from its cache) and
-        its global search's matchers take a few hundred milliseconds, a dozen frames of a
-        30 Hz camera. What fails here fails again at the frame, and is counted there.
+        change) pays only for its own search: the flight mode's pyramid (from its cache), its
+        global search's matchers and the start of its re-anchoring process take a few hundred
+        milliseconds each, a dozen frames of a 30 Hz camera. What fails here fails again at
+        the frame, and is counted there.
         """
         try:
             with self._lock:
@@ -603,6 +604,7 @@ class LocalizationNode(Node):
                         if p['tracking'] else None)
             self.flight = FlightLocalizer(self.localizer, FlightConfig(tracking=tracking))
             self.flight.prepare_global_search()
+            self.flight.prepare_reanchoring()
             self.get_logger().info(f'{self.flight.index.report.summary()}; resident memory '
                                    f'{resident_mib():.0f} MiB')
         return self.localizer

@@ -17,7 +17,10 @@
 - Graph, paced: replay as fast as the graph takes frames (``launch --paced``: bag_replay_node's
   ``pace_topic`` is the evaluator's ``~/stats``, two frames out at a time, every frame delivered
   reliably), so that nothing is dropped and the
-  graph's throughput over the offline rate is what running as a graph costs.
+  graph's throughput over the offline rate is what running as a graph costs. The offline rate
+  it is set against is the mean of the offline runs just before and just after it (one more
+  after each paced run): this machine's speed drifts by a third within minutes, and one
+  offline run at the start put the paced runs of four alternating pairs at 0.58–0.91.
 - Graph, not saturated (replay at ``--slow-rate``): per frame, the latency fields of
   ``~/stats`` (wall time from the replay publishing the frame: undistortion, delivery, queue,
   processing, and all of it to the pose), medians and 90th percentiles; and the latency less
@@ -219,6 +222,7 @@ def main() -> None:
         offline_fps, localized, offline_ms = offline(dataset, args.algorithm, args.mode)
         rows.append(('offline read + undistort + localize (frames/s)', f'{offline_fps:.1f}'))
         rows.append(('localizer time per frame offline, median (ms)', f'{offline_ms:.1f}'))
+        before_fps = offline_fps  # the offline run before the next paced one
         for in_process, composed in variants:
             how = 'undistorting in-process' if in_process else 'with image_undistort_node'
             how += ', composed' if composed else ', one process per node'
@@ -235,9 +239,14 @@ def main() -> None:
             paced = run_graph(dataset, args.algorithm, args.mode, 1.0, False, in_process,
                               ('--paced', *composing))['pose']
             paced_fps = (len(paced) - 1) / (paced[-1][1] - paced[0][1])
+            after_fps = offline(dataset, args.algorithm, args.mode)[0]
             rows.append((f'graph {how}, replay paced by the graph (poses/s; poses)',
                          f'{paced_fps:.1f}; {len(paced)}'))
-            rows.append((f'graph {how}, paced / offline', f'{paced_fps / offline_fps:.2f}'))
+            rows.append((f'graph {how}, paced: offline frames/s just before and after',
+                         f'{before_fps:.1f}, {after_fps:.1f}'))
+            rows.append((f'graph {how}, paced / offline (their mean)',
+                         f'{paced_fps / ((before_fps + after_fps) / 2):.2f}'))
+            before_fps = after_fps
             stats = [m for m in run_graph(dataset, args.algorithm, args.mode, args.slow_rate,
                                           True, in_process, composing)['stats']
                      if math.isfinite(m.latency_ms)]

@@ -262,6 +262,8 @@ def _probe(constants, settings):
     """A detector for `BackgroundDetection` that says where, how and from what it was built."""
     import os
 
+    if settings == 'end the process while building':
+        os._exit(3)
     built = _probe_builds.append(settings) or len(_probe_builds)
 
     def detect(item):
@@ -322,6 +324,24 @@ def test_a_prepared_re_anchoring_process_has_built_its_detector_before_the_first
     assert first[1][3:] == ('ORB', 2, 'frame 1') and second[1][3:] == ('ORB', 2, 'frame 2')
     assert first[1][0] == second[1][0]  # one process
     assert not _probe_builds  # not here
+
+
+def test_a_re_anchoring_process_that_ended_while_idle_is_started_again_for_the_next():
+    """No detection was lost when it ended (here: while it prepared), so none is reported."""
+    import concurrent.futures
+
+    from feature_localizer.core.background_detection import BackgroundDetection
+
+    background = BackgroundDetection(_probe, 'the map')
+    try:
+        preparing = background.prepare('end the process while building')
+        concurrent.futures.wait([preparing])  # done once the executor knows it is broken
+        assert isinstance(preparing.exception(), concurrent.futures.process.BrokenProcessPool)
+        background.start('frame 1', 'ORB')  # not the broken one's BrokenProcessPool
+        done = background.poll(wait=True)
+    finally:
+        background.close()
+    assert done is not None and done[0] == 'frame 1' and done[1][3:] == ('ORB', 1, 'frame 1')
 
 
 def test_a_flight_localizer_starts_its_re_anchoring_process_when_prepared(scene):

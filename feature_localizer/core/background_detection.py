@@ -72,20 +72,32 @@ class BackgroundDetection(Generic[Item, Result]):
         """
         if self._pending is not None:
             raise ValueError('a detection is already running')
-        self._pending = (item, self._started().submit(_detect, settings, item))
+        self._pending = (item, self._submitted(_detect, settings, item))
 
-    def prepare(self, settings: Any) -> None:
+    def prepare(self, settings: Any) -> Future[None]:
         """Start the process and have it build its detector for ``settings``; do not wait.
 
         Else the first `start` does both: the process's start blocks its caller (the fork
         server's own start and its imports: 0.4 s, idle, for flight mode's re-anchoring), and
-        the first detection waits for its detector. A detector that fails to build here
-        fails again at the first detection, which says why.
+        the first detection waits for its detector. The future is done once it is built (or
+        the build failed, which the first detection then does again, and says why).
         """
-        self._started().submit(_prepare, settings)
+        return self._submitted(_prepare, settings)
+
+    def _submitted(self, function: Callable[..., Any], *args: Any) -> Future[Any]:
+        """Submit ``function(*args)`` to the process, started if it is not.
+
+        Started again if it ended since the last detection (killed while idle, or its
+        preparation failed): no detection was lost then, so none is reported.
+        """
+        try:
+            return self._started().submit(function, *args)
+        except BrokenProcessPool:
+            self._stop(wait=False)
+            return self._started().submit(function, *args)  # once: a new one is not broken
 
     def _started(self) -> ProcessPoolExecutor:
-        """Return the process's executor, started if it is not (the process comes with it)."""
+        """Return the process's executor, made if there is none (its process comes with it)."""
         if self._executor is None:
             context = multiprocessing.get_context('forkserver')
             context.set_forkserver_preload([self._make_detector.__module__])

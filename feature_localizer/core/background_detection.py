@@ -171,7 +171,6 @@ def _detector(settings: Any) -> Callable[[Any], Any]:
     """Return the detection process's detector for ``settings``, built if they are new."""
     state = _process_state
     if state['detector'] is None or state['settings'] != settings:
-        state['detector'] = None  # a build that fails leaves no detector for other settings
         state['detector'] = state['make'](state['constants'], settings)
         state['settings'] = settings
     detector: Callable[[Any], Any] = state['detector']

@@ -225,9 +225,21 @@ def test_a_crowded_window_keeps_the_strongest_share_of_every_cell():
     rows = np.arange(200)
     kept = _strongest(level, rows, 50)
     assert len(kept) == 50 and np.sum(kept < 100) == 25  # half from each cell
+    assert list(kept) == sorted(kept)
     faint = level.responses[100:]
     assert set(kept[kept >= 100]) == set(100 + np.argsort(-faint)[:25])  # each cell's best
+    strong = level.responses[:100]
+    assert set(kept[kept < 100]) == set(np.argsort(-strong)[:25])
     assert np.array_equal(_strongest(level, rows, 500), rows)
+    # a window that cuts the faint cell: its share is of the features inside
+    part = level.features_in(0, 0, 1.5 * CELL_SIDE, CELL_SIDE - 1)
+    inside = [r for r in range(100, 200) if level.points_xy[r, 0] <= 1.5 * CELL_SIDE]
+    limit = len(part) // 2
+    kept = _strongest(level, part, limit)
+    ranked = sorted(inside, key=lambda r: -level.responses[r])
+    share = math.ceil(len(inside) * limit / len(part))
+    assert 0 < share < len(inside)
+    assert set(kept[kept >= 100]) == set(ranked[:share])
 
 
 def test_the_ground_facing_part_of_a_steep_view_is_clipped_whatever_the_homographys_sign():

@@ -28,6 +28,8 @@ pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
 EVALUATOR = 'extractor_descriptor_evaluator_node'
 #: How often a frame the evaluator has not processed yet is sent again (s).
 RESEND_S = 1.0
+#: How often ground truth that trickles behind the frames sends a sample (s).
+TRUTH_TRICKLE_S = 0.5
 
 
 @pytest.fixture(scope='module')
@@ -270,17 +272,38 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
         '-p', 'truth_wait:=1.5', '-r', 'image_rect:=/cam0/image_rect',
         '-r', 'camera_info_rect:=/cam0/camera_info_rect')
     assert spin_until([node], feed.matched, 60), evaluator.log()
+    header = feed.frames[20][0]
+    first_frame = header.stamp.sec + header.stamp.nanosec * 1e-9
+    behind = [sample for sample in feed.truth if sample[0] < first_frame]
     samples = iter(feed.truth)
     for _ in range(12):  # the first 0.1 s: the truth has begun to flow
         feed.pose(*next(samples))
+    sent, truth_sent = [12], [time.monotonic()]
+
+    def keep_truth_flowing() -> None:
+        """One more sample every `TRUTH_TRICKLE_S`, behind the frames all the same.
+
+        Slow, but never silent for ``truth_wait``: on a loaded machine the frames below take
+        seconds, and truth silent that long means lost truth (the frame goes out without it).
+        """
+        if time.monotonic() - truth_sent[0] >= TRUTH_TRICKLE_S:
+            assert sent[0] < len(behind), 'the trickle has caught up with the frames'
+            feed.pose(*next(samples))
+            sent[0] += 1
+            truth_sent[0] = time.monotonic()
+
     stamps = []
     for index in range(20, 25):  # 1.0-1.2 s into the flight
         stamp = feed.frame(index)
         stamps.append(stamp)
+        sent_at = [time.monotonic()]
 
-        def processed(stamp=stamp, index=index) -> bool:
-            if stamp not in {stamp_of(s) for s in stats}:
+        def processed(stamp=stamp, index=index, sent_at=sent_at) -> bool:
+            keep_truth_flowing()
+            if (stamp not in {stamp_of(s) for s in stats}
+                    and time.monotonic() - sent_at[0] >= RESEND_S):
                 feed.frame(index)  # again: the camera model may have come after it
+                sent_at[0] = time.monotonic()
             return stamp in {stamp_of(s) for s in stats}
 
         assert spin_until([node], processed, 60), evaluator.log()

@@ -171,19 +171,18 @@ def reprojection_jacobian(T_world_cam: RigidTransform, world_xyz: FloatArray,
     """
     R, t, K = T_world_cam.R, T_world_cam.t, np.asarray(K_frame, np.float64)
     d = np.asarray(world_xyz, np.float64) - t  # (N, 3)
-    p = (d @ R) @ K.T  # K Rᵀ (X − t), one row per point
-    inverse_z = 1.0 / p[:, 2]
-    du_dp = np.zeros((len(d), 2, 3))
-    du_dp[:, 0, 0] = du_dp[:, 1, 1] = inverse_z
-    du_dp[:, :, 2] = -p[:, :2] * inverse_z[:, None] ** 2
-    du_dc = du_dp @ K  # (N, 2, 3)
-    skew = np.zeros((len(d), 3, 3))
-    skew[:, 0, 1], skew[:, 0, 2] = -d[:, 2], d[:, 1]
-    skew[:, 1, 0], skew[:, 1, 2] = d[:, 2], -d[:, 0]
-    skew[:, 2, 0], skew[:, 2, 1] = -d[:, 1], d[:, 0]
+    KRt = K @ R.T
+    p = d @ KRt.T  # K Rᵀ (X − t), one row per point
+    inverse_z = 1.0 / p[:, 2:]  # (N, 1)
+    # ∂u/∂c Rᵀ, row i: ((K Rᵀ)ᵢ − uᵢ (K Rᵀ)₂) / p₂, with u = p₀..₁ / p₂
+    m = inverse_z[:, :, None] * (KRt[:2] - (p[:, :2] * inverse_z)[:, :, None] * KRt[2])
     jacobian = np.empty((len(d), 2, 6))
-    jacobian[:, :, :3] = du_dc @ -R.T
-    jacobian[:, :, 3:] = du_dc @ (R.T @ skew)
+    jacobian[:, :, :3] = -m
+    # a row m times [X − t]× is m × (X − t)
+    dx, dy, dz = d[:, 0:1], d[:, 1:2], d[:, 2:3]
+    jacobian[:, :, 3] = m[:, :, 1] * dz - m[:, :, 2] * dy
+    jacobian[:, :, 4] = m[:, :, 2] * dx - m[:, :, 0] * dz
+    jacobian[:, :, 5] = m[:, :, 0] * dy - m[:, :, 1] * dx
     return jacobian.reshape(-1, 6)
 
 

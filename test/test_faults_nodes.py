@@ -22,6 +22,7 @@ from feature_localizer.core.undistortion import Undistorter
 from feature_localizer.io.bag_reader import BagReader
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.io.image_messages import to_opencv
+from feature_localizer.io.pose_messages import stamp_seconds
 
 pytestmark = pytest.mark.ros  # needs ROS 2 and the colcon build
 
@@ -52,7 +53,7 @@ def skips_reported(diagnostics, node: str, kind: str) -> int:
 
 
 def stamp_of(msg) -> float:
-    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return stamp_seconds(msg.header)
 
 
 def every_frame_has_its_error(stamps, errors) -> bool:
@@ -272,13 +273,11 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
         '-p', 'truth_wait:=1.5', '-r', 'image_rect:=/cam0/image_rect',
         '-r', 'camera_info_rect:=/cam0/camera_info_rect')
     assert spin_until([node], feed.matched, 60), evaluator.log()
-    header = feed.frames[20][0]
-    first_frame = header.stamp.sec + header.stamp.nanosec * 1e-9
-    behind = [sample for sample in feed.truth if sample[0] < first_frame]
+    first_frame = stamp_seconds(feed.frames[20][0])
     samples = iter(feed.truth)
     for _ in range(12):  # the first 0.1 s: the truth has begun to flow
         feed.pose(*next(samples))
-    sent, truth_sent = [12], [time.monotonic()]
+    truth_sent = [time.monotonic()]
 
     def keep_truth_flowing() -> None:
         """One more sample every `TRUTH_TRICKLE_S`, behind the frames all the same.
@@ -287,9 +286,9 @@ def test_the_evaluator_waits_for_truth_that_keeps_coming_behind_its_frames(
         seconds, and truth silent that long means lost truth (the frame goes out without it).
         """
         if time.monotonic() - truth_sent[0] >= TRUTH_TRICKLE_S:
-            assert sent[0] < len(behind), 'the trickle has caught up with the frames'
-            feed.pose(*next(samples))
-            sent[0] += 1
+            sample = next(samples)
+            assert sample[0] < first_frame, 'the trickle has caught up with the frames'
+            feed.pose(*sample)
             truth_sent[0] = time.monotonic()
 
     stamps = []

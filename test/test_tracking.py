@@ -18,6 +18,7 @@ from feature_localizer.core.tracking import (
     AnchoredPoints,
     image_motion,
     percentile_95,
+    rewarp_residual,
     spread_subset,
     TrackingConfig,
 )
@@ -225,6 +226,62 @@ def test_points_followed_through_a_turn_do_not_drift_from_their_map_pixels(scene
             tracked_xy - _true_frame_xy(scene, pose(k), map_xy), axis=1))))
     assert max(medians) < 0.2
     assert np.mean(medians[-10:]) < 1.2 * np.mean(medians[:10])  # no drift as it turns
+
+
+def test_rewarp_residual_measures_a_known_shift_turn_and_scale():
+    """What is left between two warps: shift (px) and ‖J − I‖₂ at the corners and centre."""
+    def shifted(x, y, H):
+        return np.array([[1.0, 0.0, x], [0.0, 1.0, y], [0.0, 0.0, 1.0]]) @ H
+
+    base = shifted(40.0, -25.0, np.diag([1.3, 1.3, 1.0]))  # any earlier warp
+    assert rewarp_residual(base, base, 752, 480) == pytest.approx((0.0, 0.0), abs=1e-9)
+    assert rewarp_residual(base, shifted(5.0, -3.0, base), 752, 480) == pytest.approx(
+        (np.hypot(5.0, -3.0), 0.0), abs=1e-9)
+    theta = np.radians(1.0)  # about the origin: the far corner moves most
+    turn = np.array([[np.cos(theta), -np.sin(theta), 0.0], [np.sin(theta), np.cos(theta), 0.0],
+                     [0.0, 0.0, 1.0]])
+    shift, distortion = rewarp_residual(base, turn @ base, 752, 480)
+    assert distortion == pytest.approx(2 * np.sin(theta / 2))  # ‖R − I‖₂
+    assert shift == pytest.approx(2 * np.sin(theta / 2) * np.hypot(751, 479))
+    shift, distortion = rewarp_residual(base, np.diag([1.02, 1.02, 1.0]) @ base, 752, 480)
+    assert distortion == pytest.approx(0.02) and shift == pytest.approx(0.02 * np.hypot(751, 479))
+
+
+def test_a_warp_used_again_follows_the_points_as_well_as_one_for_every_frame(scene, monkeypatch):
+    """A slow pass (0.5° a frame): the anchor's warp serves several frames, nearly as well."""
+    import cv2
+
+    warps = []
+    warp_perspective = cv2.warpPerspective
+    monkeypatch.setattr(cv2, 'warpPerspective',
+                        lambda *args, **kwargs: warps.append(1) or warp_perspective(*args,
+                                                                                    **kwargs))
+
+    def to_map(k):
+        return scene.map_view.homography_from(_pose(scene, k), scene.camera.K)
+
+    frame_xy = np.random.default_rng(5).uniform([40, 40], [710, 440], size=(300, 2))
+    frames = [scene.renderer.render(_pose(scene, k)) for k in range(13)]
+    errors, warped = {}, {}
+    for distortion in (0.0, 0.02):
+        points = AnchoredPoints(TrackingConfig(reanchor_every=100,
+                                               max_rewarp_distortion=distortion))
+        points.anchor(frames[0], frame_xy, to_map(0))
+        warps.clear()
+        errors[distortion] = []
+        for k in range(1, 13):
+            followed = points.follow(frames[k], to_map(k))
+            assert followed is not None, (distortion, k)
+            tracked_xy, map_xy = followed
+            assert len(tracked_xy) > 0.8 * len(frame_xy)
+            errors[distortion].append(float(np.median(np.linalg.norm(
+                tracked_xy - _true_frame_xy(scene, _pose(scene, k), map_xy), axis=1))))
+        warped[distortion] = len(warps)
+    assert warped[0.0] == 12  # one warp a frame
+    assert warped[0.02] <= 6  # 0.5° a frame: a warp serves two or more
+    # what is left of the turn (up to 1°) costs a few hundredths of a pixel, no more
+    assert max(errors[0.0]) < 0.05 and max(errors[0.02]) < 0.08
+    assert np.mean(errors[0.02]) < 2 * np.mean(errors[0.0])
 
 
 def test_points_that_leave_the_view_do_not_count_as_lost(scene):

@@ -87,6 +87,19 @@ class TrackingConfig:
     background : bool
         Re-anchor on a second thread while the old anchor's points are still followed
         (`flight.FlightLocalizer`), instead of detecting the frame a re-anchor falls due on.
+    max_rewarp_distortion, max_rewarp_shift_px : float
+        The anchor warped for an earlier frame is used again while what is left between that
+        warp and the frame's prediction is a shift (at most ``max_rewarp_shift_px`` pixels,
+        so that their mean brightness still compares) with a local distortion (turn, scale,
+        shear: the spectral norm of its Jacobian less the identity, at the frame's corners
+        and centre) of at most ``max_rewarp_distortion``: 0.02 moves the edge of an 11 px
+        window by 0.11 px on any pyramid level. Lucas–Kanade then starts each point at its
+        predicted place, from where the anchor's content is in that warp
+        (`AnchoredPoints.follow`). 0: the anchor is warped for every frame. Side by side
+        (ORB, 2026-12-24), against warping every frame: survey_30hz 5.97 against 5.44 ×
+        frame mode, tracked RMSE 0.087 against 0.105 % of height (1.05 and 1.28 × the same
+        frames detected); the unseen 30 Hz flight 5.86 against 5.33 ×, 0.106 against
+        0.105 %. 0.01 and 16 px saved half as much; 0.04 and 64 px no more, less accurately.
 
     """
 
@@ -103,6 +116,8 @@ class TrackingConfig:
     min_spread_share: float = 0.7
     max_gap_s: float = 1.5
     background: bool = False
+    max_rewarp_distortion: float = 0.02
+    max_rewarp_shift_px: float = 32.0
 
     def __post_init__(self) -> None:
         """Refuse settings outside their ranges."""
@@ -121,6 +136,8 @@ class TrackingConfig:
         if not (self.max_scale_step > 0.0 and self.max_turn_deg > 0.0
                 and self.max_gap_s > 0.0):
             raise ValueError('max_scale_step, max_turn_deg and max_gap_s must be > 0')
+        if not (self.max_rewarp_distortion >= 0.0 and self.max_rewarp_shift_px >= 0.0):
+            raise ValueError('max_rewarp_distortion and max_rewarp_shift_px must be ≥ 0')
 
 
 #: Flight mode's tracking unless told otherwise (`FlightConfig`, `evaluation.run.evaluate`).
@@ -176,6 +193,8 @@ class AnchoredPoints:
         self._due = False
         self._soon = False
         self._motion_px: float | None = None  # the last tracked frame's, from its prediction
+        #: the anchor's last warp: anchor → its pixels, and the image (`_warped`)
+        self._last_warp: tuple[FloatArray, NDArray[np.uint8]] | None = None
 
     @property
     def active(self) -> bool:
@@ -240,6 +259,7 @@ class AnchoredPoints:
         self._due = provisional
         self._soon = False
         self._motion_px = None
+        self._last_warp = None
 
     def reset(self) -> None:
         """Drop the points (the next frame needs a detection)."""
@@ -255,6 +275,7 @@ class AnchoredPoints:
         self._due = False
         self._soon = False
         self._motion_px = None
+        self._last_warp = None
 
     def reach_px(self, levels: int | None = None) -> float:
         """How far off a prediction Lucas–Kanade recovers from, frame pixels.
@@ -292,10 +313,11 @@ class AnchoredPoints:
         homography does. ``search_px`` and ``search_deg``: how far off the prediction may be,
         frame pixels and degrees of heading (3 σ); beyond `reach_px` or `LUCAS_KANADE_TURN_DEG`,
         the shift (and turn) left between the warped anchor and ``gray`` is measured first
-        (`image_motion`) and taken out. None (and the points dropped) when they cannot be
-        followed: no points, a frame of another size, too few or too small a share left, or
-        (without a prediction) points left on one line. A re-anchor that is only due
-        (`wants_anchor`) does not stop them.
+        (`image_motion`) and taken out. Otherwise the last frame's warp is used again when it
+        is near enough (`TrackingConfig.max_rewarp_distortion`). None (and the points
+        dropped) when they cannot be followed: no points, a frame of another size, too few or
+        too small a share left, or (without a prediction) points left on one line. A
+        re-anchor that is only due (`wants_anchor`) does not stop them.
         """
         config = self.config
         anchor = self._anchor_gray
@@ -309,27 +331,27 @@ class AnchoredPoints:
             self.reset()
             return None
 
-        def warp(anchor_to_frame: NDArray[np.floating[Any]]) -> NDArray[np.uint8]:
-            return np.asarray(cv2.warpPerspective(anchor, anchor_to_frame, (width, height),
-                                                  flags=cv2.INTER_LINEAR,
-                                                  borderMode=cv2.BORDER_REPLICATE), np.uint8)
-
-        warped = warp(guess)
         turn = search_deg > LUCAS_KANADE_TURN_DEG
         unsure = search_px > self.reach_px()  # the prediction may be off beyond the pyramid
         if turn or unsure:
+            warped, earlier = self._warped(guess, width, height, reuse=False)
             motion = image_motion(warped, gray, turn)
             if motion is not None:
                 guess = motion @ guess
-                warped = warp(guess)
+                warped, earlier = self._warped(guess, width, height, reuse=False)
+        else:
+            warped, earlier = self._warped(guess, width, height, reuse=True)
         warped = gain_matched(warped, gray)  # the exposure may have changed since the anchor
         start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
+        template = (start if earlier is None else apply_homography(
+            earlier, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2))
         least = max(config.min_points, config.min_kept_share
                     * self._in_view(np.asarray(guess, np.float64), gray))
         levels = config.pyramid_levels if unsure else self.levels_needed()
-        moved, keep = self._lucas_kanade(warped, gray, start, levels)
+        moved, keep = self._lucas_kanade(warped, gray, template, start, levels)
         if int(keep.sum()) < least and levels < config.pyramid_levels:
-            moved, keep = self._lucas_kanade(warped, gray, start, config.pyramid_levels)
+            moved, keep = self._lucas_kanade(warped, gray, template, start,
+                                             config.pyramid_levels)
         if int(keep.sum()) < least:
             self.reset()
             return None
@@ -358,24 +380,50 @@ class AnchoredPoints:
             self._to_last = np.asarray(fitted, np.float64)
         return self._to_last
 
-    def _lucas_kanade(self, warped: NDArray[np.uint8], gray: NDArray[np.uint8],
-                      start: NDArray[np.float32], levels: int
-                      ) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """Track ``start`` (pixels of ``warped``) into ``gray`` on ``levels`` pyramid levels.
+    def _warped(self, guess: NDArray[np.floating[Any]], width: int, height: int, reuse: bool
+                ) -> tuple[NDArray[np.uint8], FloatArray | None]:
+        """Return the anchor warped for ``guess`` (anchor → frame pixels).
 
-        The points' pixels in ``gray``, and which of them to keep: tracked both ways, back
-        within `TrackingConfig.forward_backward_px` of their start, and inside the frame.
+        And the earlier homography it was warped by, when it is the last warp, used again:
+        with ``reuse``, if that is near enough (`rewarp_residual`,
+        ``TrackingConfig.max_rewarp_*``). Else None: warped by ``guess``, and the warp kept.
+        """
+        config = self.config
+        if reuse and self._last_warp is not None and config.max_rewarp_distortion > 0.0:
+            earlier, warped = self._last_warp
+            shift, distortion = rewarp_residual(earlier, guess, width, height)
+            if shift <= config.max_rewarp_shift_px and distortion <= config.max_rewarp_distortion:
+                return warped, earlier
+        assert self._anchor_gray is not None
+        warped = np.asarray(cv2.warpPerspective(self._anchor_gray, guess, (width, height),
+                                                flags=cv2.INTER_LINEAR,
+                                                borderMode=cv2.BORDER_REPLICATE), np.uint8)
+        self._last_warp = (np.asarray(guess, np.float64), warped)
+        return warped, None
+
+    def _lucas_kanade(self, warped: NDArray[np.uint8], gray: NDArray[np.uint8],
+                      template: NDArray[np.float32], start: NDArray[np.float32], levels: int
+                      ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """Track ``template`` (pixels of ``warped``) into ``gray`` on ``levels`` pyramid levels.
+
+        From ``start``, their predicted places in ``gray`` (``template`` itself when
+        ``warped`` is the anchor warped by the prediction). The points' pixels in ``gray``,
+        and which of them to keep: tracked both ways, back within
+        `TrackingConfig.forward_backward_px` of ``template``, and inside the frame.
         """
         config = self.config
         height, width = gray.shape
         window = (config.window_px, config.window_px)
         criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, *LUCAS_KANADE_STOP)
         forward, ok_forward, _ = cv2.calcOpticalFlowPyrLK(
-            warped, gray, start, None, winSize=window, maxLevel=levels, criteria=criteria)
+            warped, gray, template, start.copy(), winSize=window, maxLevel=levels,
+            criteria=criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        # back from where each went, less the offset between the two images' pixels
         back, ok_back, _ = cv2.calcOpticalFlowPyrLK(
-            gray, warped, forward, None, winSize=window, maxLevel=levels, criteria=criteria)
+            gray, warped, forward, forward - (start - template), winSize=window,
+            maxLevel=levels, criteria=criteria, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
         moved = forward.reshape(-1, 2).astype(np.float64)
-        error = np.linalg.norm(back.reshape(-1, 2) - start.reshape(-1, 2), axis=1)
+        error = np.linalg.norm(back.reshape(-1, 2) - template.reshape(-1, 2), axis=1)
         keep = ((ok_forward.ravel() == 1) & (ok_back.ravel() == 1)
                 & (error <= config.forward_backward_px)
                 & (moved[:, 0] >= 0) & (moved[:, 0] <= width - 1)
@@ -431,6 +479,31 @@ LUCAS_KANADE_STOP = (10, 0.01)
 #: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of
 #: survey_30hz 18 apart 0.29–0.96.
 MIN_SHIFT_RESPONSE = 0.25
+
+
+def rewarp_residual(warped_by: FloatArray, guess: NDArray[np.floating[Any]], width: int,
+                    height: int) -> tuple[float, float]:
+    """Return what is left between an anchor warped by ``warped_by`` and one by ``guess``.
+
+    Both 3 × 3, anchor → frame pixels; what is left is D = ``guess`` · ``warped_by``⁻¹, from
+    the first warp's pixels to the second's. At the frame's (``width`` × ``height``) corners
+    and centre: the largest shift |D(p) − p| (pixels), and the largest local distortion
+    ‖J(p) − I‖₂, J being D's Jacobian there (its spectral norm: how much a unit step in
+    any direction moves beyond a shift; a turn by θ gives about θ, a scale by s about
+    |s − 1|).
+    """
+    D = np.asarray(guess, np.float64) @ np.linalg.inv(np.asarray(warped_by, np.float64))
+    right, bottom = width - 1.0, height - 1.0
+    points = np.array([[0.0, 0.0], [right, 0.0], [0.0, bottom], [right, bottom],
+                       [right / 2, bottom / 2]])
+    homogeneous = np.column_stack([points, np.ones(len(points))])
+    w = homogeneous @ D[2]
+    mapped = (homogeneous @ D[:2].T) / w[:, None]
+    shift = float(np.max(np.linalg.norm(mapped - points, axis=1)))
+    # J[i, a, b] = (D[a, b] − mapped[i, a] · D[2, b]) / w[i], for a, b in x, y
+    jacobians = (D[:2, :2] - mapped[:, :, None] * D[2, :2]) / w[:, None, None]
+    distortion = float(np.max(np.linalg.norm(jacobians - np.eye(2), ord=2, axis=(1, 2))))
+    return shift, distortion
 
 
 def gain_matched(image: NDArray[np.uint8], like: NDArray[np.uint8]) -> NDArray[np.uint8]:

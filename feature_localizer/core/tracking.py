@@ -6,18 +6,18 @@ the affine Lucas Kanade feature tracker", as OpenCV implements it) with a forwar
 check (Kalal, Mikolajczyk & Matas 2010, "Forward-backward error: automatic detection of
 tracking failures"): a point tracked forward and then back must land within
 `TrackingConfig.forward_backward_px` of where it started. Every frame is tracked from the
-anchor frame, warped towards it by the homography the prior predicts, never from the frame
-before: a tracked frame's homography comes from the tracked points and their map pixels
-directly, so nothing chains from frame to frame, and a point's error is one tracking error
-against the anchor; the warped anchor is brought to the frame's exposure first
-(`gain_matched`). A detection re-anchors the track when too few points are left, when too
-small a share of the anchored ones survives, when their spread has shrunk, when
-`TrackingConfig.reanchor_every` frames have passed, after a gap in the stream, and when the
-prior predicts a step from the last fix too large to follow (`is_trackable_step`: a change of
-scale or attitude beyond `TrackingConfig.max_scale_step` or `max_turn_deg`). When the prior is
-unsure of where the frame went (after a slow detection: no velocity, or a yaw turn it could
-not foresee), the shift and turn between the warped anchor and the frame are measured first
-(`image_motion`) and taken out of the warp.
+anchor frame, warped towards it by the homography the prior predicts (or an earlier frame's
+warp, while the two differ by little more than a shift), never from the frame before: a tracked
+frame's homography comes from the tracked points and their map pixels directly, so nothing
+chains from frame to frame, and a point's error is one tracking error against the anchor; the
+warped anchor is brought to the frame's exposure first (`gain_matched`). A detection re-anchors
+the track when too few points are left, when too small a share of the anchored ones survives,
+when their spread has shrunk, when `TrackingConfig.reanchor_every` frames have passed, after a
+gap in the stream, and when the prior predicts a step from the last fix too large to follow
+(`is_trackable_step`: a change of scale or attitude beyond `TrackingConfig.max_scale_step` or
+`max_turn_deg`). When the prior is unsure of where the frame went (after a slow detection: no
+velocity, or a yaw turn it could not foresee), the shift and turn between the warped anchor and
+the frame are measured first (`image_motion`) and taken out of the warp.
 """
 
 from __future__ import annotations
@@ -173,10 +173,11 @@ class AnchoredPoints:
     """The points of the last anchor still tracked: frame pixels now, map pixels for good.
 
     Each frame is tracked from the anchor frame itself, not from the frame before: the anchor
-    is warped by the last tracked frame's homography (anchor → that frame), so Lucas–Kanade
-    measures only the motion since then, and rotation or scale that built up since the anchor
-    is taken out by the warp. A point's error is therefore one tracking error against the
-    anchor, not a sum over the frames in between.
+    is warped by the frame's prediction (anchor → frame), so Lucas–Kanade measures only the
+    prediction's error, and rotation or scale that built up since the anchor is taken out by
+    the warp. A point's error is therefore one tracking error against the anchor, not a sum
+    over the frames in between. A warp serves the next frames too while what is left between
+    it and their prediction is nearly a shift (`TrackingConfig.max_rewarp_distortion`).
     """
 
     def __init__(self, config: TrackingConfig | None = None) -> None:

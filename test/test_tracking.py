@@ -245,6 +245,8 @@ def test_rewarp_residual_measures_a_known_shift_turn_and_scale():
     assert shift == pytest.approx(2 * np.sin(theta / 2) * np.hypot(751, 479))
     shift, distortion = rewarp_residual(base, np.diag([1.02, 1.02, 1.0]) @ base, 752, 480)
     assert distortion == pytest.approx(0.02) and shift == pytest.approx(0.02 * np.hypot(751, 479))
+    # a warp by a singular homography compares with nothing: never used again
+    assert rewarp_residual(np.zeros((3, 3)), base, 752, 480) == (np.inf, np.inf)
 
 
 def test_a_warp_used_again_follows_the_points_as_well_as_one_for_every_frame(scene, monkeypatch):

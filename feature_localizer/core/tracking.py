@@ -491,9 +491,12 @@ def rewarp_residual(warped_by: FloatArray, guess: NDArray[np.floating[Any]], wid
     and centre: the largest shift |D(p) − p| (pixels), and the largest local distortion
     ‖J(p) − I‖₂, J being D's Jacobian there (its spectral norm: how much a unit step in
     any direction moves beyond a shift; a turn by θ gives about θ, a scale by s about
-    |s − 1|).
+    |s − 1|). Infinite both when ``warped_by`` has no inverse.
     """
-    D = np.asarray(guess, np.float64) @ np.linalg.inv(np.asarray(warped_by, np.float64))
+    try:
+        D = np.asarray(guess, np.float64) @ np.linalg.inv(np.asarray(warped_by, np.float64))
+    except np.linalg.LinAlgError:
+        return math.inf, math.inf
     right, bottom = width - 1.0, height - 1.0
     points = np.array([[0.0, 0.0], [right, 0.0], [0.0, bottom], [right, bottom],
                        [right / 2, bottom / 2]])

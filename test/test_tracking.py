@@ -255,9 +255,12 @@ def test_a_warp_used_again_follows_the_points_as_well_as_one_for_every_frame(sce
 
     warps = []
     warp_perspective = cv2.warpPerspective
-    monkeypatch.setattr(cv2, 'warpPerspective',
-                        lambda *args, **kwargs: warps.append(1) or warp_perspective(*args,
-                                                                                    **kwargs))
+
+    def counted_warp(*args, **kwargs):
+        warps.append(1)
+        return warp_perspective(*args, **kwargs)
+
+    monkeypatch.setattr(cv2, 'warpPerspective', counted_warp)
 
     def to_map(k):
         return scene.map_view.homography_from(_pose(scene, k), scene.camera.K)

@@ -30,7 +30,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from feature_localizer.core.footprint import apply_homography
+from feature_localizer.core.footprint import apply_homography, frame_corners
 from feature_localizer.core.image_array import ImageArray
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
@@ -491,18 +491,16 @@ def rewarp_residual(warped_by: FloatArray, guess: NDArray[np.floating[Any]], wid
     and centre: the largest shift |D(p) − p| (pixels), and the largest local distortion
     ‖J(p) − I‖₂, J being D's Jacobian there (its spectral norm: how much a unit step in
     any direction moves beyond a shift; a turn by θ gives about θ, a scale by s about
-    |s − 1|). Infinite both when ``warped_by`` has no inverse.
+    |s − 1|). Infinite both when ``warped_by`` has no inverse; NaN when D sends one of the
+    points to infinity (neither compares with a limit, so such a warp is never used again).
     """
     try:
         D = np.asarray(guess, np.float64) @ np.linalg.inv(np.asarray(warped_by, np.float64))
     except np.linalg.LinAlgError:
         return math.inf, math.inf
-    right, bottom = width - 1.0, height - 1.0
-    points = np.array([[0.0, 0.0], [right, 0.0], [0.0, bottom], [right, bottom],
-                       [right / 2, bottom / 2]])
-    homogeneous = np.column_stack([points, np.ones(len(points))])
-    w = homogeneous @ D[2]
-    mapped = (homogeneous @ D[:2].T) / w[:, None]
+    points = np.vstack([frame_corners(width, height), [(width - 1.0) / 2, (height - 1.0) / 2]])
+    mapped = apply_homography(D, points)
+    w = points @ D[2, :2] + D[2, 2]
     shift = float(np.max(np.linalg.norm(mapped - points, axis=1)))
     # J[i, a, b] = (D[a, b] − mapped[i, a] · D[2, b]) / w[i], for a, b in x, y
     jacobians = (D[:2, :2] - mapped[:, :, None] * D[2, :2]) / w[:, None, None]

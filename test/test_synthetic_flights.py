@@ -87,6 +87,30 @@ def survey_dataset(tmp_path_factory) -> tuple[Path, object]:
 
 
 @pytest.mark.slow
+def test_a_vibrating_flight_jitters_about_its_path_by_the_rms_and_band_it_was_given():
+    """survey_30hz_shaky against survey_30hz: the same path, 1° / 0.5° / 4 mm RMS, 0.3–12 Hz."""
+    smooth = load_scenario('survey_30hz').trajectory
+    shaky = load_scenario('survey_30hz_shaky')
+    rate = 200.0
+    times = np.arange(0.0, shaky.duration_s, 1 / rate)
+    jitter = []
+    for t in times:
+        base, moved = smooth.pose(t), shaky.trajectory.pose(t)
+        R = base.R.T @ moved.R  # body-frame jitter: R = attitude(roll, pitch, yaw)
+        jitter.append([math.atan2(R[2, 1], R[2, 2]), -math.asin(R[2, 0]),
+                       math.atan2(R[1, 0], R[0, 0]), *(moved.t - base.t)])
+    jitter = np.array(jitter)
+    rms = np.sqrt(np.mean(jitter ** 2, axis=0))
+    assert np.degrees(rms[:2]) == pytest.approx([1.0, 1.0], rel=0.15)
+    assert np.degrees(rms[2]) == pytest.approx(0.5, rel=0.15)
+    assert rms[3:] == pytest.approx([0.004] * 3, rel=0.15)
+    spectrum = np.abs(np.fft.rfft(jitter[:, 0])) ** 2
+    frequencies = np.fft.rfftfreq(len(times), 1 / rate)
+    assert spectrum[frequencies > 12.5].sum() < 1e-3 * spectrum.sum()  # nothing above the band
+    again = load_scenario('survey_30hz_shaky').trajectory.pose(7.3)
+    assert np.array_equal(again.R, shaky.trajectory.pose(7.3).R)  # a function of time, seeded
+
+
 def test_dataset_folder_holds_what_the_architecture_names(survey_dataset):
     out, scenario = survey_dataset
     dataset = load_dataset(out)
@@ -201,6 +225,12 @@ def test_extract_keeps_colour_frames_in_their_colours(tmp_path):
     ({'trajectory': {'type': 'survey'}}, "key 'name': missing"),
     ({'name': 'x', 'trajectory': {'type': 'survey'}, 'map': {'intrinsics': [1, 2]}},
      "key 'map.intrinsics': expected 4 numbers"),
+    ({'name': 'x', 'trajectory': {'type': 'survey'}, 'vibration': {'tilt_rms': 1.0}},
+     "key 'vibration.tilt_rms': unknown key"),
+    ({'name': 'x', 'trajectory': {'type': 'survey'}, 'vibration': {'max_hz': 0.2}},
+     "key 'vibration': vibration: need 0 < min_hz < max_hz"),
+    ({'name': 'x', 'trajectory': {'type': 'survey'}, 'vibration': {'yaw_rms_deg': -1}},
+     "key 'vibration': vibration: RMS values must be ≥ 0"),
 ])
 def test_a_malformed_manifest_names_the_file_and_the_key(tmp_path, document, complaint):
     manifest = tmp_path / 'bad.yaml'

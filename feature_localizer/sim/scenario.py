@@ -13,6 +13,8 @@
     sensor: {noise_sigma: 1.5, gain_amplitude: 0.1, gain_period_s: 12,
              exposure_s: 0.0, blur_samples: 1}
     trajectory: {type: hover_rotate, height: 1.0, turns: 3}
+    vibration: {tilt_rms_deg: 1.0, yaw_rms_deg: 0.5, position_rms_m: 0.004,
+                min_hz: 0.3, max_hz: 12}     # jitter about the trajectory (default: none)
     time_offset_s: 0.0        # mocap clock minus camera clock
     camchain: config/camchain.yaml   # cam0 = the MAV camera (package file or path)
     mocap: config/mocap.yaml         # T_world_mocap and T_body_cam
@@ -36,7 +38,7 @@ from feature_localizer.core.mocap_transform import load_mocap_transform, MocapTr
 from feature_localizer.core.yaml_config import load_yaml_mapping
 from feature_localizer.errors import ConfigError
 from feature_localizer.package_files import package_file, PackageFileNotFoundError
-from feature_localizer.sim.trajectories import make_trajectory, Trajectory
+from feature_localizer.sim.trajectories import make_trajectory, Trajectory, vibrating, Vibration
 
 
 @dataclass(frozen=True)
@@ -119,8 +121,8 @@ class Scenario:
 
 
 TOP_KEYS = {'name', 'description', 'duration_s', 'camera_rate_hz', 'mocap_rate_hz', 'seed',
-            'texture', 'map', 'sensor', 'trajectory', 'time_offset_s', 'camchain', 'mocap',
-            'start_time_s'}
+            'texture', 'map', 'sensor', 'trajectory', 'vibration', 'time_offset_s', 'camchain',
+            'mocap', 'start_time_s'}
 
 
 def find_scenario(name_or_path: str | os.PathLike[str]) -> Path:
@@ -178,11 +180,18 @@ def load_scenario(name_or_path: str | os.PathLike[str],
                                      {k: v for k, v in trajectory_doc.items() if k != 'type'})
     except ValueError as err:
         raise ConfigError(path, 'trajectory', str(err)) from None
+    try:
+        vibration = _section(Vibration, doc, 'vibration', path)
+    except ValueError as err:
+        raise ConfigError(path, 'vibration', str(err)) from None
+    seed = _typed(doc, 'seed', int, 0, path)
+    if vibration.active:
+        trajectory = vibrating(trajectory, vibration, seed)
     return Scenario(
         name=name, description=_typed(doc, 'description', str, '', path), duration_s=duration,
         camera_rate_hz=_positive(doc, 'camera_rate_hz', 20.0, path),
         mocap_rate_hz=_positive(doc, 'mocap_rate_hz', 120.0, path),
-        seed=_typed(doc, 'seed', int, 0, path), texture=texture, map=map_spec, sensor=sensor,
+        seed=seed, texture=texture, map=map_spec, sensor=sensor,
         trajectory=trajectory, camera=cameras['cam0'].model,
         map_camera=_map_camera(map_spec, cameras.get('cam1'), cameras['cam0'].model, path),
         mocap=mocap, image_topic=cameras['cam0'].rostopic,

@@ -152,6 +152,72 @@ def _smooth(u: float) -> float:
     return 0.5 - 0.5 * math.cos(math.pi * u)
 
 
+@dataclass(frozen=True)
+class Vibration:
+    """A multirotor's jitter about its flight path: RMS of each axis, and its frequency band.
+
+    Tilt (roll and pitch, each), yaw and position (each axis) jitter between ``min_hz`` and
+    ``max_hz``. All zero: none.
+    """
+
+    tilt_rms_deg: float = 0.0
+    yaw_rms_deg: float = 0.0
+    position_rms_m: float = 0.0
+    min_hz: float = 0.3
+    max_hz: float = 12.0
+
+    def __post_init__(self) -> None:
+        """Refuse negative amplitudes and an empty band."""
+        if min(self.tilt_rms_deg, self.yaw_rms_deg, self.position_rms_m) < 0:
+            raise ValueError('vibration: RMS values must be ≥ 0')
+        if not 0 < self.min_hz < self.max_hz:
+            raise ValueError(f'vibration: need 0 < min_hz < max_hz, got {self.min_hz:g} and '
+                             f'{self.max_hz:g}')
+
+    @property
+    def active(self) -> bool:
+        """Whether it moves anything."""
+        return max(self.tilt_rms_deg, self.yaw_rms_deg, self.position_rms_m) > 0
+
+
+#: Sinusoids summed for each axis of a `Vibration`.
+VIBRATION_COMPONENTS = 24
+#: Mixed into a scenario's seed for its vibration, so that it draws other numbers than the
+#: sensor noise of the same seed.
+VIBRATION_STREAM = 0x76696272
+
+
+def vibrating(base: Trajectory, vibration: Vibration, seed: int) -> Trajectory:
+    """Return ``base`` with ``vibration`` on top: attitude in the body frame, position in world.
+
+    Each of the six axes is a sum of `VIBRATION_COMPONENTS` sinusoids of random frequency
+    (uniform in the band) and phase, amplitudes falling as f^-1/2 (more sway than buzz) and
+    scaled to the axis's RMS: the spectral representation of a stationary random process
+    (Shinozuka & Deodatis 1991, "Simulation of stochastic processes by spectral
+    representation"), so the motion stays a pure function of time (`Trajectory`) and every
+    sensor samples the same jitter. The same ``seed`` gives the same jitter (a stream of its
+    own: `VIBRATION_STREAM`).
+    """
+    rng = np.random.default_rng([VIBRATION_STREAM, seed])
+    frequencies = rng.uniform(vibration.min_hz, vibration.max_hz, (6, VIBRATION_COMPONENTS))
+    phases = rng.uniform(0.0, 2 * math.pi, (6, VIBRATION_COMPONENTS))
+    shape = 1.0 / np.sqrt(frequencies)
+    # a sinusoid's mean square is half its amplitude's square
+    unit = shape / np.sqrt(np.sum(shape ** 2, axis=1, keepdims=True) / 2)
+    rms = np.array([math.radians(vibration.tilt_rms_deg)] * 2
+                   + [math.radians(vibration.yaw_rms_deg)] + [vibration.position_rms_m] * 3)
+    amplitudes = unit * rms[:, None]
+
+    def pose(t: float) -> RigidTransform:
+        roll, pitch, yaw, *shift = np.sum(
+            amplitudes * np.sin(2 * math.pi * frequencies * t + phases), axis=1)
+        T = base.pose(t)
+        return RigidTransform.from_rotation_translation(T.R @ attitude(roll, pitch, yaw),
+                                                        T.t + np.asarray(shift))
+
+    return Trajectory(base.name, base.duration, pose)
+
+
 TRAJECTORIES: dict[str, Callable[..., Trajectory]] = {
     'hover_rotate': hover_rotate, 'z_sweep': z_sweep, 'survey': survey, 'envelope': envelope}
 

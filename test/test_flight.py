@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from feature_localizer.core.camera_model import CameraModel
-from feature_localizer.core.flight import FlightLocalizer, Hints
+from feature_localizer.core.flight import FlightConfig, FlightLocalizer, Hints
 from feature_localizer.core.ground_truth import pose_error
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_index import level_scale_matrix, MapIndex
@@ -29,6 +29,7 @@ from feature_localizer.core.prior import (
 )
 from feature_localizer.core.rigid_transform import RigidTransform
 from feature_localizer.core.sensor_priors import camera_height, SensorBuffer
+from feature_localizer.core.tracking import TrackingConfig
 from feature_localizer.evaluation.criteria import is_correct, is_false_fix
 from feature_localizer.evaluation.experiments import PriorOffset, sample_image, Scene
 from feature_localizer.sim.trajectories import attitude
@@ -370,6 +371,33 @@ def test_an_imu_that_disagrees_with_every_match_is_never_trusted_into_a_wrong_po
             assert not is_false_fix(error.position_rel_height, error.rotation_deg), k
     assert modes[0] == 'global'
     assert modes.count('track') >= 12 and fixes >= 14
+
+
+def test_a_due_re_anchor_that_fails_is_tracked_on_from_the_old_anchor(scene, orb_flight):
+    """Re-anchors fall due every 3 frames and fail: the frames are tracked on, none lost.
+
+    The detections are steered by an IMU 55° off; the tracked points by the track's own
+    prediction, from the anchor the failed detection was to replace.
+    """
+    flight = FlightLocalizer(orb_flight.localizer,
+                             FlightConfig(tracking=TrackingConfig(reanchor_every=3)),
+                             cache_dir='')
+    height = scene.height_at_scale(1.5)
+    modes = []
+    for k in range(16):
+        truth = nadir_camera_pose(-0.5 + 0.01 * k, 0.3, height, 40.0 + k)
+        imu = truth.R if k < 3 else attitude(math.radians(55.0), 0.0, 0.0) @ truth.R
+        outcome = flight.localize(scene.renderer.render(truth), 0.05 * k,
+                                  Hints(imu, 2.0, height, 0.02 * height))
+        modes.append(outcome.mode)
+        assert outcome.localized, (k, outcome.result.failure)
+        error = pose_error(outcome.result.T_world_cam, truth)
+        assert is_correct(error.position_rel_height, error.rotation_deg), k
+    flight.close()
+    assert modes[:3] == ['global', 'prior', 'track']  # a good IMU until the track holds
+    assert set(modes[3:]) == {'track'}
+    assert flight.counts.reanchor_tracked >= 3  # due at 3, 6, 9, 12 frames from the anchor
+    assert flight.counts.track_lost == 0
 
 
 @pytest.mark.slow

@@ -6,6 +6,8 @@ tracked points and poses are checked against known ground truth.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -124,15 +126,73 @@ def test_a_prediction_off_by_more_than_lucas_kanade_reaches_is_followed_after_it
         _true_frame_xy(scene, moved, apply_homography(H0, frame_xy)) - frame_xy, axis=1))
     points = AnchoredPoints(config)
     assert shift > 2 * points.reach_px()  # beyond what the pyramid recovers from
-    points.anchor(scene.renderer.render(first), frame_xy, H0)
-    assert points.follow(later, H0) is None  # predicted where it was: lost
-    points.anchor(scene.renderer.render(first), frame_xy, H0)
-    followed = points.follow(later, H0, search_px=3 * shift)
-    assert followed is not None
-    tracked_xy, tracked_map_xy = followed
-    assert len(tracked_xy) > 0.6 * len(frame_xy)
-    error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, moved, tracked_map_xy), axis=1)
-    assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5
+    # unsure (the prior says it may be that far off): measured first; sure, and wrong
+    # (predicted where it was): followed from the prediction, which fails, then measured
+    for search_px in (3 * shift, 0.0):
+        points.anchor(scene.renderer.render(first), frame_xy, H0)
+        followed = points.follow(later, H0, search_px=search_px)
+        assert followed is not None, search_px
+        tracked_xy, tracked_map_xy = followed
+        assert len(tracked_xy) > 0.6 * len(frame_xy)
+        error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, moved, tracked_map_xy),
+                               axis=1)
+        assert np.median(error) < 0.1 and np.percentile(error, 95) < 0.5
+
+
+def test_a_camera_that_shakes_beyond_the_pyramid_is_measured_first_and_not_lost(scene,
+                                                                                monkeypatch):
+    """Each frame 30 px off its prediction, alternately (vibration), then on it again.
+
+    The first miss costs a failed Lucas–Kanade pass before the shift is measured; the frames
+    after it are measured first (the last prediction missed by more than the pyramid
+    reaches), and once the prediction holds again, no longer.
+    """
+    import cv2
+
+    calls = {'flow': 0, 'phase': 0}
+    flow, phase = cv2.calcOpticalFlowPyrLK, cv2.phaseCorrelate
+
+    def counted_flow(*args, **kwargs):
+        calls['flow'] += 1
+        return flow(*args, **kwargs)
+
+    def counted_phase(*args, **kwargs):
+        calls['phase'] += 1
+        return phase(*args, **kwargs)
+
+    monkeypatch.setattr(cv2, 'calcOpticalFlowPyrLK', counted_flow)
+    monkeypatch.setattr(cv2, 'phaseCorrelate', counted_phase)
+    metres_per_px = scene.height_at_scale(1.5) / scene.camera.K[0, 0]
+
+    def shaken(k, px):
+        smooth = _pose(scene, k)
+        side = px * metres_per_px * (1 if k % 2 else -1)
+        return nadir_camera_pose(smooth.t[0] + side, smooth.t[1] - side, smooth.t[2],
+                                 30.0 + 0.5 * k)
+
+    points = AnchoredPoints(TrackingConfig(reanchor_every=100))
+    assert 30 * math.sqrt(2) > points.reach_px()
+    frame_xy = np.random.default_rng(9).uniform([60, 60], [690, 420], size=(300, 2))
+    points.anchor(scene.renderer.render(_pose(scene, 0)), frame_xy,
+                  scene.map_view.homography_from(_pose(scene, 0), scene.camera.K))
+    per_frame = []
+    for k, px in ((1, 30), (2, 30), (3, 30), (4, 0), (5, 0)):
+        truth = shaken(k, px)
+        calls.update(flow=0, phase=0)
+        # predicted on the smooth path, as a constant-velocity prior would
+        followed = points.follow(scene.renderer.render(truth), scene.map_view.homography_from(
+            _pose(scene, k), scene.camera.K))
+        assert followed is not None, k
+        tracked_xy, map_xy = followed
+        assert len(tracked_xy) > 0.6 * len(frame_xy)
+        error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, truth, map_xy), axis=1)
+        assert np.median(error) < 0.1, k
+        per_frame.append((calls['flow'], calls['phase']))
+    # Lucas–Kanade runs forward and backward: 2 calls a pass
+    assert per_frame[0] == (4, 1)  # failed from the prediction, then measured
+    assert per_frame[1] == per_frame[2] == (2, 1)  # measured first
+    assert per_frame[3] == (2, 1)  # the last one missed: measured, and found on it
+    assert per_frame[4] == (2, 0)  # the last one held: from the prediction
 
 
 def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
@@ -542,6 +602,26 @@ def test_a_global_fix_is_re_anchored_at_once_in_order_and_tracked_from_in_the_ba
         modes[background] = seen
     assert modes[False] == ['global', 'prior', 'track', 'track']
     assert modes[True] == ['global', 'track', 'track', 'track']
+
+
+def test_a_fix_too_uncertain_to_anchor_on_for_long_is_detected_again_on_the_next_frame(scene):
+    """A fix whose position σ is over `max_anchor_sigma_rel_height` anchors provisionally."""
+    modes = {}
+    for limit in (TrackingConfig().max_anchor_sigma_rel_height, 1e-6):  # 1e-6: no fix is sure
+        flight = _flight(scene, TrackingConfig(max_anchor_sigma_rel_height=limit))
+        seen = []
+        for k in range(5):
+            truth = _pose(scene, k)
+            outcome = flight.localize(scene.renderer.render(truth), 0.05 * k, _hints(truth))
+            assert outcome.localized, (limit, k, outcome.result.failure)
+            error = pose_error(outcome.result.T_world_cam, truth)
+            assert is_correct(error.position_rel_height, error.rotation_deg), (limit, k)
+            seen.append(outcome.mode)
+        flight.close()
+        modes[limit] = seen
+    assert modes[TrackingConfig().max_anchor_sigma_rel_height] == [
+        'global', 'prior', 'track', 'track', 'track']
+    assert modes[1e-6] == ['global', 'prior', 'prior', 'prior', 'prior']
 
 
 def test_a_turn_the_prior_is_unsure_of_is_measured_and_followed(scene):

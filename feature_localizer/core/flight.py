@@ -48,6 +48,7 @@ from feature_localizer.core.footprint import (
 )
 from feature_localizer.core.homography import estimate_homography
 from feature_localizer.core.image_array import ImageArray
+from feature_localizer.core.integrity import protection_level
 from feature_localizer.core.localizer import (
     FeatureMatch,
     LocalizationResult,
@@ -213,6 +214,9 @@ class FlightCounts:
     #: ... and those that gave no fix: a disagreement with the track (gated: the track is
     #: dropped and the next frame detected) or a failed detection (tried again next frame).
     reanchor_failed: int = 0
+    #: Re-anchors due in order whose detection failed: the frame was tracked from the old
+    #: anchor instead (`FlightLocalizer._detected`).
+    reanchor_tracked: int = 0
     #: Priors and hints refused (outside the map, not usable), and why.
     refused: dict[str, int] = field(default_factory=dict)
     #: Frames dropped unlocalized (`FLIGHT_CHECKS` ``stamp``, ``repeat``), by check.
@@ -331,11 +335,33 @@ class FlightLocalizer:
         if prior is None and used is not None:
             outcome = self._tracked(frame, stamp, used, predicted)
         if outcome is None:
-            outcome = (self._with_prior(frame, used) if used is not None
-                       else self._global(frame, hints))
-            self._background.cancel()  # this detection anchors the track now
-            self._anchor(frame, outcome)
+            outcome = self._detected(frame, stamp, hints, used, predicted, prior is None)
         self._account(outcome, stamp)
+        return outcome
+
+    def _detected(self, frame: ImageArray, stamp: float, hints: Hints | None,
+                  prior: Prior | None, predicted: Prior | None, streamed: bool
+                  ) -> FlightResult:
+        """Detect the frame, with ``prior`` or globally, and anchor the track on the fix.
+
+        A re-anchor that was only due (`tracking.AnchoredPoints.wants_anchor`, done in order)
+        and failed (a blurred or bare frame) does not cost a ``streamed`` frame: its points
+        are followed into it after all, the track goes on from its anchor
+        (`tracking.AnchoredPoints.settle`, counted), and the frame's times are the
+        detection's and the tracking's, stage by stage (`_timed_after`).
+        """
+        outcome = (self._with_prior(frame, prior) if prior is not None
+                   else self._global(frame, hints))
+        self._background.cancel()  # this detection anchors the track now
+        points = self._points
+        if (streamed and prior is not None and not outcome.localized and points is not None
+                and points.wants_anchor and not points.config.background):
+            points.settle()
+            tracked = self._tracked(frame, stamp, prior, predicted)
+            if tracked is not None:
+                self.counts.reanchor_tracked += 1
+                return _timed_after(outcome, tracked)
+        self._anchor(frame, outcome)
         return outcome
 
     def _screened(self, frame: ImageArray, stamp: float) -> FlightResult | None:
@@ -401,12 +427,13 @@ class FlightLocalizer:
         last, last_stamp = self.track.last_pose, self.track.last_stamp
         if (last is None or last_stamp is None
                 or not 0.0 < stamp - last_stamp <= points.config.max_gap_s
-                or not is_trackable_step(last, prior.T_world_cam, points.config)
-                or (points.wants_anchor and not points.config.background)):
-            # a gap, a step too large to follow, or a re-anchor due: detect, and anchor again
+                or not is_trackable_step(last, prior.T_world_cam, points.config)):
+            # a gap, or a step too large to follow: detect, and anchor again
             points.reset()
             self._background.cancel()
             return None
+        if points.wants_anchor and not points.config.background:
+            return None  # a re-anchor due: detect (`_detected` tracks the frame if that fails)
         if (points.config.background and points.wants_anchor_soon
                 and not self._background.pending):
             self._background.start((frame, prior), self._detection_settings())
@@ -481,9 +508,11 @@ class FlightLocalizer:
                 or result.T_world_cam is None or result.covariance is None):
             points.reset()
             return
+        limit = points.config.max_anchor_sigma_rel_height * float(result.T_world_cam.t[2])
+        weak = protection_level(result.covariance.covariance[:3, :3], 1.0) > limit
         points.anchor(to_gray_uint8(frame), frame_xy[inliers],
                       self._homography_at(result.T_world_cam),
-                      provisional=outcome.mode != 'prior')
+                      provisional=outcome.mode != 'prior' or weak)
         self._anchor_covariance = result.covariance.covariance
 
     def _take_background_anchor(self, wait: bool = False) -> bool:
@@ -836,6 +865,14 @@ class FlightLocalizer:
                                 mode, prior, level.index)
         result = self.localizer.pose_from_match(space, found, counts, timer, 'flight')
         return FlightResult(result, mode, prior, level.index)
+
+
+def _timed_after(first: FlightResult, then: FlightResult) -> FlightResult:
+    """Return ``then`` with the times of ``first``, which ran before it, added stage by stage."""
+    timings = dict(then.result.timings_ms)
+    for stage, ms in first.result.timings_ms.items():
+        timings[stage] = timings.get(stage, 0.0) + ms
+    return replace(then, result=replace(then.result, timings_ms=timings))
 
 
 def _better(candidate: FlightResult, best: FlightResult) -> bool:

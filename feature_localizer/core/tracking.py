@@ -100,6 +100,15 @@ class TrackingConfig:
         frame mode, tracked RMSE 0.087 against 0.105 % of height (1.05 and 1.28 × the same
         frames detected); the unseen 30 Hz flight 5.86 against 5.33 ×, 0.106 against
         0.105 %. 0.01 and 16 px saved half as much; 0.04 and 64 px no more, less accurately.
+    max_anchor_sigma_rel_height : float
+        A fix whose position σ (its covariance's worst direction) is over this share of its
+        height anchors provisionally (`AnchoredPoints.anchor`): the next frame is detected
+        again rather than tracked from it, since a tracked frame carries its anchor's error
+        (on survey_30hz_shaky, ORB: the tracked stretches' errors and their anchors'
+        correlated 0.98). There, the three anchors with σ over 0.2 % (motion-blurred frames,
+        65–341 inliers) were 0.73–1.5 % off, the others under 0.5 %. Side by side (ORB,
+        2026-12-24): tracked RMSE 0.153 against 0.273 % of height, one detection more in 900
+        frames; nothing changed on survey_30hz and the unseen 30 Hz flight.
 
     """
 
@@ -118,6 +127,7 @@ class TrackingConfig:
     background: bool = False
     max_rewarp_distortion: float = 0.02
     max_rewarp_shift_px: float = 32.0
+    max_anchor_sigma_rel_height: float = 0.002
 
     def __post_init__(self) -> None:
         """Refuse settings outside their ranges."""
@@ -138,6 +148,9 @@ class TrackingConfig:
             raise ValueError('max_scale_step, max_turn_deg and max_gap_s must be > 0')
         if not (self.max_rewarp_distortion >= 0.0 and self.max_rewarp_shift_px >= 0.0):
             raise ValueError('max_rewarp_distortion and max_rewarp_shift_px must be ≥ 0')
+        if not self.max_anchor_sigma_rel_height > 0.0:
+            raise ValueError('max_anchor_sigma_rel_height must be > 0, got '
+                             f'{self.max_anchor_sigma_rel_height:g}')
 
 
 #: Flight mode's tracking unless told otherwise (`FlightConfig`, `evaluation.run.evaluate`).
@@ -194,6 +207,7 @@ class AnchoredPoints:
         self._due = False
         self._soon = False
         self._motion_px: float | None = None  # the last tracked frame's, from its prediction
+        self._counted_from = 0  # `_since_anchor` when the minimum rate's count started (`settle`)
         #: the anchor's last warp: anchor → its pixels, and the image (`_warped`)
         self._last_warp: tuple[FloatArray, NDArray[np.uint8]] | None = None
 
@@ -215,7 +229,8 @@ class AnchoredPoints:
         (`keep_inliers`), or the anchor is provisional (`anchor`). Done in order, the frame
         is then detected; in the background, it is tracked while it is detected.
         """
-        return self.active and (self._due or self._since_anchor >= self.config.reanchor_every)
+        return self.active and (self._due or self._since_anchor - self._counted_from
+                                >= self.config.reanchor_every)
 
     @property
     def wants_anchor_soon(self) -> bool:
@@ -226,7 +241,8 @@ class AnchoredPoints:
         the re-anchor falls due, instead of the frames meanwhile being tracked from a worn
         anchor (a SIFT detection takes about ten frames of a 30 Hz camera).
         """
-        return self.active and (self.wants_anchor or self._soon or self._since_anchor
+        return self.active and (self.wants_anchor or self._soon
+                                or self._since_anchor - self._counted_from
                                 >= max(1, self.config.reanchor_every // 2))
 
     def anchor(self, gray: NDArray[np.uint8], frame_xy: FloatArray,
@@ -260,7 +276,18 @@ class AnchoredPoints:
         self._due = provisional
         self._soon = False
         self._motion_px = None
+        self._counted_from = 0
         self._last_warp = None
+
+    def settle(self) -> None:
+        """Go on from this anchor: the re-anchor it wanted failed (a blurred or bare frame).
+
+        A provisional anchor is taken as it is; the next re-anchor falls due when the spread
+        falls (`keep_inliers`) or `TrackingConfig.reanchor_every` more frames have passed.
+        """
+        self._due = False
+        self._soon = False
+        self._counted_from = self._since_anchor
 
     def reset(self) -> None:
         """Drop the points (the next frame needs a detection)."""
@@ -276,6 +303,7 @@ class AnchoredPoints:
         self._due = False
         self._soon = False
         self._motion_px = None
+        self._counted_from = 0
         self._last_warp = None
 
     def reach_px(self, levels: int | None = None) -> float:
@@ -314,18 +342,19 @@ class AnchoredPoints:
         homography does. ``search_px`` and ``search_deg``: how far off the prediction may be,
         frame pixels and degrees of heading (3 σ); beyond `reach_px` or `LUCAS_KANADE_TURN_DEG`,
         the shift (and turn) left between the warped anchor and ``gray`` is measured first
-        (`image_motion`) and taken out. Otherwise the last frame's warp is used again when it
-        is near enough (`TrackingConfig.max_rewarp_distortion`). None (and the points
+        (`image_motion`) and taken out. So it is when the last frame's prediction missed by
+        more than the pyramid reaches (`_missed_beyond_reach`: a shaking camera, which no
+        constant-velocity prior foresees), and, once, when the points do not follow from the
+        prediction. Otherwise the last frame's warp is used again when it is near enough
+        (`TrackingConfig.max_rewarp_distortion`). None (and the points
         dropped) when they cannot be followed: no points, a frame of another size, too few or
         too small a share left, or (without a prediction) points left on one line. A
         re-anchor that is only due (`wants_anchor`) does not stop them.
         """
-        config = self.config
         anchor = self._anchor_gray
         if anchor is None or anchor.shape != gray.shape:
             self.reset()
             return None
-        height, width = gray.shape
         guess = (self._anchor_to_last() if predicted_to_map is None
                  else np.linalg.solve(predicted_to_map, self._anchor_to_map))
         if guess is None:  # the points left say nothing of where the anchor went
@@ -333,8 +362,48 @@ class AnchoredPoints:
             return None
 
         turn = search_deg > LUCAS_KANADE_TURN_DEG
-        unsure = search_px > self.reach_px()  # the prediction may be off beyond the pyramid
-        if turn or unsure:
+        # the prediction may be off beyond the pyramid: the prior says so, or the last one was
+        unsure = search_px > self.reach_px() or self._missed_beyond_reach()
+        followed = self._followed(gray, guess, turn, unsure)
+        if followed is None and not (turn or unsure):
+            followed = self._followed(gray, guess, False, True)  # it was: measure, then follow
+        if followed is None:
+            self.reset()
+            return None
+        moved, keep = followed
+        predicted = apply_homography(guess, self._anchor_xy)
+        self._to_last = None  # fitted when a frame comes without a prediction
+        self._anchor_xy = self._anchor_xy[keep]
+        self._map_xy = self._map_xy[keep]
+        self._frame_xy = moved[keep]
+        self._since_anchor += 1
+        self._motion_px = percentile_95(np.linalg.norm(moved[keep] - predicted[keep], axis=1))
+        return self._frame_xy.copy(), self._map_xy.copy()
+
+    def _missed_beyond_reach(self) -> bool:
+        """Whether the last tracked frame's prediction missed by more than the pyramid reaches.
+
+        `TrackingConfig.motion_margin` times its points' motion from their predicted places
+        (`levels_needed`) beyond `reach_px` on all levels: the next frame's is likely to.
+        """
+        margin = self.config.motion_margin
+        return (self._motion_px is not None and margin > 0.0
+                and margin * self._motion_px > self.reach_px())
+
+    def _followed(self, gray: NDArray[np.uint8], guess: NDArray[np.floating[Any]], turn: bool,
+                  measure: bool
+                  ) -> tuple[FloatArray, NDArray[np.bool_]] | None:
+        """Track the points into ``gray`` from the anchor warped by ``guess``.
+
+        With ``turn`` or ``measure``, the turn and shift left between the warped anchor and
+        ``gray`` are measured first (`image_motion`) and taken out, on all pyramid levels;
+        else the last warp is used again when near enough, on the levels needed. The
+        points' pixels in ``gray`` and which to keep (`_lucas_kanade`); None when too few
+        follow (`TrackingConfig.min_points`, `TrackingConfig.min_kept_share`).
+        """
+        config = self.config
+        height, width = gray.shape
+        if turn or measure:
             warped, earlier = self._warped(guess, width, height, reuse=False)
             motion = image_motion(warped, gray, turn)
             if motion is not None:
@@ -348,22 +417,14 @@ class AnchoredPoints:
             earlier, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2))
         least = max(config.min_points, config.min_kept_share
                     * self._in_view(np.asarray(guess, np.float64), gray))
-        levels = config.pyramid_levels if unsure else self.levels_needed()
+        levels = config.pyramid_levels if turn or measure else self.levels_needed()
         moved, keep = self._lucas_kanade(warped, gray, template, start, levels)
         if int(keep.sum()) < least and levels < config.pyramid_levels:
             moved, keep = self._lucas_kanade(warped, gray, template, start,
                                              config.pyramid_levels)
         if int(keep.sum()) < least:
-            self.reset()
             return None
-        self._to_last = None  # fitted when a frame comes without a prediction
-        self._anchor_xy = self._anchor_xy[keep]
-        self._map_xy = self._map_xy[keep]
-        self._frame_xy = moved[keep]
-        self._since_anchor += 1
-        self._motion_px = percentile_95(
-            np.linalg.norm(moved[keep] - start.reshape(-1, 2)[keep], axis=1))
-        return self._frame_xy.copy(), self._map_xy.copy()
+        return moved, keep
 
     def _anchor_to_last(self) -> FloatArray | None:
         """Return the homography from the anchor frame to the last tracked one (the points).

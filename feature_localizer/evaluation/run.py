@@ -434,6 +434,7 @@ class _VariantRun:
                                 'track_lost': counts.track_lost,
                                 'reanchored_in_background': counts.reanchored,
                                 'background_reanchor_failed': counts.reanchor_failed,
+                                'reanchor_failed_tracked': counts.reanchor_tracked,
                                 'refused': dict(counts.refused | hints.refused)})
 
 

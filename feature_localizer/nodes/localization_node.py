@@ -214,7 +214,8 @@ SENSOR_HORIZON_S = 2.0
 #: `FlightCounts` fields counted on ``/diagnostics``, and their keys there.
 FLIGHT_COUNTERS = {'gated': 'fixes gated', 'time_jumps': 'frame time jumps back',
                    'track_lost': 'tracks lost', 'track_failed': 'tracked frames failed',
-                   'reanchored': 're-anchors taken', 'reanchor_failed': 're-anchors failed'}
+                   'reanchored': 're-anchors taken', 'reanchor_failed': 're-anchors failed',
+                   'reanchor_tracked': 're-anchors failed, tracked on'}
 
 
 @dataclass

@@ -105,10 +105,11 @@ class TrackingConfig:
         height anchors provisionally (`AnchoredPoints.anchor`): the next frame is detected
         again rather than tracked from it, since a tracked frame carries its anchor's error
         (on survey_30hz_shaky, ORB: the tracked stretches' errors and their anchors'
-        correlated 0.98). There, the three anchors with σ over 0.2 % (motion-blurred frames,
-        65–341 inliers) were 0.73–1.5 % off, the others under 0.5 %. Side by side (ORB,
-        2026-12-24): tracked RMSE 0.153 against 0.273 % of height, one detection more in 900
-        frames; nothing changed on survey_30hz and the unseen 30 Hz flight.
+        correlated 0.93). There, the four anchors of 75 with σ over 0.2 % (motion-blurred
+        frames, 62–366 inliers) were 0.29–1.6 % off, the others at most 0.42 %; one 0.95 %
+        off was carried for 16 frames. Side by side (ORB, 2026-12-24): tracked RMSE 0.164
+        against 0.211 % of height, one detection more in 900 frames; no anchor that weak on
+        survey_30hz or the unseen 30 Hz flight.
 
     """
 
@@ -381,14 +382,13 @@ class AnchoredPoints:
         return self._frame_xy.copy(), self._map_xy.copy()
 
     def _missed_beyond_reach(self) -> bool:
-        """Whether the last tracked frame's prediction missed by more than the pyramid reaches.
+        """Whether the last tracked frame's prediction missed by more than the pyramid holds.
 
-        `TrackingConfig.motion_margin` times its points' motion from their predicted places
-        (`levels_needed`) beyond `reach_px` on all levels: the next frame's is likely to.
+        Its points' motion from their predicted places (`levels_needed`), over
+        `RELIABLE_REACH_SHARE` of `reach_px` on all levels: the next frame's is likely to.
         """
-        margin = self.config.motion_margin
-        return (self._motion_px is not None and margin > 0.0
-                and margin * self._motion_px > self.reach_px())
+        return (self._motion_px is not None
+                and self._motion_px > RELIABLE_REACH_SHARE * self.reach_px())
 
     def _followed(self, gray: NDArray[np.uint8], guess: NDArray[np.floating[Any]], turn: bool,
                   measure: bool
@@ -527,6 +527,15 @@ class AnchoredPoints:
         self._frame_xy = self._frame_xy[mask]
 
 
+#: Share of `AnchoredPoints.reach_px` Lucas–Kanade recovers from reliably: on the orthophoto it
+#: kept ≥ 90 % of the points up to about 12 px off on 2 levels (reach 22 px), 60 % at 25 px.
+#: A frame after one whose prediction missed by more is measured first (`image_motion`).
+#: Side by side on survey_30hz_shaky (SIFT, 2026-12-24): at 2/3 39.5 frames/s, 787 frames
+#: tracked; at 1/3 43.9 and 802; only after a failed pass, 32.1 and 749. On survey_30hz 2/3
+#: measured no frame first (ORB and SIFT tracked the same frames as without, as accurately);
+#: 1/3 measured 6, and the anchors after them moved SIFT's tracked RMSE from 0.033 to 0.045 %
+#: of height.
+RELIABLE_REACH_SHARE = 2 / 3
 #: Largest heading error of the prediction Lucas–Kanade follows through (a 15 px window
 #: turned 5° moves its corners by under a pixel); beyond it `AnchoredPoints.follow` measures
 #: the turn first.

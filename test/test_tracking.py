@@ -587,41 +587,36 @@ def test_reanchoring_in_the_background_gives_every_frame_a_tracked_pose(scene):
     assert flight.counts.reanchor_failed == 0
 
 
+def _modes_of_slow_pass(scene, tracking, frames):
+    """Fly the first ``frames`` of the slow pass: each frame's mode, every one localized right."""
+    flight = _flight(scene, tracking)
+    modes = []
+    for k in range(frames):
+        truth = _pose(scene, k)
+        outcome = flight.localize(scene.renderer.render(truth), 0.05 * k, _hints(truth))
+        assert outcome.localized, (tracking, k, outcome.result.failure)
+        error = pose_error(outcome.result.T_world_cam, truth)
+        assert is_correct(error.position_rel_height, error.rotation_deg), (tracking, k)
+        modes.append(outcome.mode)
+    flight.close()
+    return modes
+
+
 def test_a_global_fix_is_re_anchored_at_once_in_order_and_tracked_from_in_the_background(scene):
     """In order, the frame after a global fix is detected with its prior (and anchors)."""
-    modes = {}
-    for background in (False, True):
-        flight = _flight(scene, TrackingConfig(background=background))
-        seen = []
-        for k in range(4):
-            truth = _pose(scene, k)
-            outcome = flight.localize(scene.renderer.render(truth), 0.05 * k, _hints(truth))
-            assert outcome.localized, (background, k, outcome.result.failure)
-            seen.append(outcome.mode)
-        flight.close()
-        modes[background] = seen
-    assert modes[False] == ['global', 'prior', 'track', 'track']
-    assert modes[True] == ['global', 'track', 'track', 'track']
+    assert _modes_of_slow_pass(scene, TrackingConfig(background=False), 4) == [
+        'global', 'prior', 'track', 'track']
+    assert _modes_of_slow_pass(scene, TrackingConfig(background=True), 4) == [
+        'global', 'track', 'track', 'track']
 
 
 def test_a_fix_too_uncertain_to_anchor_on_for_long_is_detected_again_on_the_next_frame(scene):
     """A fix whose position σ is over `max_anchor_sigma_rel_height` anchors provisionally."""
-    modes = {}
-    for limit in (TrackingConfig().max_anchor_sigma_rel_height, 1e-6):  # 1e-6: no fix is sure
-        flight = _flight(scene, TrackingConfig(max_anchor_sigma_rel_height=limit))
-        seen = []
-        for k in range(5):
-            truth = _pose(scene, k)
-            outcome = flight.localize(scene.renderer.render(truth), 0.05 * k, _hints(truth))
-            assert outcome.localized, (limit, k, outcome.result.failure)
-            error = pose_error(outcome.result.T_world_cam, truth)
-            assert is_correct(error.position_rel_height, error.rotation_deg), (limit, k)
-            seen.append(outcome.mode)
-        flight.close()
-        modes[limit] = seen
-    assert modes[TrackingConfig().max_anchor_sigma_rel_height] == [
+    assert _modes_of_slow_pass(scene, TrackingConfig(), 5) == [
         'global', 'prior', 'track', 'track', 'track']
-    assert modes[1e-6] == ['global', 'prior', 'prior', 'prior', 'prior']
+    # 1e-6 of the height: no fix is sure enough, each anchors provisionally
+    assert _modes_of_slow_pass(scene, TrackingConfig(max_anchor_sigma_rel_height=1e-6), 5) == [
+        'global', 'prior', 'prior', 'prior', 'prior']
 
 
 def test_a_turn_the_prior_is_unsure_of_is_measured_and_followed(scene):

@@ -344,10 +344,10 @@ class AnchoredPoints:
         frame pixels and degrees of heading (3 σ); beyond `reach_px` or `LUCAS_KANADE_TURN_DEG`,
         the shift (and turn) left between the warped anchor and ``gray`` is measured first
         (`image_motion`) and taken out. So it is when the last frame's prediction missed by
-        more than the pyramid reaches (`_missed_beyond_reach`: a shaking camera, which no
-        constant-velocity prior foresees), and, once, when the points do not follow from the
-        prediction. Otherwise the last frame's warp is used again when it is near enough
-        (`TrackingConfig.max_rewarp_distortion`). None (and the points
+        more than Lucas–Kanade recovers from reliably (`_missed_beyond_reach`: a shaking
+        camera, which no constant-velocity prior foresees), and, once, when the points do not
+        follow from the prediction. Otherwise the last frame's warp is used again when it is
+        near enough (`TrackingConfig.max_rewarp_distortion`). None (and the points
         dropped) when they cannot be followed: no points, a frame of another size, too few or
         too small a share left, or (without a prediction) points left on one line. A
         re-anchor that is only due (`wants_anchor`) does not stop them.

@@ -46,6 +46,21 @@ def _true_frame_xy(scene: Scene, truth, map_xy):
     return apply_homography(np.linalg.inv(H), map_xy)
 
 
+def _counted(monkeypatch, name):
+    """Count the calls of OpenCV's function ``name`` for the test: a list, an item a call."""
+    import cv2
+
+    calls = []
+    original = getattr(cv2, name)
+
+    def counted(*args, **kwargs):
+        calls.append(name)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(cv2, name, counted)
+    return calls
+
+
 def test_followed_points_stay_on_their_map_pixels_and_a_reanchor_comes_when_due(scene):
     first, second = _pose(scene, 0), _pose(scene, 1)
     rng = np.random.default_rng(3)
@@ -144,24 +159,11 @@ def test_a_camera_that_shakes_beyond_the_pyramid_is_measured_first_and_not_lost(
     """Each frame 30 px off its prediction, alternately (vibration), then on it again.
 
     The first miss costs a failed Lucas–Kanade pass before the shift is measured; the frames
-    after it are measured first (the last prediction missed by more than the pyramid
-    reaches), and once the prediction holds again, no longer.
+    after it are measured first (the last prediction missed by more than Lucas–Kanade
+    recovers from reliably), and once the prediction holds again, no longer.
     """
-    import cv2
-
-    calls = {'flow': 0, 'phase': 0}
-    flow, phase = cv2.calcOpticalFlowPyrLK, cv2.phaseCorrelate
-
-    def counted_flow(*args, **kwargs):
-        calls['flow'] += 1
-        return flow(*args, **kwargs)
-
-    def counted_phase(*args, **kwargs):
-        calls['phase'] += 1
-        return phase(*args, **kwargs)
-
-    monkeypatch.setattr(cv2, 'calcOpticalFlowPyrLK', counted_flow)
-    monkeypatch.setattr(cv2, 'phaseCorrelate', counted_phase)
+    flows = _counted(monkeypatch, 'calcOpticalFlowPyrLK')
+    phases = _counted(monkeypatch, 'phaseCorrelate')
     metres_per_px = scene.height_at_scale(1.5) / scene.camera.K[0, 0]
 
     def shaken(k, px):
@@ -178,7 +180,8 @@ def test_a_camera_that_shakes_beyond_the_pyramid_is_measured_first_and_not_lost(
     per_frame = []
     for k, px in ((1, 30), (2, 30), (3, 30), (4, 0), (5, 0)):
         truth = shaken(k, px)
-        calls.update(flow=0, phase=0)
+        flows.clear()
+        phases.clear()
         # predicted on the smooth path, as a constant-velocity prior would
         followed = points.follow(scene.renderer.render(truth), scene.map_view.homography_from(
             _pose(scene, k), scene.camera.K))
@@ -187,7 +190,7 @@ def test_a_camera_that_shakes_beyond_the_pyramid_is_measured_first_and_not_lost(
         assert len(tracked_xy) > 0.6 * len(frame_xy)
         error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, truth, map_xy), axis=1)
         assert np.median(error) < 0.1, k
-        per_frame.append((calls['flow'], calls['phase']))
+        per_frame.append((len(flows), len(phases)))
     # Lucas–Kanade runs forward and backward: 2 calls a pass
     assert per_frame[0] == (4, 1)  # failed from the prediction, then measured
     assert per_frame[1] == per_frame[2] == (2, 1)  # measured first
@@ -311,16 +314,7 @@ def test_rewarp_residual_measures_a_known_shift_turn_and_scale():
 
 def test_a_warp_used_again_follows_the_points_as_well_as_one_for_every_frame(scene, monkeypatch):
     """A slow pass (0.5° a frame): the anchor's warp serves several frames, nearly as well."""
-    import cv2
-
-    warps = []
-    warp_perspective = cv2.warpPerspective
-
-    def counted_warp(*args, **kwargs):
-        warps.append(1)
-        return warp_perspective(*args, **kwargs)
-
-    monkeypatch.setattr(cv2, 'warpPerspective', counted_warp)
+    warps = _counted(monkeypatch, 'warpPerspective')
 
     def to_map(k):
         return scene.map_view.homography_from(_pose(scene, k), scene.camera.K)

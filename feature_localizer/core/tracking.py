@@ -365,14 +365,15 @@ class AnchoredPoints:
         turn = search_deg > LUCAS_KANADE_TURN_DEG
         # the prediction may be off beyond the pyramid: the prior says so, or the last one was
         unsure = search_px > self.reach_px() or self._missed_beyond_reach()
-        followed = self._followed(gray, guess, turn, unsure)
+        predicted = apply_homography(guess, self._anchor_xy)
+        followed = self._followed(gray, guess, predicted, turn, unsure)
         if followed is None and not (turn or unsure):
-            followed = self._followed(gray, guess, False, True)  # it was: measure, then follow
+            # it was: measure, then follow
+            followed = self._followed(gray, guess, predicted, False, True)
         if followed is None:
             self.reset()
             return None
         moved, keep = followed
-        predicted = apply_homography(guess, self._anchor_xy)
         self._to_last = None  # fitted when a frame comes without a prediction
         self._anchor_xy = self._anchor_xy[keep]
         self._map_xy = self._map_xy[keep]
@@ -390,16 +391,18 @@ class AnchoredPoints:
         return (self._motion_px is not None
                 and self._motion_px > RELIABLE_REACH_SHARE * self.reach_px())
 
-    def _followed(self, gray: NDArray[np.uint8], guess: NDArray[np.floating[Any]], turn: bool,
-                  measure: bool
+    def _followed(self, gray: NDArray[np.uint8], guess: NDArray[np.floating[Any]],
+                  predicted: FloatArray, turn: bool, measure: bool
                   ) -> tuple[FloatArray, NDArray[np.bool_]] | None:
         """Track the points into ``gray`` from the anchor warped by ``guess``.
 
-        With ``turn`` or ``measure``, the turn and shift left between the warped anchor and
-        ``gray`` are measured first (`image_motion`) and taken out, on all pyramid levels;
-        else the last warp is used again when near enough, on the levels needed. The
-        points' pixels in ``gray`` and which to keep (`_lucas_kanade`); None when too few
-        follow (`TrackingConfig.min_points`, `TrackingConfig.min_kept_share`).
+        ``predicted``: where ``guess`` puts the points (their start, unless a motion is
+        measured and taken out). With ``turn`` or ``measure``, the turn and shift left
+        between the warped anchor and ``gray`` are measured first (`image_motion`) and taken
+        out, on all pyramid levels; else the last warp is used again when near enough, on
+        the levels needed. The points' pixels in ``gray`` and which to keep
+        (`_lucas_kanade`); None when too few follow (`TrackingConfig.min_points`,
+        `TrackingConfig.min_kept_share`).
         """
         config = self.config
         height, width = gray.shape
@@ -408,11 +411,12 @@ class AnchoredPoints:
             motion = image_motion(warped, gray, turn)
             if motion is not None:
                 guess = motion @ guess
+                predicted = apply_homography(guess, self._anchor_xy)
                 warped, earlier = self._warped(guess, width, height, reuse=False)
         else:
             warped, earlier = self._warped(guess, width, height, reuse=True)
         warped = gain_matched(warped, gray)  # the exposure may have changed since the anchor
-        start = apply_homography(guess, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2)
+        start = predicted.astype(np.float32).reshape(-1, 1, 2)
         template = (start if earlier is None else apply_homography(
             earlier, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2))
         least = max(config.min_points, config.min_kept_share

@@ -374,6 +374,38 @@ def test_points_that_leave_the_view_do_not_count_as_lost(scene):
     assert not points.active
 
 
+def test_points_that_thin_out_frame_by_frame_ask_for_a_re_anchor_and_are_not_lost(scene):
+    """A blank strip that widens by a sixth of the frame each frame (a blur, a shadow).
+
+    The points under it fail the forward–backward check and are dropped for good. Each
+    frame keeps most of the points it was given, so none is lost; once fewer than
+    `TrackingConfig.min_kept_share` (0.4) of the anchored points in view are left, a
+    re-anchor is due, and until then it is not. The points that are followed stay exact.
+    """
+    frame_xy = np.random.default_rng(11).uniform([20, 20], [730, 460], size=(300, 2))
+    frames = [scene.renderer.render(_pose(scene, k)) for k in range(5)]
+    points = AnchoredPoints(TrackingConfig(reanchor_every=100))
+    points.anchor(frames[0], frame_xy, scene.map_view.homography_from(_pose(scene, 0),
+                                                                      scene.camera.K))
+    width = frames[0].shape[1]
+    shares, due = [], []
+    for k in range(1, 5):  # a sixth, a third, half, two thirds blank
+        frame = frames[k].copy()
+        frame[:, :k * width // 6] = int(frames[k].mean())  # its mean: the gain stays
+        followed = points.follow(frame, scene.map_view.homography_from(_pose(scene, k),
+                                                                         scene.camera.K))
+        assert followed is not None, k  # never lost
+        tracked_xy, map_xy = followed
+        error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, _pose(scene, k), map_xy),
+                               axis=1)
+        assert np.median(error) < 0.1, k
+        shares.append(len(tracked_xy) / len(frame_xy))
+        due.append(points.wants_anchor)
+    assert np.all(np.diff(shares) < 0)  # thinning
+    assert due == [share < 0.4 for share in shares]  # due once under the share, not before
+    assert due[-1] and not due[0]
+
+
 def _probe(constants, settings):
     """A detector for `BackgroundDetection` that says where, how and from what it was built."""
     import os

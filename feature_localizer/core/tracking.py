@@ -11,13 +11,14 @@ warp, while the two differ by little more than a shift), never from the frame be
 frame's homography comes from the tracked points and their map pixels directly, so nothing
 chains from frame to frame, and a point's error is one tracking error against the anchor; the
 warped anchor is brought to the frame's exposure first (`gain_matched`). A detection re-anchors
-the track when too few points are left, when too small a share of the anchored ones survives,
-when their spread has shrunk, when `TrackingConfig.reanchor_every` frames have passed, after a
-gap in the stream, and when the prior predicts a step from the last fix too large to follow
-(`is_trackable_step`: a change of scale or attitude beyond `TrackingConfig.max_scale_step` or
-`max_turn_deg`). When the prior is unsure of where the frame went (after a slow detection: no
-velocity, or a yaw turn it could not foresee), the shift and turn between the warped anchor and
-the frame are measured first (`image_motion`) and taken out of the warp.
+the track when too small a share of the anchored points survives, when their spread has
+shrunk, when `TrackingConfig.reanchor_every` frames have passed, after a gap in the stream,
+and when the prior predicts a step from the last fix too large to follow (`is_trackable_step`:
+a change of scale or attitude beyond `TrackingConfig.max_scale_step` or `max_turn_deg`); the
+points are dropped when too few follow into a frame. When the prior is unsure of where the
+frame went (after a slow detection: no velocity, or a yaw turn it could not foresee), the
+shift and turn between the warped anchor and the frame are measured first (`image_motion`) and
+taken out of the warp.
 """
 
 from __future__ import annotations
@@ -46,8 +47,15 @@ class TrackingConfig:
     min_points : int
         Fewest tracked points a frame is localized from.
     min_kept_share : float
-        Smallest share of the anchored points still tracked, of those the prediction puts
-        inside the frame (a point that left the view was not lost by the tracker).
+        Smallest share of a frame's points that must follow into it, of those its prediction
+        puts inside it (a point that left the view was not lost by the tracker); with fewer,
+        the points are dropped and the frame detected. Points that fail are dropped for
+        good, so a track thins out under blur: once fewer than this share of all the
+        anchored points in view are left, a re-anchor is due (`wants_anchor`) and the frame
+        is still tracked. Before (2026-12-25), that share dropped the points: on
+        survey_30hz_shaky SIFT lost them 65 times in 900 frames, each a detection in the
+        foreground of a node, against 3 now; in order, tracked RMSE 0.102 against 0.114 %
+        of height.
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
@@ -227,7 +235,8 @@ class AnchoredPoints:
         """Whether a re-anchor is due though the points still follow.
 
         `TrackingConfig.reanchor_every` frames have passed, the spread has fallen
-        (`keep_inliers`), or the anchor is provisional (`anchor`). Done in order, the frame
+        (`keep_inliers`), the points have thinned out (`TrackingConfig.min_kept_share`), or
+        the anchor is provisional (`anchor`). Done in order, the frame
         is then detected; in the background, it is tracked while it is detected.
         """
         return self.active and (self._due or self._since_anchor - self._counted_from
@@ -373,7 +382,8 @@ class AnchoredPoints:
         if followed is None:
             self.reset()
             return None
-        moved, keep = followed
+        moved, keep, thinned = followed
+        self._due = self._due or thinned
         self._to_last = None  # fitted when a frame comes without a prediction
         self._anchor_xy = self._anchor_xy[keep]
         self._map_xy = self._map_xy[keep]
@@ -393,16 +403,18 @@ class AnchoredPoints:
 
     def _followed(self, gray: NDArray[np.uint8], guess: NDArray[np.floating[Any]],
                   predicted: FloatArray, turn: bool, measure: bool
-                  ) -> tuple[FloatArray, NDArray[np.bool_]] | None:
+                  ) -> tuple[FloatArray, NDArray[np.bool_], bool] | None:
         """Track the points into ``gray`` from the anchor warped by ``guess``.
 
         ``predicted``: where ``guess`` puts the points (their start, unless a motion is
         measured and taken out). With ``turn`` or ``measure``, the turn and shift left
         between the warped anchor and ``gray`` are measured first (`image_motion`) and taken
         out, on all pyramid levels; else the last warp is used again when near enough, on
-        the levels needed. The points' pixels in ``gray`` and which to keep
-        (`_lucas_kanade`); None when too few follow (`TrackingConfig.min_points`,
-        `TrackingConfig.min_kept_share`).
+        the levels needed. The points' pixels in ``gray``, which to keep (`_lucas_kanade`),
+        and whether they have thinned to under `TrackingConfig.min_kept_share` of the
+        anchored points in view (a re-anchor is then due); None when too few of this frame's
+        follow (`TrackingConfig.min_points`, `TrackingConfig.min_kept_share` of those
+        predicted in view).
         """
         config = self.config
         height, width = gray.shape
@@ -419,8 +431,7 @@ class AnchoredPoints:
         start = predicted.astype(np.float32).reshape(-1, 1, 2)
         template = (start if earlier is None else apply_homography(
             earlier, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2))
-        least = max(config.min_points, config.min_kept_share
-                    * self._in_view(np.asarray(guess, np.float64), gray))
+        least = max(config.min_points, config.min_kept_share * _inside(predicted, gray))
         levels = config.pyramid_levels if turn or measure else self.levels_needed()
         moved, keep = self._lucas_kanade(warped, gray, template, start, levels)
         if int(keep.sum()) < least and levels < config.pyramid_levels:
@@ -428,7 +439,10 @@ class AnchoredPoints:
                                              config.pyramid_levels)
         if int(keep.sum()) < least:
             return None
-        return moved, keep
+        anchored = _inside(apply_homography(np.asarray(guess, np.float64), self._anchored_xy),
+                           gray)
+        thinned = int(keep.sum()) < config.min_kept_share * anchored
+        return moved, keep, thinned
 
     def _anchor_to_last(self) -> FloatArray | None:
         """Return the homography from the anchor frame to the last tracked one (the points).
@@ -496,18 +510,6 @@ class AnchoredPoints:
                 & (moved[:, 1] >= 0) & (moved[:, 1] <= height - 1))
         return moved, keep
 
-    def _in_view(self, anchor_to_frame: FloatArray, gray: NDArray[np.uint8]) -> int:
-        """How many of the anchored points ``anchor_to_frame`` puts inside ``gray``.
-
-        Those that left the view were not lost by the tracker: the kept share is of the
-        others, so a track is not dropped only because the camera moved on or turned (the
-        spread falls then, and asks for a re-anchor).
-        """
-        height, width = gray.shape
-        xy = apply_homography(anchor_to_frame, self._anchored_xy)
-        return int(np.sum((xy[:, 0] >= 0) & (xy[:, 0] <= width - 1)
-                          & (xy[:, 1] >= 0) & (xy[:, 1] <= height - 1)))
-
     def keep_inliers(self, mask: NDArray[np.bool_], spread: float | None) -> None:
         """Keep the points ``mask`` selects: the inliers of the tracked frame's homography.
 
@@ -554,6 +556,19 @@ LUCAS_KANADE_STOP = (10, 0.01)
 #: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of
 #: survey_30hz 18 apart 0.29–0.96.
 MIN_SHIFT_RESPONSE = 0.25
+
+
+def _inside(xy: FloatArray, gray: NDArray[np.uint8]) -> int:
+    """How many of the pixels ``xy`` lie inside ``gray``.
+
+    The kept shares (`TrackingConfig.min_kept_share`) are of the points predicted inside the
+    frame: those that left the view were not lost by the tracker, so a track is neither
+    dropped nor re-anchored only because the camera moved on or turned (the spread falls
+    then, and asks for a re-anchor).
+    """
+    height, width = gray.shape
+    return int(np.sum((xy[:, 0] >= 0) & (xy[:, 0] <= width - 1)
+                      & (xy[:, 1] >= 0) & (xy[:, 1] <= height - 1)))
 
 
 def rewarp_residual(warped_by: FloatArray, guess: NDArray[np.floating[Any]], width: int,

@@ -400,6 +400,39 @@ def test_a_due_re_anchor_that_fails_is_tracked_on_from_the_old_anchor(scene, orb
     assert flight.counts.track_lost == 0
 
 
+def test_a_motion_blurred_frame_fails_as_tracked_and_the_track_goes_on(scene, orb_flight):
+    """A frame smeared along one direction in the middle of a track.
+
+    Its tracked pose fails the blur check; that is the frame's outcome (mode ``track``, not
+    detected again: a detection of it fails the same check), the points are kept, and a
+    re-anchor is due: in order, the next (sharp) frame is detected and anchors again, and the
+    frames after it are tracked. Every pose given is correct.
+    """
+    flight = FlightLocalizer(orb_flight.localizer, cache_dir='')
+    height = scene.height_at_scale(1.5)
+    smear = np.zeros((9, 9), np.float32)
+    smear[4, :] = 1 / 9
+    outcomes = []
+    for k in range(8):
+        truth = nadir_camera_pose(-0.5 + 0.01 * k, 0.3, height, 40.0 + k)
+        frame = scene.renderer.render(truth)
+        if k == 4:
+            frame = cv2.filter2D(frame, -1, smear, borderType=cv2.BORDER_REFLECT)
+        outcome = flight.localize(frame, 0.05 * k)
+        outcomes.append(outcome)
+        if outcome.localized:
+            error = pose_error(outcome.result.T_world_cam, truth)
+            assert is_correct(error.position_rel_height, error.rotation_deg), k
+    flight.close()
+    blurred = outcomes[4]
+    assert blurred.mode == 'track' and not blurred.localized
+    assert blurred.result.check == 'blur'
+    assert flight.counts.track_failed == 1 and flight.counts.track_lost == 0
+    assert [o.mode for o in outcomes] == ['global', 'prior', 'track', 'track', 'track',
+                                          'prior', 'track', 'track']
+    assert all(o.localized for k, o in enumerate(outcomes) if k != 4)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('algorithm', ['ORB', 'BRISK'])
 def test_envelope_flight_in_flight_mode_with_and_without_its_sensors(rendered_flight, algorithm):

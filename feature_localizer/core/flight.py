@@ -76,6 +76,13 @@ LOCALIZER_MODES = ('frame', 'flight')
 #: Checks flight mode adds to the stages' and integrity's (`LocalizationResult.check`):
 #: ``stamp`` and ``repeat`` drop a frame out of order or identical to the one before.
 FLIGHT_CHECKS = ('prior', 'window', 'gate', 'stamp', 'repeat')
+#: Integrity checks (`integrity.CHECKS`) that fault the frame, not the points tracked into it:
+#: a motion-blurred frame fails the blur check whatever its pose, so a tracked frame failing
+#: it is not detected again, and the track goes on (`FlightLocalizer._tracked`). On
+#: survey_30hz_shaky (SIFT, 2026-12-25) 12 tracked frames failed it; each dropped the points
+#: and cost two detections, the frame's (which failed the same check) and the next frame's:
+#: 0.4–0.9 s in a node, 12–27 frames of a 30 Hz camera not taken.
+FRAME_FAULTS = ('blur',)
 #: A frame stamped up to this many seconds before the last one came out of order, and is
 #: dropped; further back, the stream's time line started again (a replay looping): the track
 #: is dropped and the frame localized.
@@ -403,7 +410,10 @@ class FlightLocalizer:
         None when there is no track, a re-anchor is due, the frame comes more than
         `TrackingConfig.max_gap_s` after the last fix, the prior predicts a step too large to
         track (`tracking.is_trackable_step`), or the tracked pose fails a check or the gate
-        (counted): the frame is then detected. The tracking time is the frame's ``detect``
+        (counted): the frame is then detected. A tracked pose that fails a check of the frame
+        itself (`FRAME_FAULTS`: motion blur) is the frame's outcome instead: a detection of
+        the same frame fails the same check. The points then go on, and a re-anchor is due
+        (`tracking.AnchoredPoints.ask_anchor`). The tracking time is the frame's ``detect``
         stage (it takes the detection's place). The pose's covariance is its own plus the
         anchoring fix's, whose error the tracked points carry.
 
@@ -418,8 +428,9 @@ class FlightLocalizer:
         instead; with `TrackingConfig.background`, one that will soon be due
         (`wants_anchor_soon`) starts its detection on a second thread and tracks the frame
         still; the result anchors a later frame (`_take_background_anchor`), and is waited
-        for only when the points can no longer be followed, or localize the frame, without
-        it: the frame is then tracked from the new anchor.
+        for only when the points can no longer be followed, or localize the frame (for a
+        fault of theirs, `_track_at_fault`), without it: the frame is then tracked from the
+        new anchor.
         """
         points = self._points
         if points is None or not points.active:
@@ -440,7 +451,7 @@ class FlightLocalizer:
         timer = StageTimer()
         gray = to_gray_uint8(frame)
         followed = self._followed(gray, prior, predicted or prior, timer)
-        if ((followed is None or not followed[0].localized) and self._background.pending
+        if ((followed is None or _track_at_fault(followed[0])) and self._background.pending
                 and self._take_background_anchor(wait=True) and points.active):
             followed = self._followed(gray, prior, predicted or prior, timer)  # new anchor
         if followed is None:
@@ -448,8 +459,11 @@ class FlightLocalizer:
             return None
         outcome, inlier_mask = followed
         if not outcome.localized:
-            points.reset()
             self.counts.track_failed += 1
+            if not _track_at_fault(outcome):
+                points.ask_anchor()  # the points go on; a sharper frame re-anchors them
+                return outcome
+            points.reset()
             return None
         points.keep_inliers(inlier_mask, outcome.result.spread)
         return outcome
@@ -865,6 +879,11 @@ class FlightLocalizer:
                                 mode, prior, level.index)
         result = self.localizer.pose_from_match(space, found, counts, timer, 'flight')
         return FlightResult(result, mode, prior, level.index)
+
+
+def _track_at_fault(outcome: FlightResult) -> bool:
+    """Whether a tracked frame failed for its points (not `FRAME_FAULTS`): an anchor helps."""
+    return not outcome.localized and outcome.result.check not in FRAME_FAULTS
 
 
 def _timed_after(first: FlightResult, then: FlightResult) -> FlightResult:

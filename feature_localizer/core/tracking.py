@@ -289,6 +289,10 @@ class AnchoredPoints:
         self._counted_from = 0
         self._last_warp = None
 
+    def ask_anchor(self) -> None:
+        """Want a re-anchor (`wants_anchor`), the points still followed meanwhile."""
+        self._due = self.active
+
     def settle(self) -> None:
         """Go on from this anchor: the re-anchor it wanted failed (a blurred or bare frame).
 

@@ -198,7 +198,8 @@ def test_a_camera_that_shakes_beyond_the_pyramid_is_measured_first_and_not_lost(
     assert per_frame[4] == (2, 0)  # the last one held: from the prediction
 
 
-def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
+def test_a_frame_of_another_size_drops_the_track_and_one_the_points_miss_asks_for_an_anchor(
+        scene):
     truth = _pose(scene, 0)
     frame = scene.renderer.render(truth)
     points = AnchoredPoints(TrackingConfig(min_points=30))
@@ -208,8 +209,11 @@ def test_a_frame_of_another_size_or_too_few_points_drop_the_track(scene):
     points.anchor(frame, xy, np.eye(3))
     assert points.follow(frame[:200, :300].copy()) is None and not points.active
     points.anchor(frame, xy, np.eye(3))
-    blank = np.full_like(frame, 128)  # nothing to track on: the points are lost
-    assert points.follow(blank) is None and not points.active
+    blank = np.full_like(frame, 128)  # nothing to track on: not followed, kept, anchor due
+    assert not points.wants_anchor
+    assert points.follow(blank) is None and points.active and points.wants_anchor
+    followed = points.follow(frame, np.eye(3))  # the next frame, from the same anchor
+    assert followed is not None and len(followed[0]) == len(xy)
     on_a_line = np.column_stack([np.linspace(40, 700, 100), np.full(100, 240.0)])
     points.anchor(frame, on_a_line, np.eye(3))
     assert points.follow(frame, np.eye(3)) is not None  # a prediction: the line is followed
@@ -370,8 +374,8 @@ def test_points_that_leave_the_view_do_not_count_as_lost(scene):
         error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, pose(k), map_xy), axis=1)
         assert np.median(error) < 0.2, k
     assert len(tracked_xy) < 0.4 * len(frame_xy)  # fewer than the share of all anchored
-    assert points.follow(np.zeros_like(anchor), to_map(21)) is None  # truly lost: dropped
-    assert not points.active
+    assert points.follow(np.zeros_like(anchor), to_map(21)) is None  # not followed: the
+    assert points.active and points.wants_anchor  # caller drops them or tries the next frame
 
 
 def test_points_that_thin_out_frame_by_frame_ask_for_a_re_anchor_and_are_not_lost(scene):
@@ -677,6 +681,36 @@ def test_points_that_cannot_be_followed_are_counted_and_the_frame_is_detected(sc
     outcome = flight.localize(blank, 0.15)
     assert flight.counts.track_lost == 1
     assert outcome.mode == 'prior' and not outcome.localized  # detected instead, and no fix
+
+
+def test_in_the_background_a_frame_the_points_miss_fails_alone_and_the_track_goes_on(scene):
+    """The same blank frame in a node (`TrackingConfig.background`): no detection waited for.
+
+    It fails with check ``track`` in the time of a tracked frame, the points are kept, and
+    the sharp frames after it are tracked (from the old anchor, or the re-anchor that the
+    miss made due), every pose correct.
+    """
+    flight = _flight(scene, TrackingConfig(background=True))
+    try:
+        for k in range(3):  # a global fix, tracked frames while it is re-anchored
+            truth = _pose(scene, k)
+            assert flight.localize(scene.renderer.render(truth), 0.05 * k,
+                                   _hints(truth)).localized, k
+        blank = np.full_like(scene.renderer.render(_pose(scene, 3)), 128)
+        missed = flight.localize(blank, 0.15, _hints(_pose(scene, 3)))
+        assert missed.mode == 'track' and not missed.localized
+        assert missed.result.check == 'track' and flight.counts.track_lost == 1
+        detections = flight.counts.modes['prior'] + flight.counts.modes['global']
+        for k in range(4, 8):
+            truth = _pose(scene, k)
+            outcome = flight.localize(scene.renderer.render(truth), 0.05 * k, _hints(truth))
+            assert outcome.mode == 'track' and outcome.localized, (k, outcome.result.failure)
+            error = pose_error(outcome.result.T_world_cam, truth)
+            assert is_correct(error.position_rel_height, error.rotation_deg), k
+        # no detection in the foreground after the miss
+        assert flight.counts.modes['prior'] + flight.counts.modes['global'] == detections
+    finally:
+        flight.close()
 
 
 def test_percentile_95_is_numpys():

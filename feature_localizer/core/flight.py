@@ -74,12 +74,13 @@ FLIGHT_MODES = ('prior', 'global', 'lost', 'track')
 #: The localizing nodes' and commands' modes: the thesis's stateless one, and this one.
 LOCALIZER_MODES = ('frame', 'flight')
 #: Checks flight mode adds to the stages' and integrity's (`LocalizationResult.check`):
-#: ``stamp`` and ``repeat`` drop a frame out of order or identical to the one before.
-FLIGHT_CHECKS = ('prior', 'window', 'gate', 'stamp', 'repeat')
+#: ``stamp`` and ``repeat`` drop a frame out of order or identical to the one before;
+#: ``track``: with `TrackingConfig.background`, the points did not follow into the frame.
+FLIGHT_CHECKS = ('prior', 'window', 'gate', 'stamp', 'repeat', 'track')
 #: Integrity checks (`integrity.CHECKS`) that fault the frame, not the points tracked into it:
 #: a motion-blurred frame fails the blur check whatever its pose, so a tracked frame failing
 #: it is not detected again, and the track goes on (`FlightLocalizer._tracked`). On
-#: survey_30hz_shaky (SIFT, 2026-12-25) 12 tracked frames failed it; each dropped the points
+#: survey_30hz_shaky (SIFT, 2026-12-24) 12 tracked frames failed it; each dropped the points
 #: and cost two detections, the frame's (which failed the same check) and the next frame's:
 #: 0.4–0.9 s in a node, 12–27 frames of a 30 Hz camera not taken.
 FRAME_FAULTS = ('blur',)
@@ -212,9 +213,10 @@ class FlightCounts:
     modes: dict[str, int] = field(default_factory=lambda: {m: 0 for m in FLIGHT_MODES})
     #: Fixes the gate rejected.
     gated: int = 0
-    #: Tracked frames that failed (a detection then ran on the frame).
+    #: Tracked frames that failed (a detection then ran on the frame, but after `FRAME_FAULTS`).
     track_failed: int = 0
-    #: Frames into which the points could not be followed (a detection then ran on the frame).
+    #: Frames into which the points could not be followed: in order a detection then ran on
+    #: the frame; in the background the frame failed, and a re-anchor fell due.
     track_lost: int = 0
     #: Re-anchors detected in the background and anchored on (`TrackingConfig.background`).
     reanchored: int = 0
@@ -428,9 +430,16 @@ class FlightLocalizer:
         instead; with `TrackingConfig.background`, one that will soon be due
         (`wants_anchor_soon`) starts its detection on a second thread and tracks the frame
         still; the result anchors a later frame (`_take_background_anchor`), and is waited
-        for only when the points can no longer be followed, or localize the frame (for a
-        fault of theirs, `_track_at_fault`), without it: the frame is then tracked from the
-        new anchor.
+        for only when the points cannot be followed into the frame, or fail to localize it for
+        a fault of theirs (`_track_at_fault`): the frame is then tracked from the new anchor.
+        Points that do not follow into a frame with no re-anchor running fail it (check
+        ``track``) rather than make it wait for a foreground detection: they are kept for the
+        next frame, and a re-anchor is due (it starts in the background then); after
+        `TrackingConfig.max_gap_s` without a fix the next frame is detected, as after any gap.
+        Not waiting when one is running was tried (SIFT on survey_30hz_shaky, graph at 1×,
+        2026-12-24): 836 poses of 900 against 841; the frames of a turn then failed one after
+        the other (14 in 0.5 s) until a foreground detection, where the wait had tracked them
+        from the new anchor.
         """
         points = self._points
         if points is None or not points.active:
@@ -456,7 +465,14 @@ class FlightLocalizer:
             followed = self._followed(gray, prior, predicted or prior, timer)  # new anchor
         if followed is None:
             self.counts.track_lost += 1
-            return None
+            if not points.config.background or not points.active:
+                points.reset()
+                return None  # the frame is detected
+            # a node: the frame fails, the next is followed from the anchor, re-anchored meanwhile
+            return FlightResult(LocalizationResult(
+                0, timings_ms=timer.ms, check='track',
+                failure='the points did not follow into the frame (re-anchoring in the '
+                        'background)'), 'track', prior)
         outcome, inlier_mask = followed
         if not outcome.localized:
             self.counts.track_failed += 1

@@ -52,10 +52,9 @@ class TrackingConfig:
         the points are dropped and the frame detected. Points that fail are dropped for
         good, so a track thins out under blur: once fewer than this share of all the
         anchored points in view are left, a re-anchor is due (`wants_anchor`) and the frame
-        is still tracked. Before (2026-12-25), that share dropped the points: on
-        survey_30hz_shaky SIFT lost them 65 times in 900 frames, each a detection in the
-        foreground of a node, against 3 now; in order, tracked RMSE 0.102 against 0.114 %
-        of height.
+        is still tracked. When that share dropped the points (before 2026-12-24), SIFT lost
+        them 65 times in 900 frames of survey_30hz_shaky, each a detection in the foreground
+        of a node, against 3 since; in order, tracked RMSE 0.102 against 0.114 % of height.
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
@@ -360,10 +359,11 @@ class AnchoredPoints:
         more than Lucas–Kanade recovers from reliably (`_missed_beyond_reach`: a shaking
         camera, which no constant-velocity prior foresees), and, once, when the points do not
         follow from the prediction. Otherwise the last frame's warp is used again when it is
-        near enough (`TrackingConfig.max_rewarp_distortion`). None (and the points
-        dropped) when they cannot be followed: no points, a frame of another size, too few or
-        too small a share left, or (without a prediction) points left on one line. A
-        re-anchor that is only due (`wants_anchor`) does not stop them.
+        near enough (`TrackingConfig.max_rewarp_distortion`). None when they cannot be
+        followed: the points dropped when there are none, for a frame of another size, or
+        (without a prediction) points left on one line; kept, with a re-anchor due, when too
+        few or too small a share follow into ``gray`` (the caller drops them or tries the
+        next frame). A re-anchor that is only due (`wants_anchor`) does not stop them.
         """
         anchor = self._anchor_gray
         if anchor is None or anchor.shape != gray.shape:
@@ -383,8 +383,8 @@ class AnchoredPoints:
         if followed is None and not (turn or unsure):
             # it was: measure, then follow
             followed = self._followed(gray, guess, predicted, False, True)
-        if followed is None:
-            self.reset()
+        if followed is None:  # the frame's fault (a blur) or the anchor's: the caller decides
+            self._due = True
             return None
         moved, keep, thinned = followed
         self._due = self._due or thinned

@@ -213,7 +213,7 @@ class FlightCounts:
     modes: dict[str, int] = field(default_factory=lambda: {m: 0 for m in FLIGHT_MODES})
     #: Fixes the gate rejected.
     gated: int = 0
-    #: Tracked frames that failed (a detection then ran on the frame, but after `FRAME_FAULTS`).
+    #: Tracked frames that failed (then detected, unless they failed one of `FRAME_FAULTS`).
     track_failed: int = 0
     #: Frames into which the points could not be followed: in order a detection then ran on
     #: the frame; in the background the frame failed, and a re-anchor fell due.

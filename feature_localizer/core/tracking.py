@@ -49,12 +49,14 @@ class TrackingConfig:
     min_kept_share : float
         Smallest share of a frame's points that must follow into it, of those its prediction
         puts inside it (a point that left the view was not lost by the tracker); with fewer,
-        the points are dropped and the frame detected. Points that fail are dropped for
-        good, so a track thins out under blur: once fewer than this share of all the
-        anchored points in view are left, a re-anchor is due (`wants_anchor`) and the frame
-        is still tracked. When that share dropped the points (before 2026-12-24), SIFT lost
-        them 65 times in 900 frames of survey_30hz_shaky, each a detection in the foreground
-        of a node, against 3 since; in order, tracked RMSE 0.102 against 0.114 % of height.
+        the frame is not tracked (`flight.FlightLocalizer` detects it in order and drops the
+        points; re-anchoring in the background, it fails the frame alone and goes on from the
+        same anchor). Points that fail are dropped for good, so a track thins out under
+        blur: once fewer than this share of all the anchored points in view are left, a
+        re-anchor is due (`wants_anchor`) and the frame is still tracked. When that share
+        dropped the points (before 2026-12-24), SIFT lost them 65 times in 900 frames of
+        survey_30hz_shaky, each a detection in the foreground of a node, against 3 since; in
+        order, tracked RMSE 0.102 against 0.114 % of height.
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
@@ -234,9 +236,10 @@ class AnchoredPoints:
         """Whether a re-anchor is due though the points still follow.
 
         `TrackingConfig.reanchor_every` frames have passed, the spread has fallen
-        (`keep_inliers`), the points have thinned out (`TrackingConfig.min_kept_share`), or
-        the anchor is provisional (`anchor`). Done in order, the frame
-        is then detected; in the background, it is tracked while it is detected.
+        (`keep_inliers`), the points have thinned out (`TrackingConfig.min_kept_share`) or
+        missed a frame (`follow`), a frame failed for its own fault (`ask_anchor`), or the
+        anchor is provisional (`anchor`). Done in order, the frame is then detected; in the
+        background, it is tracked while it is detected.
         """
         return self.active and (self._due or self._since_anchor - self._counted_from
                                 >= self.config.reanchor_every)

@@ -387,7 +387,7 @@ class AnchoredPoints:
             # it was: measure, then follow
             followed = self._followed(gray, guess, predicted, False, True)
         if followed is None:  # the frame's fault (a blur) or the anchor's: the caller decides
-            self._due = True
+            self.ask_anchor()
             return None
         moved, keep, thinned = followed
         self._due = self._due or thinned
@@ -438,7 +438,8 @@ class AnchoredPoints:
         start = predicted.astype(np.float32).reshape(-1, 1, 2)
         template = (start if earlier is None else apply_homography(
             earlier, self._anchor_xy).astype(np.float32).reshape(-1, 1, 2))
-        least = max(config.min_points, config.min_kept_share * _inside(predicted, gray))
+        least = max(config.min_points,
+                    config.min_kept_share * int(_inside(predicted, gray).sum()))
         levels = config.pyramid_levels if turn or measure else self.levels_needed()
         moved, keep = self._lucas_kanade(warped, gray, template, start, levels)
         if int(keep.sum()) < least and levels < config.pyramid_levels:
@@ -446,8 +447,8 @@ class AnchoredPoints:
                                              config.pyramid_levels)
         if int(keep.sum()) < least:
             return None
-        anchored = _inside(apply_homography(np.asarray(guess, np.float64), self._anchored_xy),
-                           gray)
+        anchored = int(_inside(apply_homography(np.asarray(guess, np.float64),
+                                                self._anchored_xy), gray).sum())
         thinned = int(keep.sum()) < config.min_kept_share * anchored
         return moved, keep, thinned
 
@@ -499,7 +500,6 @@ class AnchoredPoints:
         `TrackingConfig.forward_backward_px` of ``template``, and inside the frame.
         """
         config = self.config
-        height, width = gray.shape
         window = (config.window_px, config.window_px)
         criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, *LUCAS_KANADE_STOP)
         forward, ok_forward, _ = cv2.calcOpticalFlowPyrLK(
@@ -512,9 +512,7 @@ class AnchoredPoints:
         moved = forward.reshape(-1, 2).astype(np.float64)
         error = np.linalg.norm(back.reshape(-1, 2) - template.reshape(-1, 2), axis=1)
         keep = ((ok_forward.ravel() == 1) & (ok_back.ravel() == 1)
-                & (error <= config.forward_backward_px)
-                & (moved[:, 0] >= 0) & (moved[:, 0] <= width - 1)
-                & (moved[:, 1] >= 0) & (moved[:, 1] <= height - 1))
+                & (error <= config.forward_backward_px) & _inside(moved, gray))
         return moved, keep
 
     def keep_inliers(self, mask: NDArray[np.bool_], spread: float | None) -> None:
@@ -565,17 +563,18 @@ LUCAS_KANADE_STOP = (10, 0.01)
 MIN_SHIFT_RESPONSE = 0.25
 
 
-def _inside(xy: FloatArray, gray: NDArray[np.uint8]) -> int:
-    """How many of the pixels ``xy`` lie inside ``gray``.
+def _inside(xy: FloatArray, gray: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Which of the pixels ``xy`` lie inside ``gray``.
 
-    The kept shares (`TrackingConfig.min_kept_share`) are of the points predicted inside the
-    frame: those that left the view were not lost by the tracker, so a track is neither
-    dropped nor re-anchored only because the camera moved on or turned (the spread falls
-    then, and asks for a re-anchor).
+    A followed point outside is not kept (`AnchoredPoints._lucas_kanade`); the kept shares
+    (`TrackingConfig.min_kept_share`) are of the points predicted inside the frame: those
+    that left the view were not lost by the tracker, so a track is neither dropped nor
+    re-anchored only because the camera moved on or turned (the spread falls then, and asks
+    for a re-anchor).
     """
     height, width = gray.shape
-    return int(np.sum((xy[:, 0] >= 0) & (xy[:, 0] <= width - 1)
-                      & (xy[:, 1] >= 0) & (xy[:, 1] <= height - 1)))
+    return np.asarray((xy[:, 0] >= 0) & (xy[:, 0] <= width - 1)
+                      & (xy[:, 1] >= 0) & (xy[:, 1] <= height - 1), np.bool_)
 
 
 def rewarp_residual(warped_by: FloatArray, guess: NDArray[np.floating[Any]], width: int,

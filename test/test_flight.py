@@ -6,6 +6,7 @@ whole photo as the map), so every pose is checked against known ground truth.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 import cv2
@@ -14,7 +15,7 @@ import pytest
 
 from feature_localizer.core.camera_model import CameraModel
 from feature_localizer.core.flight import FlightConfig, FlightLocalizer, Hints
-from feature_localizer.core.ground_truth import pose_error
+from feature_localizer.core.ground_truth import heading_deg, pose_error, wrap_deg
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_index import level_scale_matrix, MapIndex
 from feature_localizer.core.prior import (
@@ -134,6 +135,67 @@ def test_track_turns_on_about_every_axis_and_is_surer_of_a_tilt_it_saw_turning()
     assert held is not None and np.allclose(held.T_world_cam.R, expected)
     assert held.sigma_tilt_deg == pytest.approx(model.floor_tilt_deg
                                                 + model.tilt_rate_sigma_deg_s * 2 / 30)
+
+
+def _shaken_fixes(track: TrackPredictor, count: int, jitter_m: float, jitter_deg: float,
+                  rng: np.random.Generator, start: int = 0) -> list[tuple[float, float]]:
+    """Feed a track the fixes of a shaking camera; how far each landed from its prediction.
+
+    ``count`` fixes of a 30 Hz camera flying east at 0.3 m/s and turning at 10°/s, each shaken
+    by white noise of ``jitter_m`` per axis and ``jitter_deg`` of yaw. Returned for each
+    predicted fix: its larger offset in x or y, in σ of the prediction, and its yaw's, in σ.
+    """
+    covariance = np.diag([1e-6] * 3 + [1e-8] * 3)
+    misses = []
+    for k in range(start, start + count):
+        t = k / 30
+        shake = rng.normal(0.0, 1.0, 3)
+        T = nadir_camera_pose(0.3 * t + jitter_m * shake[0], jitter_m * shake[1], 1.0,
+                              10.0 * t + jitter_deg * shake[2])
+        prior = track.predict(t)
+        if prior is not None and track.knows_velocity:
+            offset = T.t[:2] - prior.T_world_cam.t[:2]
+            misses.append((float(np.max(np.abs(offset))) / prior.sigma_xy_m,
+                           abs(wrap_deg(heading_deg(T) - prior.yaw_deg)) / prior.sigma_yaw_deg))
+        track.update(t, T, covariance)
+    return misses
+
+
+def test_a_shaking_camera_widens_the_prediction_and_a_smooth_one_does_not():
+    """Covariance matching (`Inflation`) widens the σ to cover a jitter the model lacks.
+
+    They stay the model's on a smooth flight, come back once the shaking stops, are capped,
+    and outlive a lost track.
+    """
+    rng = np.random.default_rng(7)
+    model = MotionModel()
+    smooth = TrackPredictor(model)
+    _shaken_fixes(smooth, 90, 0.0, 0.0, rng)
+    assert smooth.inflation.factors == pytest.approx([1.0] * 4)
+    # white jitter of 1 % of height: the constant-velocity prediction is off by √6 of it per
+    # axis, 2.4 times the model's floor of 1 % of height; and 1° of yaw, its floor
+    roomy = replace(model, max_inflation=8.0)
+    shaking, fixed = TrackPredictor(roomy), TrackPredictor(replace(model, max_inflation=1.0))
+    widened = _shaken_fixes(shaking, 300, 0.01, 1.0, np.random.default_rng(8))[30:]
+    as_modelled = _shaken_fixes(fixed, 300, 0.01, 1.0, np.random.default_rng(8))[30:]
+    inside = np.mean(np.array(widened) <= 3.0, axis=0)
+    inside_model = np.mean(np.array(as_modelled) <= 3.0, axis=0)
+    assert np.all(inside >= 0.97), inside  # 3 σ of the widened prediction hold the fixes
+    assert np.all(inside_model <= 0.9), inside_model  # 3 σ of the model's do not
+    assert fixed.inflation.factors == pytest.approx([1.0] * 4)
+    xy, z, yaw, _ = shaking.inflation.factors
+    # quick to widen, slow to narrow: it settles above the plain mean's 2.4, below its cap
+    assert 2.4 < xy < roomy.max_inflation and 2.4 < yaw < roomy.max_inflation
+    assert z == pytest.approx(1.0)  # no shaking in height: its σ stays the model's
+    shaking.reset()  # a lost track: the vehicle still shakes
+    assert shaking.inflation.factors[0] == pytest.approx(xy)
+    _shaken_fixes(shaking, 5 * model.narrow_fixes, 0.0, 0.0, rng, start=400)
+    assert shaking.inflation.factors[:3] == pytest.approx([1.0] * 3, abs=0.05)  # calm again
+    violent = TrackPredictor(model)
+    _shaken_fixes(violent, 60, 0.1, 5.0, rng)
+    assert violent.inflation.factors[[0, 2]] == pytest.approx([model.max_inflation] * 2)
+    with pytest.raises(ValueError, match='widen_fixes'):
+        MotionModel(widen_fixes=0)
 
 
 def test_priors_nobody_can_use_are_refused():

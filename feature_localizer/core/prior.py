@@ -221,6 +221,12 @@ class MotionModel:
         frame that comes long after a slow fix (a global search takes about a second) is
         still predicted, its uncertainty grown by the model, instead of searched globally
         again, and again.
+    widen_fixes, narrow_fixes : int
+        Over how many fixes the prediction's inflation (`Inflation`) follows a larger error,
+        and a smaller one: its averaging weights are their inverses. Quick to widen, slow to
+        narrow.
+    max_inflation : float
+        Largest factor the inflation widens a σ by (1: never widened).
 
     """
 
@@ -233,6 +239,14 @@ class MotionModel:
     floor_tilt_deg: float = 2.0
     max_gap_s: float = 0.5
     horizon_s: float = 3.0
+    widen_fixes: int = 5
+    narrow_fixes: int = 60
+    max_inflation: float = 3.0
+
+    def __post_init__(self) -> None:
+        """Refuse settings outside their ranges."""
+        if min(self.widen_fixes, self.narrow_fixes) < 1 or self.max_inflation < 1:
+            raise ValueError('widen_fixes and narrow_fixes must be ≥ 1, max_inflation ≥ 1')
 
 
 @dataclass(frozen=True)
@@ -245,21 +259,87 @@ class _Fix:
     sigma_tilt_deg: float
 
 
+class Inflation:
+    """How much wider than the motion model the track's predictions turn out to be.
+
+    Covariance matching (Mehra, "On the identification of variances and adaptive Kalman
+    filtering", IEEE Trans. Automatic Control 15(2), 1970): each fix that lands where a
+    prediction was made gives its squared error in horizontal position, height, yaw and the
+    optical axis's direction, each over the variance the prediction and the fix stated
+    together (summed over both axes for position and tilt). Their running mean is 1 for a
+    model that is right; a σ is widened by the square root of its mean when that is above 1,
+    up to `MotionModel.max_inflation`, and never narrowed below the model's.
+
+    The mean follows a larger error quickly (over `MotionModel.widen_fixes`) and a smaller
+    one slowly (`MotionModel.narrow_fixes`), as an envelope follower does: a σ too small
+    loses the frame (its right matches fall outside the window, or the gate refuses its fix),
+    one too large only costs time; and the errors of a shaking camera come in bursts. So it
+    is an upper envelope, not a variance: for Gaussian errors as large as the model says it
+    would settle where one ratio in ten is above it, and widen σ by 1.5 (position, tilt) to
+    1.7 (height, yaw); the model's floors keep the ratios of a smooth flight far below 1
+    (survey_30hz: never widened), and the errors of a shaking one are heavier-tailed than
+    Gaussian. On the
+    unseen meadow flight (1.5° RMS of tilt jitter up to 15 Hz; ORB, detecting every frame),
+    the model's predictions were 1.4 σ off in horizontal position in median and 6 σ at the
+    99th percentile, and 95 of the frames that frame mode localized correctly failed (53
+    too few matches in the window, 32 gated). A symmetric mean over 30 fixes widened σ by 1.2
+    in median and left 27; this one widens by about 2 and leaves 2.
+    """
+
+    def __init__(self, model: MotionModel) -> None:
+        self.model = model
+        self._mean = np.ones(4)
+
+    @property
+    def factors(self) -> FloatArray:
+        """Factors of σ for horizontal position, height, yaw and tilt (each ≥ 1)."""
+        return np.clip(np.sqrt(self._mean), 1.0, self.model.max_inflation)
+
+    def learn(self, prior: Prior, T_world_cam: RigidTransform, covariance: FloatArray) -> None:
+        """Add a fix made where ``prior`` (not inflated) predicted it; its 6×6 covariance."""
+        C = np.asarray(covariance, np.float64)
+        d = T_world_cam.t - prior.T_world_cam.t
+        axis = float(np.clip(T_world_cam.R[:, 2] @ prior.T_world_cam.R[:, 2], -1.0, 1.0))
+        squared = np.array([d[0] ** 2 + d[1] ** 2, d[2] ** 2,
+                            math.radians(wrap_deg(heading_deg(T_world_cam) - prior.yaw_deg)) ** 2,
+                            math.acos(axis) ** 2])
+        stated = np.array([2 * prior.sigma_xy_m ** 2 + C[0, 0] + C[1, 1],
+                           prior.sigma_z_m ** 2 + C[2, 2],
+                           math.radians(prior.sigma_yaw_deg) ** 2 + C[5, 5],
+                           2 * math.radians(prior.sigma_tilt_deg) ** 2 + C[3, 3] + C[4, 4]])
+        ratios = squared / stated
+        weights = np.where(ratios > self._mean, 1.0 / self.model.widen_fixes,
+                           1.0 / self.model.narrow_fixes)
+        self._mean = (1.0 - weights) * self._mean + weights * ratios
+
+    def widened(self, prior: Prior) -> Prior:
+        """Return ``prior`` with its σ widened by `factors`."""
+        xy, z, yaw, tilt = self.factors
+        if xy == z == yaw == tilt == 1.0:
+            return prior
+        return replace(prior, sigma_xy_m=prior.sigma_xy_m * xy, sigma_z_m=prior.sigma_z_m * z,
+                       sigma_yaw_deg=prior.sigma_yaw_deg * yaw,
+                       sigma_tilt_deg=prior.sigma_tilt_deg * tilt)
+
+
 class TrackPredictor:
     """Constant-velocity prediction from the last two fixes: position, and attitude.
 
     The attitude turns on at the rate between the two fixes, about all three axes (ω =
     log(R₂ R₁ᵀ)/Δt, as `fix_velocity`), not only about the vertical: holding the tilt, a
     frame of survey_30hz (roll and pitch within 10°) was predicted 1.6 px off in median and
-    5 px at the 90th percentile of frames; turning it on, 0.1 and 1.3 px.
+    5 px at the 90th percentile of frames; turning it on, 0.1 and 1.3 px. Its σ are widened
+    by what the fixes show of the model's error (`Inflation`), which outlives a track: it is
+    the vehicle's shaking, not the track's.
     """
 
     def __init__(self, model: MotionModel | None = None) -> None:
         self.model = model or MotionModel()
+        self.inflation = Inflation(self.model)
         self._fixes: list[_Fix] = []
 
     def reset(self) -> None:
-        """Forget the track."""
+        """Forget the track (not its `inflation`)."""
         self._fixes.clear()
 
     @property
@@ -286,10 +366,18 @@ class TrackPredictor:
                    math.degrees(float(np.sqrt(max(C[3, 3], C[4, 4])))))
         if self._fixes and stamp <= self._fixes[-1].stamp:
             self._fixes.clear()  # time went back: a new track
+        predicted = self._predicted(stamp) if self.knows_velocity else None
+        if predicted is not None:
+            self.inflation.learn(predicted, T_world_cam, C)
         self._fixes = (self._fixes + [fix])[-2:]
 
     def predict(self, stamp: float) -> Prior | None:
         """Predict the prior at ``stamp``; None without a fix or when the last is too old."""
+        predicted = self._predicted(stamp)
+        return None if predicted is None else self.inflation.widened(predicted)
+
+    def _predicted(self, stamp: float) -> Prior | None:
+        """Return the motion model's prediction (not inflated), or None."""
         if not self._fixes:
             return None
         model = self.model

@@ -128,6 +128,13 @@ def test_track_turns_on_about_every_axis_and_is_surer_of_a_tilt_it_saw_turning()
                 @ np.diag([1.0, -1.0, -1.0]))
     assert np.allclose(prior.T_world_cam.R, expected, atol=1e-9)
     assert prior.sigma_tilt_deg == pytest.approx(model.floor_tilt_deg)  # sure of the rate
+    later = track.predict(1 / 30 + 0.3)  # the tilt turns on for tilt_turn_horizon_s only
+    assert later is not None
+    horizon = model.tilt_turn_horizon_s
+    assert np.allclose(later.T_world_cam.R, cv2.Rodrigues(np.radians(
+        [roll_rate * horizon, pitch_rate * horizon, yaw_rate * 0.3]))[0]
+        @ cv2.Rodrigues(np.radians([roll_rate, pitch_rate, yaw_rate]) / 30)[0]
+        @ np.diag([1.0, -1.0, -1.0]), atol=1e-9)
     one_fix = TrackPredictor(model)
     one_fix.update(0.0, RigidTransform.from_rotation_translation(expected, [0.0, 0.0, 1.0]),
                    covariance)
@@ -196,6 +203,8 @@ def test_a_shaking_camera_widens_the_prediction_and_a_smooth_one_does_not():
     assert violent.inflation.factors[[0, 2]] == pytest.approx([model.max_inflation] * 2)
     with pytest.raises(ValueError, match='widen_fixes'):
         MotionModel(widen_fixes=0)
+    with pytest.raises(ValueError, match='tilt_turn_horizon_s'):
+        MotionModel(tilt_turn_horizon_s=-0.1)
 
 
 def test_priors_nobody_can_use_are_refused():

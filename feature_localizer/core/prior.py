@@ -290,12 +290,14 @@ class Inflation:
     would settle where one ratio in ten is above it, and widen σ by 1.5 (position, tilt) to
     1.7 (height, yaw); the model's floors keep the ratios of a smooth flight far below 1
     (survey_30hz: never widened), and the errors of a shaking one are heavier-tailed than
-    Gaussian. On the
-    unseen meadow flight (1.5° RMS of tilt jitter up to 15 Hz; ORB, detecting every frame),
-    the model's predictions were 1.4 σ off in horizontal position in median and 6 σ at the
-    99th percentile, and 95 of the frames that frame mode localized correctly failed (53
-    too few matches in the window, 32 gated). A symmetric mean over 30 fixes widened σ by 1.2
-    in median and left 27; this one widens by about 2 and leaves 2.
+    Gaussian.
+
+    On the unseen meadow flight (1.5° RMS of tilt jitter up to 15 Hz; ORB, detecting every
+    frame), the model's predictions were 1.4 σ off in horizontal position in median and 6 σ
+    at the 99th percentile, and 95 of the frames that frame mode localized correctly failed
+    (53 too few matches in the window, 32 gated). A symmetric mean over 30 fixes widened σ by
+    1.2 in median and left 27; this one widens by about 2 and leaves 2. A wrong fix that got
+    through widens the σ too, at most `MotionModel.max_inflation` times.
     """
 
     def __init__(self, model: MotionModel) -> None:

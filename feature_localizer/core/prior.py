@@ -217,7 +217,8 @@ class MotionModel:
         turned a frame predicted 0.3–0.5 s ahead (after a slow detection, in a node) by tens
         of degrees. Frames a camera's period apart are predicted as before. SIFT's graph at 1×
         there: 512 and 542 frames posed (two runs) against 431 and 450, no more global
-        searches after a lost track (0 against 8–10 a run); in order nothing changes.
+        searches after a lost track (0 against 8–10 a run); in order over every frame nothing
+        changes.
     floor_rel_height : float
         Smallest horizontal and vertical σ, as a share of height (fixes' covariances are
         calibrated, but a window needs room).

@@ -184,12 +184,22 @@ def innovation(prior: Prior, T_world_cam: RigidTransform, covariance: FloatArray
     ``covariance`` is the measurement's 6×6 (`pose_refinement`); its x, y, z and rotation
     about world z are compared with the prior's, their covariances summed.
     """
+    difference, total = _against_prior(prior, T_world_cam, covariance)
+    return float(difference @ np.linalg.solve(total, difference))
+
+
+def _against_prior(prior: Prior, T_world_cam: RigidTransform, covariance: FloatArray
+                   ) -> tuple[FloatArray, FloatArray]:
+    """Return a measured pose's difference from the prior, and the difference's covariance.
+
+    The difference is in x, y, z (m) and yaw (rad); its 4×4 covariance is the prior's plus
+    the measurement's (of its 6×6, `pose_refinement`).
+    """
     difference = np.concatenate([T_world_cam.t - prior.T_world_cam.t,
                                  [math.radians(wrap_deg(heading_deg(T_world_cam)
                                                         - prior.yaw_deg))]])
     measured = np.asarray(covariance, np.float64)[np.ix_([0, 1, 2, 5], [0, 1, 2, 5])]
-    total = prior.covariance_xyz_yaw + measured
-    return float(difference @ np.linalg.solve(total, difference))
+    return difference, prior.covariance_xyz_yaw + measured
 
 
 @dataclass(frozen=True)
@@ -313,14 +323,10 @@ class Inflation:
     def learn(self, prior: Prior, T_world_cam: RigidTransform, covariance: FloatArray) -> None:
         """Add a fix made where ``prior`` (not inflated) predicted it; its 6×6 covariance."""
         C = np.asarray(covariance, np.float64)
-        d = T_world_cam.t - prior.T_world_cam.t
+        d, total = _against_prior(prior, T_world_cam, C)
         axis = float(np.clip(T_world_cam.R[:, 2] @ prior.T_world_cam.R[:, 2], -1.0, 1.0))
-        squared = np.array([d[0] ** 2 + d[1] ** 2, d[2] ** 2,
-                            math.radians(wrap_deg(heading_deg(T_world_cam) - prior.yaw_deg)) ** 2,
-                            math.acos(axis) ** 2])
-        stated = np.array([2 * prior.sigma_xy_m ** 2 + C[0, 0] + C[1, 1],
-                           prior.sigma_z_m ** 2 + C[2, 2],
-                           math.radians(prior.sigma_yaw_deg) ** 2 + C[5, 5],
+        squared = np.array([d[0] ** 2 + d[1] ** 2, d[2] ** 2, d[3] ** 2, math.acos(axis) ** 2])
+        stated = np.array([total[0, 0] + total[1, 1], total[2, 2], total[3, 3],
                            2 * math.radians(prior.sigma_tilt_deg) ** 2 + C[3, 3] + C[4, 4]])
         ratios = squared / stated
         weights = np.where(ratios > self._mean, 1.0 / self.model.widen_fixes,

@@ -15,16 +15,23 @@ float32 inlier_ratio       # inliers / matches (0 without matches)
 bool localized             # a metric pose was found
 string failure             # why not, if not localized; empty otherwise
 # The check that failed the frame, empty when localized: features, homography, decomposition
-# (the pipeline's stages), or an integrity check that a pose failed: covariance, spread,
-# uniqueness, uncertainty (feature_localizer.core.integrity).
+# (the pipeline's stages, feature_localizer.core.localizer.STAGE_CHECKS); an integrity check
+# that a pose failed: covariance, support, spread, blur, uniqueness, uncertainty
+# (feature_localizer.core.integrity.CHECKS); or, in flight mode, prior, window, gate, stamp,
+# repeat, track (feature_localizer.core.flight.FLIGHT_CHECKS).
 string check
 
 # How the frame was localized: frame (against the whole map), or flight mode's prior (windowed
 # by a prior), global (no prior yet: the whole map pyramid), lost (searching again after
-# failures) or track (the last detection's points followed into the frame); and where the prior came from (track, initial_pose, initialpose, with +imu or
-# +range when a sensor sharpened it; empty without a prior).
+# failures) or track (the last detection's points followed into the frame); and where the
+# prior came from (track, initial_pose, initialpose, with +imu or +range when a sensor
+# sharpened it; empty without a prior).
 string mode
 string prior_source
+# How many times the prior's standard deviations were widened by what the last fixes showed
+# of the track model's error (feature_localizer.core.prior.Inflation): horizontal position,
+# height, yaw, tilt; 1 where not widened or a sensor's replaced them, 0 without a prior.
+float32[4] prior_widening
 
 # Milliseconds per pipeline stage (0 for a stage that did not run).
 float32 detect_ms

@@ -396,3 +396,33 @@ def test_side_by_side_each_variant_gives_what_it_gives_alone(rendered_flight):
             'flight', tracking=TrackingConfig(background=True))))
     with pytest.raises(ValueError, match='mode'):
         Variant('sometimes')
+
+
+def test_a_shaking_flight_reports_how_much_its_prior_was_widened(rendered_flight, tmp_path):
+    """Each flight-mode frame's CSV row says how much the prior's σ were widened.
+
+    The flight line sums it up. The same path with a multirotor's jitter on top widens more.
+
+    (Shortened to 4 s, survey_30hz flies its lawn-mower eight times as fast: not smooth.)
+    """
+    import csv
+
+    command = shutil.which('feature-localizer')
+    widening = {}
+    for scenario in ('survey_30hz_shaky', 'survey_30hz'):
+        out = tmp_path / f'{scenario}.csv'
+        run = subprocess.run([command, 'evaluate', str(rendered_flight(scenario, 4.0)),
+                              '--algorithm', 'ORB', '--mode', 'flight', '--csv', str(out)],
+                             capture_output=True, text=True, timeout=600)
+        assert run.returncode == 0, run.stderr
+        with out.open() as stream:
+            rows = [row for row in csv.DictReader(stream) if row['prior_source']]
+        assert len(rows) > 100  # every frame after the first fix has a prior
+        widening[scenario] = np.array([[float(row[f'prior_widening_{axis}'])
+                                        for axis in ('xy', 'z', 'yaw', 'tilt')]
+                                       for row in rows])
+        assert widening[scenario].min() >= 1.0
+        assert ('prior σ widened' in run.stdout) == (widening[scenario].max() > 1.0)
+    shaky, fast = (np.median(widening[s], axis=0) for s in ('survey_30hz_shaky', 'survey_30hz'))
+    assert np.all(shaky[2:] > 1.2) and np.all(fast[2:] == 1.0)  # yaw and tilt: the jitter's
+    assert shaky[0] > fast[0]

@@ -18,6 +18,7 @@ from feature_localizer.core.flight import FlightConfig, FlightLocalizer, Hints
 from feature_localizer.core.ground_truth import heading_deg, pose_error, wrap_deg
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_index import level_scale_matrix, MapIndex
+from feature_localizer.core.pose_fusion import CHI2_6DOF_999, fused_pose
 from feature_localizer.core.prior import (
     given_prior,
     innovation,
@@ -194,6 +195,11 @@ def test_a_shaking_camera_widens_the_prediction_and_a_smooth_one_does_not():
     # quick to widen, slow to narrow: it settles above the plain mean's 2.4, below its cap
     assert 2.4 < xy < roomy.max_inflation and 2.4 < yaw < roomy.max_inflation
     assert z == pytest.approx(1.0)  # no shaking in height: its σ stays the model's
+    # the prediction says how much it was widened; a sensor's σ that replaces one is not
+    prior = shaking.predict(shaking.last_stamp + 1 / 30)
+    assert prior.widening == pytest.approx(tuple(shaking.inflation.factors))
+    sensed = prior.with_attitude(prior.T_world_cam.R, 0.5).with_height(prior.height_m, 1e-4)
+    assert sensed.widening == pytest.approx((xy, 1.0, yaw, 1.0))
     shaking.reset()  # a lost track: the vehicle still shakes
     assert shaking.inflation.factors[0] == pytest.approx(xy)
     _shaken_fixes(shaking, 5 * model.narrow_fixes, 0.0, 0.0, rng, start=400)
@@ -620,3 +626,41 @@ def test_the_global_search_stops_at_the_first_candidate_with_enough_inliers(scen
         assert outcome.mode == 'global' and outcome.localized
         error = pose_error(outcome.result.T_world_cam, truth)
         assert is_correct(error.position_rel_height, error.rotation_deg)
+
+
+def _perturbed(T, offset):
+    """``T`` moved by ``offset``: world metres, then a rotation vector about the world axes."""
+    turn, _ = cv2.Rodrigues(np.asarray(offset[3:], np.float64).reshape(3, 1))
+    return RigidTransform.from_rotation_translation(turn @ T.R, T.t + offset[:3])
+
+
+def test_two_estimates_of_a_pose_fuse_by_their_covariances():
+    """Fused estimates of a known pose have the errors their covariance states.
+
+    Monte Carlo: the fused errors' covariance is (C_a⁻¹ + C_b⁻¹)⁻¹, smaller than either's;
+    the distance is χ² with 6 degrees of freedom; estimates 10 σ apart are not consistent.
+    """
+    truth = nadir_camera_pose(1.0, -2.0, 3.0, 40.0)
+    rng = np.random.default_rng(5)
+    C_a = np.diag(np.square([0.02, 0.01, 0.03, 0.004, 0.002, 0.01]))
+    A = rng.normal(size=(6, 6))
+    C_b = 1e-5 * (A @ A.T + 0.5 * np.eye(6))  # correlated, of about the same size
+    errors, distances = [], []
+    for _ in range(3000):
+        T_a = _perturbed(truth, rng.multivariate_normal(np.zeros(6), C_a))
+        T_b = _perturbed(truth, rng.multivariate_normal(np.zeros(6), C_b))
+        fused = fused_pose(T_a, C_a, T_b, C_b)
+        rotation = fused.T_world_cam.R @ truth.R.T
+        errors.append(np.concatenate([fused.T_world_cam.t - truth.t, 0.5 * np.array([
+            rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
+            rotation[1, 0] - rotation[0, 1]])]))
+        distances.append(fused.distance)
+    expected = np.linalg.inv(np.linalg.inv(C_a) + np.linalg.inv(C_b))
+    assert fused.covariance == pytest.approx(expected, rel=1e-6, abs=1e-12)
+    measured = np.cov(np.array(errors).T)
+    assert np.sqrt(np.diag(measured)) == pytest.approx(np.sqrt(np.diag(expected)), rel=0.06)
+    assert np.all(np.diag(expected) < np.minimum(np.diag(C_a), np.diag(C_b)))
+    assert np.mean(distances) == pytest.approx(6.0, rel=0.06)
+    assert np.mean(np.array(distances) <= CHI2_6DOF_999) > 0.995
+    apart = fused_pose(truth, C_a, _perturbed(truth, 10 * np.sqrt(np.diag(C_a))), C_a)
+    assert not apart.consistent

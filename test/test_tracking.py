@@ -251,6 +251,10 @@ def test_tracked_frames_are_as_right_as_detected_ones_and_reanchor_at_the_minimu
                 anchor_covariance = covariance.covariance
             errors.append(error.position_rel_height)
         results[tracking is not None] = (modes, np.sqrt(np.mean(np.square(errors))))
+        # each re-anchor on a track fuses its pose with the points' (not the first fix's,
+        # nor the one after the gap, which dropped the points)
+        reanchors = [k for k in range(1, 16) if modes[k] != 'track' and k != 12]
+        assert flight.counts.anchors_fused == (len(reanchors) if tracking else 0)
     detected_modes, detected_rmse = results[False]
     tracked_modes, tracked_rmse = results[True]
     assert 'track' not in detected_modes
@@ -378,36 +382,40 @@ def test_points_that_leave_the_view_do_not_count_as_lost(scene):
     assert points.active and points.wants_anchor  # caller drops them or tries the next frame
 
 
-def test_points_that_thin_out_frame_by_frame_ask_for_a_re_anchor_and_are_not_lost(scene):
-    """A blank strip that widens by a sixth of the frame each frame (a blur, a shadow).
+def test_points_a_frame_hides_are_tried_again_in_the_next_and_come_back(scene):
+    """A blank strip that widens by a sixth of the frame each frame (a blur, a shadow), then goes.
 
-    The points under it fail the forward–backward check and are dropped for good. Each
-    frame keeps most of the points it was given, so none is lost; once fewer than
-    `TrackingConfig.min_kept_share` (0.4) of the anchored points in view are left, a
-    re-anchor is due, and until then it is not. The points that are followed stay exact.
+    The points under it fail the forward–backward check in those frames, but they are tracked
+    from the anchor, not from the last frame, so they are kept and tried again: once the strip
+    is gone they all follow. No re-anchor falls due while more than
+    `TrackingConfig.min_kept_share` (0.2) follow; a frame that hides more is missed (None),
+    with a re-anchor due, and the next frame is followed from the same anchor. The points that
+    are followed stay exact.
     """
     frame_xy = np.random.default_rng(11).uniform([20, 20], [730, 460], size=(300, 2))
-    frames = [scene.renderer.render(_pose(scene, k)) for k in range(5)]
+    frames = [scene.renderer.render(_pose(scene, k)) for k in range(8)]
     points = AnchoredPoints(TrackingConfig(reanchor_every=100))
     points.anchor(frames[0], frame_xy, scene.map_view.homography_from(_pose(scene, 0),
                                                                       scene.camera.K))
     width = frames[0].shape[1]
     shares, due = [], []
-    for k in range(1, 5):  # a sixth, a third, half, two thirds blank
+    for k, blank in enumerate((1, 2, 3, 4, 0, 5.5, 0), start=1):  # sixths of the frame
         frame = frames[k].copy()
-        frame[:, :k * width // 6] = int(frames[k].mean())  # its mean: the gain stays
+        frame[:, :int(blank * width / 6)] = int(frames[k].mean())  # its mean: the gain stays
         followed = points.follow(frame, scene.map_view.homography_from(_pose(scene, k),
                                                                          scene.camera.K))
-        assert followed is not None, k  # never lost
+        due.append(points.wants_anchor)
+        if followed is None:
+            shares.append(0.0)
+            continue
         tracked_xy, map_xy = followed
         error = np.linalg.norm(tracked_xy - _true_frame_xy(scene, _pose(scene, k), map_xy),
                                axis=1)
         assert np.median(error) < 0.1, k
         shares.append(len(tracked_xy) / len(frame_xy))
-        due.append(points.wants_anchor)
-    assert np.all(np.diff(shares) < 0)  # thinning
-    assert due == [share < 0.4 for share in shares]  # due once under the share, not before
-    assert due[-1] and not due[0]
+    assert np.all(np.diff(shares[:4]) < 0) and shares[3] < 0.5  # hidden, more and more
+    assert shares[4] > 0.95 and shares[6] > 0.95  # back once the strip is gone
+    assert shares[5] == 0.0 and due == [False] * 5 + [True, True]  # a frame missed: re-anchor
 
 
 def _probe(constants, settings):

@@ -64,6 +64,7 @@ from feature_localizer.core.map_index import (
     shrink,
 )
 from feature_localizer.core.matching import DescriptorMatcher, MatcherConfig
+from feature_localizer.core.pose_fusion import fused_pose
 from feature_localizer.core.prior import innovation, MotionModel, Prior, PriorError, TrackPredictor
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 from feature_localizer.core.tracking import AnchoredPoints, is_trackable_step, TrackingConfig
@@ -232,6 +233,9 @@ class FlightCounts:
     dropped: dict[str, int] = field(default_factory=dict)
     #: Times the stream's time line started again (`OUT_OF_ORDER_S`): the track was dropped.
     time_jumps: int = 0
+    #: Anchors whose pose was fused with the old points' pose of the same frame
+    #: (`FlightLocalizer._anchor`).
+    anchors_fused: int = 0
 
     def refuse(self, reason: str) -> None:
         """Count a refused prior or hint."""
@@ -266,6 +270,8 @@ class FlightLocalizer:
         self._points = (AnchoredPoints(self.config.tracking) if self.config.tracking is not None
                         else None)
         self._anchor_covariance: FloatArray | None = None  # the anchoring fix's
+        #: the frame a background re-anchor detects, as the points tracked it (`_anchor`)
+        self._tracked_for_background: FlightResult | None = None
         self._background: BackgroundDetection[tuple[ImageArray, Prior], FlightResult] = (
             BackgroundDetection(_detector_in_process, self._detection_constants()))
         self._last_frame: tuple[float, ImageArray] | None = None  # stamp, frame
@@ -291,6 +297,7 @@ class FlightLocalizer:
         self._failures = 0
         self._lost = False
         self._background.cancel()
+        self._tracked_for_background = None
         if self._points is not None:
             self._points.reset()
 
@@ -370,7 +377,15 @@ class FlightLocalizer:
             if tracked is not None:
                 self.counts.reanchor_tracked += 1
                 return _timed_after(outcome, tracked)
-        self._anchor(frame, outcome)
+        tracked = None
+        if (streamed and prior is not None and outcome.localized and points is not None
+                and points.wants_anchor and not points.config.background):
+            timer = StageTimer()
+            followed = self._followed(to_gray_uint8(frame), prior, predicted or prior, timer)
+            tracked = None if followed is None else followed[0]
+            outcome = _timed_after(FlightResult(LocalizationResult(0, timings_ms=timer.ms),
+                                                outcome.mode), outcome)
+        self._anchor(frame, outcome, tracked)
         return outcome
 
     def _screened(self, frame: ImageArray, stamp: float) -> FlightResult | None:
@@ -454,9 +469,11 @@ class FlightLocalizer:
             return None
         if points.wants_anchor and not points.config.background:
             return None  # a re-anchor due: detect (`_detected` tracks the frame if that fails)
-        if (points.config.background and points.wants_anchor_soon
-                and not self._background.pending):
+        started = (points.config.background and points.wants_anchor_soon
+                   and not self._background.pending)
+        if started:
             self._background.start((frame, prior), self._detection_settings())
+            self._tracked_for_background = None
         timer = StageTimer()
         gray = to_gray_uint8(frame)
         followed = self._followed(gray, prior, predicted or prior, timer)
@@ -482,6 +499,8 @@ class FlightLocalizer:
             points.reset()
             return None
         points.keep_inliers(inlier_mask, outcome.result.spread)
+        if started:
+            self._tracked_for_background = outcome
         return outcome
 
     def _followed(self, gray: NDArray[np.uint8], prior: Prior, warp_prior: Prior,
@@ -520,8 +539,15 @@ class FlightLocalizer:
         return (3.0 * prior.sigma_xy_m / prior.height_m
                 * self.localizer.frame_camera.mean_focal_px)
 
-    def _anchor(self, frame: ImageArray, outcome: FlightResult) -> None:
+    def _anchor(self, frame: ImageArray, outcome: FlightResult,
+                tracked: FlightResult | None = None) -> None:
         """Anchor the track on a fix's inliers.
+
+        The points' map pixels are where the fix's pose puts them, fused with ``tracked``,
+        the old points' pose of the same frame, when both are fixes that agree
+        (`pose_fusion.fused_pose`): a tracked frame carries its anchor's error, and the old
+        anchor's, carried by the points, is independent of the new detection's. The anchor's
+        covariance stays the detection's.
 
         A global search's anchors provisionally (`tracking.AnchoredPoints.anchor`): matched
         without a prior, against a whole level, it is rougher than a windowed detection, so
@@ -540,8 +566,16 @@ class FlightLocalizer:
             return
         limit = points.config.max_anchor_sigma_rel_height * float(result.T_world_cam.t[2])
         weak = protection_level(result.covariance.covariance[:3, :3], 1.0) > limit
-        points.anchor(to_gray_uint8(frame), frame_xy[inliers],
-                      self._homography_at(result.T_world_cam),
+        T_world_cam = result.T_world_cam
+        other = None if tracked is None else tracked.result
+        if (other is not None and other.localized and other.T_world_cam is not None
+                and other.covariance is not None):
+            fusion = fused_pose(T_world_cam, result.covariance.covariance, other.T_world_cam,
+                                other.covariance.covariance)
+            if fusion.consistent:
+                T_world_cam = fusion.T_world_cam
+                self.counts.anchors_fused += 1
+        points.anchor(to_gray_uint8(frame), frame_xy[inliers], self._homography_at(T_world_cam),
                       provisional=outcome.mode != 'prior' or weak)
         self._anchor_covariance = result.covariance.covariance
 
@@ -564,9 +598,10 @@ class FlightLocalizer:
         if done is None or self._points is None:
             return False
         (frame, _), outcome = done
+        tracked, self._tracked_for_background = self._tracked_for_background, None
         if outcome.localized:
             self.counts.reanchored += 1
-            self._anchor(frame, outcome)
+            self._anchor(frame, outcome, tracked)
             return True
         self.counts.reanchor_failed += 1
         if outcome.result.check == 'gate':

@@ -70,6 +70,9 @@ class Prior:
     #: Where it came from: ``track``, ``initial_pose``, ``truth+error`` (experiments), with
     #: ``+imu`` / ``+range`` when a sensor refined it.
     source: str = 'track'
+    #: How many times `Inflation` widened the track model's σ of horizontal position, height,
+    #: yaw and tilt (1: not at all, or a sensor's σ replaced the model's).
+    widening: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
         """Refuse a prior nobody can use."""
@@ -118,7 +121,7 @@ class Prior:
             RigidTransform.from_rotation_translation(R, np.zeros(3))))) @ R
         return replace(self, T_world_cam=RigidTransform.from_rotation_translation(
             turned, self.T_world_cam.t), sigma_tilt_deg=sigma_tilt_deg,
-            source=self._with_source('imu'))
+            source=self._with_source('imu'), widening=(*self.widening[:3], 1.0))
 
     def with_height(self, height_m: float, sigma_m: float) -> Prior:
         """Return the same prior at a measured height (a rangefinder's), if that is sharper."""
@@ -127,7 +130,8 @@ class Prior:
         t = self.T_world_cam.t.copy()
         t[2] = height_m
         return replace(self, T_world_cam=RigidTransform.from_rotation_translation(
-            self.T_world_cam.R, t), sigma_z_m=sigma_m, source=self._with_source('range'))
+            self.T_world_cam.R, t), sigma_z_m=sigma_m, source=self._with_source('range'),
+            widening=(self.widening[0], 1.0, *self.widening[2:]))
 
     def _with_source(self, sensor: str) -> str:
         return self.source if sensor in self.source.split('+') else f'{self.source}+{sensor}'
@@ -340,7 +344,8 @@ class Inflation:
             return prior
         return replace(prior, sigma_xy_m=prior.sigma_xy_m * xy, sigma_z_m=prior.sigma_z_m * z,
                        sigma_yaw_deg=prior.sigma_yaw_deg * yaw,
-                       sigma_tilt_deg=prior.sigma_tilt_deg * tilt)
+                       sigma_tilt_deg=prior.sigma_tilt_deg * tilt,
+                       widening=(float(xy), float(z), float(yaw), float(tilt)))
 
 
 class TrackPredictor:

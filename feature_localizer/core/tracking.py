@@ -51,12 +51,21 @@ class TrackingConfig:
         puts inside it (a point that left the view was not lost by the tracker); with fewer,
         the frame is not tracked (`flight.FlightLocalizer` detects it in order and drops the
         points; re-anchoring in the background, it fails the frame alone and goes on from the
-        same anchor). Points that fail are dropped for good, so a track thins out under
-        blur: once fewer than this share of all the anchored points in view are left, a
-        re-anchor is due (`wants_anchor`) and the frame is still tracked. When that share
-        dropped the points (before 2026-12-24), SIFT lost them 65 times in 900 frames of
-        survey_30hz_shaky, each a detection in the foreground of a node, against 3 since; in
-        order, tracked RMSE 0.102 against 0.114 % of height.
+        same anchor). A point that fails in a frame (a blur, a shadow) is tried again in the
+        next: each frame is tracked from the anchor, so nothing of the frame before is
+        needed. Only a homography's outliers are dropped; once fewer than this share of all
+        the anchored points in view are left, a re-anchor is due (`wants_anchor`) and the
+        frame is still tracked. Until 2026-12-24 a point that failed once was dropped for
+        good, at 0.4: a shaking camera's blurred frames thinned the track in a few frames.
+        Side by side in order (2026-12-24; frames tracked, and their position RMSE against
+        the same frames detected): meadow_30hz_shaky, SIFT, 636 → 841 tracked, 2.9 → 7.7 ×
+        frame mode; ORB 742 → 860; survey_30hz_shaky, SIFT 791 → 846, ORB 812 → 851. Kept,
+        at 0.4, ORB on the meadow tracked 794; at 0.3, 839. The frames where only 20–40 %
+        follow are blurred and tracked less accurately (SIFT on survey_30hz_shaky, tracked
+        against their anchor: 0.06 % of height apart with 200–400 inliers, 0.16 with
+        120–200, 0.34 with 60–120): tracked RMSE 0.106 → 0.148 % there, 1.6 → 2.2 × the same
+        frames detected. They are posed with their wider covariance, where at 0.4 a node
+        gave them no pose (`flight.FlightLocalizer._tracked`).
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
@@ -124,7 +133,7 @@ class TrackingConfig:
 
     reanchor_every: int = 60
     min_points: int = 30
-    min_kept_share: float = 0.4
+    min_kept_share: float = 0.2
     forward_backward_px: float = 0.5
     window_px: int = 11
     pyramid_levels: int = 2
@@ -193,14 +202,15 @@ def is_trackable_step(T_last: RigidTransform, T_next: RigidTransform,
 
 
 class AnchoredPoints:
-    """The points of the last anchor still tracked: frame pixels now, map pixels for good.
+    """The points of the last anchor: frame pixels in the last frame, map pixels for good.
 
     Each frame is tracked from the anchor frame itself, not from the frame before: the anchor
     is warped by the frame's prediction (anchor → frame), so Lucas–Kanade measures only the
     prediction's error, and rotation or scale that built up since the anchor is taken out by
     the warp. A point's error is therefore one tracking error against the anchor, not a sum
     over the frames in between. A warp serves the next frames too while what is left between
-    it and their prediction is nearly a shift (`TrackingConfig.max_rewarp_distortion`).
+    it and their prediction is nearly a shift (`TrackingConfig.max_rewarp_distortion`). A
+    point that misses a frame is tried again in the next (`TrackingConfig.min_kept_share`).
     """
 
     def __init__(self, config: TrackingConfig | None = None) -> None:
@@ -212,6 +222,7 @@ class AnchoredPoints:
         self._to_last: FloatArray | None = np.eye(3)  # anchor → last tracked (`_anchor_to_last`)
         self._anchor_to_map = np.eye(3)
         self._anchored_xy = np.zeros((0, 2), np.float64)  # every point the anchor kept
+        self._seen = np.zeros(0, np.bool_)  # which points followed into the last tracked frame
         self._since_anchor = 0
         self._first_spread: float | None = None
         self._due = False
@@ -283,6 +294,7 @@ class AnchoredPoints:
         self._to_last = np.eye(3)
         self._anchor_to_map = np.asarray(frame_to_map, np.float64)
         self._anchored_xy = self._anchor_xy.copy()
+        self._seen = np.ones(len(self._anchor_xy), np.bool_)
         self._since_anchor = 0
         self._first_spread = None
         self._due = provisional
@@ -314,6 +326,7 @@ class AnchoredPoints:
         self._to_last = np.eye(3)
         self._anchor_to_map = np.eye(3)
         self._anchored_xy = np.zeros((0, 2), np.float64)
+        self._seen = np.zeros(0, np.bool_)
         self._since_anchor = 0
         self._first_spread = None
         self._due = False
@@ -392,12 +405,11 @@ class AnchoredPoints:
         moved, keep, thinned = followed
         self._due = self._due or thinned
         self._to_last = None  # fitted when a frame comes without a prediction
-        self._anchor_xy = self._anchor_xy[keep]
-        self._map_xy = self._map_xy[keep]
-        self._frame_xy = moved[keep]
+        self._frame_xy[keep] = moved[keep]
+        self._seen = keep  # a point that missed this frame is tried again in the next
         self._since_anchor += 1
         self._motion_px = percentile_95(np.linalg.norm(moved[keep] - predicted[keep], axis=1))
-        return self._frame_xy.copy(), self._map_xy.copy()
+        return self._frame_xy[self._seen].copy(), self._map_xy[self._seen].copy()
 
     def _missed_beyond_reach(self) -> bool:
         """Whether the last tracked frame's prediction missed by more than the pyramid holds.
@@ -460,7 +472,8 @@ class AnchoredPoints:
         the points are degenerate (on one line): there is then no homography to warp by.
         """
         if self._to_last is None:
-            fitted: NDArray[Any] | None = cv2.findHomography(self._anchor_xy, self._frame_xy,
+            fitted: NDArray[Any] | None = cv2.findHomography(self._anchor_xy[self._seen],
+                                                             self._frame_xy[self._seen],
                                                              0)[0]
             # None for degenerate points (OpenCV returns it, though typed otherwise)
             if fitted is None:
@@ -522,7 +535,7 @@ class AnchoredPoints:
         `TrackingConfig.min_spread_share` of the first tracked frame's, the next frame is
         detected.
         """
-        if self._anchor_gray is None or len(mask) != len(self._frame_xy):
+        if self._anchor_gray is None or len(mask) != int(self._seen.sum()):
             return
         if int(np.sum(mask)) < self.config.min_points:
             self.reset()
@@ -533,9 +546,12 @@ class AnchoredPoints:
             share = spread / self._first_spread if self._first_spread > 0 else 1.0
             self._due = self._due or share < self.config.min_spread_share
             self._soon = self._soon or share < (1.0 + self.config.min_spread_share) / 2
-        self._anchor_xy = self._anchor_xy[mask]
-        self._map_xy = self._map_xy[mask]
-        self._frame_xy = self._frame_xy[mask]
+        live = np.ones(len(self._seen), np.bool_)
+        live[np.flatnonzero(self._seen)[~np.asarray(mask, np.bool_)]] = False  # outliers go
+        self._anchor_xy = self._anchor_xy[live]
+        self._map_xy = self._map_xy[live]
+        self._frame_xy = self._frame_xy[live]
+        self._seen = self._seen[live]
 
 
 #: Share of `AnchoredPoints.reach_px` Lucas–Kanade recovers from reliably: on the orthophoto it

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import os
 from pathlib import Path
 
+import numpy as np
+
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.prior import Prior
@@ -72,8 +74,11 @@ class DatasetEvaluation:
                             f" (failed {counts.get('background_reanchor_failed', 0)})"
                             if counts.get('reanchored_in_background')
                             or counts.get('background_reanchor_failed') else '')
+                         + (f"; anchors fused with the track {counts['anchors_fused']}"
+                            if counts.get('anchors_fused') else '')
                          + (f"; refused: {', '.join(f'{k} ×{v}' for k, v in refused.items())}"
-                            if refused else ''))
+                            if refused else '')
+                         + _widening(report))
         return lines
 
     def warnings(self) -> list[str]:
@@ -134,3 +139,14 @@ def write_outputs(evaluation: DatasetEvaluation, paths: OutputPaths) -> list[Pat
 
     return write_plots(paths.plots, evaluation.reports, evaluation.inputs.map_view,
                        evaluation.name)
+
+
+def _widening(report: AlgorithmReport) -> str:
+    """``; prior σ widened …``: the median and largest `FrameRecord.prior_widening`, or ''."""
+    widened = np.array([f.prior_widening for f in report.frames if f.prior_widening is not None])
+    if not widened.size or widened.max() <= 1.0:
+        return ''
+    median, most = ('/'.join(f'{v:.1f}' for v in row)
+                    for row in (np.median(widened, axis=0), widened.max(axis=0)))
+    return (f'; prior σ widened ×{median} in median, ×{most} at most '
+            '(horizontal position/height/yaw/tilt)')

@@ -48,6 +48,9 @@ DEFAULT_ALGORITHMS = ('SIFT', 'SURF', 'USURF', 'ORB', 'AKAZE', 'BRISK')
 Progress = Callable[[int, int], None]
 #: How the failure of a frame whose message does not decode begins.
 UNDECODABLE = 'undecodable frame'
+#: The per-frame CSV's columns of `FrameRecord.prior_widening`.
+WIDENING_COLUMNS = ('prior_widening_xy', 'prior_widening_z', 'prior_widening_yaw',
+                    'prior_widening_tilt')
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,9 @@ class FrameRecord:
     mode: str | None = None
     #: Where the frame's prior came from (`prior.Prior.source`), None without one.
     prior_source: str | None = None
+    #: How many times the prior's σ were widened (`prior.Prior.widening`: horizontal
+    #: position, height, yaw, tilt), None without a prior.
+    prior_widening: tuple[float, float, float, float] | None = None
     T_world_est: RigidTransform | None = field(default=None, repr=False)
     T_world_true: RigidTransform | None = field(default=None, repr=False)
 
@@ -103,20 +109,21 @@ class FrameRecord:
                 'localized', 'position_error_m', 'position_error_rel_height', 'yaw_error_deg',
                 'tilt_error_deg', 'rotation_error_deg', 'position_error_xyz_m', 'covariance',
                 'position_nees', 'ms', 'stage_ms', 'failure', 'check', 'inlier_spread',
-                'mode', 'prior_source')
+                'mode', 'prior_source', 'prior_widening')
         document = {key: getattr(self, key) for key in keys}
-        if self.position_error_xyz_m is not None:
-            document['position_error_xyz_m'] = list(self.position_error_xyz_m)
+        for key in ('position_error_xyz_m', 'prior_widening'):
+            if document[key] is not None:
+                document[key] = list(document[key])
         return document
 
     def csv_row(self) -> dict[str, Any]:
         """Return the per-frame CSV row: the JSON object with σ of x, y, z and yaw flat."""
         row = {k: v for k, v in self.document().items()
-               if k not in ('covariance', 'position_error_xyz_m', 'stage_ms')}
-        sigmas = self.sigmas()
-        for name, value in zip(('sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg'),
-                               sigmas or (None,) * 4, strict=True):
-            row[name] = value
+               if k not in ('covariance', 'position_error_xyz_m', 'stage_ms', 'prior_widening')}
+        flat = (('sigma_x_m', 'sigma_y_m', 'sigma_z_m', 'sigma_yaw_deg'), self.sigmas()), (
+            WIDENING_COLUMNS, self.prior_widening)
+        for names, values in flat:
+            row.update(zip(names, values or (None,) * 4, strict=True))
         return row
 
     def sigmas(self) -> tuple[float, float, float, float] | None:
@@ -435,6 +442,7 @@ class _VariantRun:
                                 'reanchored_in_background': counts.reanchored,
                                 'background_reanchor_failed': counts.reanchor_failed,
                                 'reanchor_failed_tracked': counts.reanchor_tracked,
+                                'anchors_fused': counts.anchors_fused,
                                 'refused': dict(counts.refused | hints.refused)})
 
 
@@ -548,6 +556,8 @@ def _record(index: int, stamp: float, result: LocalizationResult,
         failure=result.failure, check=result.check, inlier_spread=result.spread,
         mode=None if outcome is None else outcome.mode,
         prior_source=None if outcome is None or outcome.prior is None else outcome.prior.source,
+        prior_widening=None if outcome is None or outcome.prior is None
+        else outcome.prior.widening,
         T_world_est=result.T_world_cam, T_world_true=T_true)
 
 

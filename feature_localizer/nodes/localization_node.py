@@ -215,7 +215,8 @@ SENSOR_HORIZON_S = 2.0
 FLIGHT_COUNTERS = {'gated': 'fixes gated', 'time_jumps': 'frame time jumps back',
                    'track_lost': 'tracks lost', 'track_failed': 'tracked frames failed',
                    'reanchored': 're-anchors taken', 'reanchor_failed': 're-anchors failed',
-                   'reanchor_tracked': 're-anchors failed, tracked on'}
+                   'reanchor_tracked': 're-anchors failed, tracked on',
+                   'anchors_fused': 'anchors fused with the track'}
 
 
 @dataclass
@@ -619,6 +620,7 @@ class LocalizationNode(Node):
         stats.mode = 'frame' if outcome is None else outcome.mode
         if outcome is not None and outcome.prior is not None:
             stats.prior_source = outcome.prior.source
+            stats.prior_widening = [float(v) for v in outcome.prior.widening]
         stats.features_map, stats.features_frame = result.features_map, result.features_frame
         stats.matches, stats.inliers = result.matches_ratio, result.inliers
         stats.inlier_ratio = float(result.inlier_ratio)

@@ -364,7 +364,9 @@ class FlightLocalizer:
         and failed (a blurred or bare frame) does not cost a ``streamed`` frame: its points
         are followed into it after all, the track goes on from its anchor
         (`tracking.AnchoredPoints.settle`, counted), and the frame's times are the
-        detection's and the tracking's, stage by stage (`_timed_after`).
+        detection's and the tracking's, stage by stage (`_timed_after`). One that gave a fix
+        follows the old points into the frame too, and the new anchor takes the two poses
+        fused (`_anchor`); the frame's outcome is the detection's, its times both.
         """
         outcome = (self._with_prior(frame, prior) if prior is not None
                    else self._global(frame, hints))

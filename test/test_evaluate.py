@@ -422,7 +422,7 @@ def test_a_shaking_flight_reports_how_much_its_prior_was_widened(rendered_flight
                                         for axis in ('xy', 'z', 'yaw', 'tilt')]
                                        for row in rows])
         assert widening[scenario].min() >= 1.0
-        assert ('prior σ widened' in run.stdout) == (widening[scenario].max() > 1.0)
+        assert ('prior σ widened' in run.stdout) == (widening[scenario].max() >= 1.05)
     shaky, fast = (np.median(widening[s], axis=0) for s in ('survey_30hz_shaky', 'survey_30hz'))
     assert np.all(shaky[2:] > 1.2) and np.all(fast[2:] == 1.0)  # yaw and tilt: the jitter's
     assert shaky[0] > fast[0]

@@ -33,6 +33,9 @@ from feature_localizer.evaluation.run import (
 )
 from feature_localizer.io.dataset import load_dataset
 
+#: The least widening of a prior's σ (`prior.Prior.widening`) the flight line reports.
+SHOWN_WIDENING = 1.05
+
 
 @dataclass(frozen=True)
 class DatasetEvaluation:
@@ -142,9 +145,12 @@ def write_outputs(evaluation: DatasetEvaluation, paths: OutputPaths) -> list[Pat
 
 
 def _widening(report: AlgorithmReport) -> str:
-    """``; prior σ widened …``: the median and largest `FrameRecord.prior_widening`, or ''."""
+    """``; prior σ widened …``: the median and largest `FrameRecord.prior_widening`.
+
+    Or '' when no σ was widened by `SHOWN_WIDENING` or more (the line gives one decimal).
+    """
     widened = np.array([f.prior_widening for f in report.frames if f.prior_widening is not None])
-    if not widened.size or widened.max() <= 1.0:
+    if not widened.size or widened.max() < SHOWN_WIDENING:
         return ''
     median, most = ('/'.join(f'{v:.1f}' for v in row)
                     for row in (np.median(widened, axis=0), widened.max(axis=0)))

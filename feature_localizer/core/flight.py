@@ -378,15 +378,14 @@ class FlightLocalizer:
             tracked = self._tracked(frame, stamp, prior, predicted)
             if tracked is not None:
                 self.counts.reanchor_tracked += 1
-                return _timed_after(outcome, tracked)
+                return _timed_after(outcome.result.timings_ms, tracked)
         tracked = None
         if (streamed and prior is not None and outcome.localized and points is not None
                 and points.wants_anchor and not points.config.background):
             timer = StageTimer()
             followed = self._followed(to_gray_uint8(frame), prior, predicted or prior, timer)
             tracked = None if followed is None else followed[0]
-            outcome = _timed_after(FlightResult(LocalizationResult(0, timings_ms=timer.ms),
-                                                outcome.mode), outcome)
+            outcome = _timed_after(timer.ms, outcome)
         self._anchor(frame, outcome, tracked)
         return outcome
 
@@ -939,10 +938,10 @@ def _track_at_fault(outcome: FlightResult) -> bool:
     return not outcome.localized and outcome.result.check not in FRAME_FAULTS
 
 
-def _timed_after(first: FlightResult, then: FlightResult) -> FlightResult:
-    """Return ``then`` with the times of ``first``, which ran before it, added stage by stage."""
+def _timed_after(first_ms: dict[str, float], then: FlightResult) -> FlightResult:
+    """Return ``then`` with the stage times ``first_ms`` of other work added stage by stage."""
     timings = dict(then.result.timings_ms)
-    for stage, ms in first.result.timings_ms.items():
+    for stage, ms in first_ms.items():
         timings[stage] = timings.get(stage, 0.0) + ms
     return replace(then, result=replace(then.result, timings_ms=timings))
 

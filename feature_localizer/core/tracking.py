@@ -69,12 +69,21 @@ class TrackingConfig:
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
-        Side of Lucas–Kanade's window, pixels. 11 rather than OpenCV's 21: the warp of the
-        anchor by the prediction leaves motion of a pixel or less. Side by side on four
-        flights (2026-12-20), against 15: ORB's tracked RMSE 0.106 against 0.123 % of height
-        on survey_30hz, 0.235 against 0.320 on envelope, 0.054 against 0.052 on
-        hover_rotate; SIFT's 0.036 against 0.044, 0.098 against 0.091, 0.020 against 0.016;
-        a tracked frame 2–15 % faster (ORB on survey_30hz: 7.6 against 8.3 ms, median).
+        Side of Lucas–Kanade's window, pixels. 15 rather than OpenCV's 21: the warp of the
+        anchor by the prediction leaves motion of a pixel or less. From 2026-12-20 to
+        2026-12-25 it was 11 (then more accurate than 15 on survey_30hz and envelope, and
+        2–15 % faster); since a point that misses a frame is tried again in the next and the
+        re-anchors are fused with the track, 15 is the more accurate on the shaking flights,
+        whose blurred frames 11 px follow with few points. Side by side in order
+        (2026-12-25; tracked RMSE, % of height, against the same frames detected, 11 → 15):
+        SIFT survey_30hz_shaky 0.141 → 0.097 (2.06 → 1.36 ×), meadow_30hz_shaky 0.315 →
+        0.234 (1.72 → 1.24 ×), survey_30hz 0.037 → 0.034, hover_rotate 0.022 → 0.015,
+        envelope 0.101 → 0.105; ORB 0.106 → 0.127, 0.282 → 0.218, 0.080 → 0.064, 0.039 →
+        0.031, 0.128 → 0.143. 17 was more accurate still on four of those ten, but not on
+        survey_30hz with SIFT (0.048, 1.72 ×), and costs Lucas–Kanade another 28 %; 13 was
+        between the two. The cost of 15: ORB flight mode over survey_30hz 5 % fewer
+        frames/s (255.7 → 242.7, median of four alternating runs), over meadow_30hz_shaky
+        18 % (160.4 → 132.0).
     pyramid_levels : int
         Most levels of its image pyramid above the frame. A frame is tracked on the fewest
         whose reach (`AnchoredPoints.reach_px`) is `motion_margin` times the motion the last
@@ -110,8 +119,8 @@ class TrackingConfig:
         warp and the frame's prediction is a shift (at most ``max_rewarp_shift_px`` pixels,
         so that their mean brightness still compares) with a local distortion (turn, scale,
         shear: the spectral norm of its Jacobian less the identity, at the frame's corners
-        and centre) of at most ``max_rewarp_distortion``: 0.02 moves the edge of an 11 px
-        window by 0.11 px on any pyramid level. Lucas–Kanade then starts each point at its
+        and centre) of at most ``max_rewarp_distortion``: 0.02 moves the edge of a 15 px
+        window by 0.15 px on any pyramid level. Lucas–Kanade then starts each point at its
         predicted place, from where the anchor's content is in that warp
         (`AnchoredPoints.follow`). 0: the anchor is warped for every frame. Side by side
         (ORB, 2026-12-24), against warping every frame: survey_30hz 5.97 against 5.44 ×
@@ -135,7 +144,7 @@ class TrackingConfig:
     min_points: int = 30
     min_kept_share: float = 0.2
     forward_backward_px: float = 0.5
-    window_px: int = 11
+    window_px: int = 15
     pyramid_levels: int = 2
     motion_margin: float = 3.0
     max_scale_step: float = 0.1
@@ -554,8 +563,9 @@ class AnchoredPoints:
         self._seen = self._seen[live]
 
 
-#: Share of `AnchoredPoints.reach_px` Lucas–Kanade recovers from reliably: on the orthophoto it
-#: kept ≥ 90 % of the points up to about 12 px off on 2 levels (reach 22 px), 60 % at 25 px.
+#: Share of `AnchoredPoints.reach_px` Lucas–Kanade recovers from reliably: on the orthophoto,
+#: with an 11 px window, it kept ≥ 90 % of the points up to about 12 px off on 2 levels (reach
+#: 22 px), 60 % at 25 px.
 #: A frame after one whose prediction missed by more is measured first (`image_motion`).
 #: Side by side on survey_30hz_shaky (SIFT, 2026-12-24): at 2/3 39.5 frames/s, 787 frames
 #: tracked; at 1/3 43.9 and 802; only after a failed pass, 32.1 and 749. On survey_30hz 2/3

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from feature_localizer.core.flight import FLIGHT_COUNTERS
 from feature_localizer.core.ground_truth import read_tum
 from feature_localizer.io.dataset import load_dataset
 from feature_localizer.sim.scenario import load_scenario
@@ -402,6 +403,7 @@ def test_a_shaking_flight_reports_how_much_its_prior_was_widened(rendered_flight
     """Each flight-mode frame's CSV row says how much the prior's σ were widened.
 
     The flight line sums it up. The same path with a multirotor's jitter on top widens more.
+    The line also gives each of flight mode's counters that counted, as the JSON has them.
 
     (Shortened to 4 s, survey_30hz flies its lawn-mower eight times as fast: not smooth.)
     """
@@ -411,10 +413,18 @@ def test_a_shaking_flight_reports_how_much_its_prior_was_widened(rendered_flight
     widening = {}
     for scenario in ('survey_30hz_shaky', 'survey_30hz'):
         out = tmp_path / f'{scenario}.csv'
+        document = tmp_path / f'{scenario}.json'
         run = subprocess.run([command, 'evaluate', str(rendered_flight(scenario, 4.0)),
-                              '--algorithm', 'ORB', '--mode', 'flight', '--csv', str(out)],
+                              '--algorithm', 'ORB', '--mode', 'flight', '--csv', str(out),
+                              '--json', str(document)],
                              capture_output=True, text=True, timeout=600)
         assert run.returncode == 0, run.stderr
+        summary = json.loads(document.read_text())
+        line = next(text for text in run.stdout.splitlines() if 'frames by mode' in text)
+        for counter in FLIGHT_COUNTERS:
+            count = summary[counter.key]
+            assert (f'; {counter.label} {count}' in line) == (count > 0), (counter, line)
+        assert summary['anchors_fused'] > 0  # a re-anchor on a track: one counter that counts
         with out.open() as stream:
             rows = [row for row in csv.DictReader(stream) if row['prior_source']]
         assert len(rows) > 100  # every frame after the first fix has a prior

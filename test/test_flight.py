@@ -14,7 +14,13 @@ import numpy as np
 import pytest
 
 from feature_localizer.core.camera_model import CameraModel
-from feature_localizer.core.flight import FlightConfig, FlightLocalizer, Hints
+from feature_localizer.core.flight import (
+    FLIGHT_COUNTERS,
+    FlightConfig,
+    FlightCounts,
+    FlightLocalizer,
+    Hints,
+)
 from feature_localizer.core.ground_truth import heading_deg, pose_error, wrap_deg
 from feature_localizer.core.localizer import Localizer
 from feature_localizer.core.map_index import level_scale_matrix, MapIndex
@@ -475,6 +481,22 @@ def test_a_due_re_anchor_that_fails_is_tracked_on_from_the_old_anchor(scene, orb
     assert set(modes[3:]) == {'track'}
     assert flight.counts.reanchor_tracked >= 3  # due at 3, 6, 9, 12 frames from the anchor
     assert flight.counts.track_lost == 0
+
+
+def test_every_counter_of_flight_mode_is_reported_under_a_name_of_its_own():
+    """Each integer counter of `FlightCounts` is in `FLIGHT_COUNTERS` once, with its value.
+
+    The evaluation's report and flight line and a node's ``/diagnostics`` read that table, so a
+    counter left out of it would be counted and never shown.
+    """
+    from dataclasses import fields
+
+    counters = [f.name for f in fields(FlightCounts) if f.type == 'int']
+    assert sorted(c.field for c in FLIGHT_COUNTERS) == sorted(counters)
+    for part in ('key', 'label'):
+        assert len({getattr(c, part) for c in FLIGHT_COUNTERS}) == len(FLIGHT_COUNTERS)
+    counts = replace(FlightCounts(), **{name: n for n, name in enumerate(counters, start=1)})
+    assert counts.counters() == {c.key: counters.index(c.field) + 1 for c in FLIGHT_COUNTERS}
 
 
 def test_a_motion_blurred_frame_fails_as_tracked_and_the_track_goes_on(scene, orb_flight):

@@ -241,6 +241,35 @@ class FlightCounts:
         """Count a refused prior or hint."""
         self.refused[reason] = self.refused.get(reason, 0) + 1
 
+    def counters(self) -> dict[str, int]:
+        """Return the counters by their keys in a report (`FLIGHT_COUNTERS`)."""
+        return {counter.key: getattr(self, counter.field) for counter in FLIGHT_COUNTERS}
+
+
+@dataclass(frozen=True)
+class FlightCounter:
+    """How one of `FlightCounts`' counters is reported."""
+
+    field: str  # its attribute of FlightCounts
+    key: str    # its key in an evaluation's report (JSON)
+    label: str  # what it counts, in words: in the evaluation's flight line and on /diagnostics
+
+
+#: The `FlightCounts` counters beside the modes, refusals and drops, in the order reports give
+#: them: the one list the evaluation's report and flight line and a node's ``/diagnostics``
+#: read.
+FLIGHT_COUNTERS = (
+    FlightCounter('gated', 'gated', 'fixes gated'),
+    FlightCounter('time_jumps', 'time_jumps', 'frame time jumps back'),
+    FlightCounter('track_failed', 'track_failed', 'tracked frames failed'),
+    FlightCounter('track_lost', 'track_lost', 'tracks lost'),
+    FlightCounter('reanchored', 'reanchored_in_background', 're-anchors taken'),
+    FlightCounter('reanchor_failed', 'background_reanchor_failed', 're-anchors failed'),
+    FlightCounter('reanchor_tracked', 'reanchor_failed_tracked',
+                  're-anchors failed, tracked on'),
+    FlightCounter('anchors_fused', 'anchors_fused', 'anchors fused with the track'),
+)
+
 
 class FlightLocalizer:
     """Stateful, prior-aided localization over a `Localizer`'s map, camera and stages.

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from feature_localizer.core.covariance_calibration import CovarianceCalibration
+from feature_localizer.core.flight import FLIGHT_COUNTERS
 from feature_localizer.core.integrity import IntegrityConfig
 from feature_localizer.core.prior import Prior
 from feature_localizer.core.tracking import DEFAULT_TRACKING, TrackingConfig
@@ -54,7 +55,7 @@ class DatasetEvaluation:
         return markdown_table(self.reports)
 
     def flight_lines(self) -> list[str]:
-        """Return, in flight mode, a line per algorithm: priors, first fix, modes, gate, refusals.
+        """Return, in flight mode, a line per algorithm: priors, first fix, modes, counts, refused.
 
         The first fix is the bag's frame index of the first localized frame.
         """
@@ -68,17 +69,9 @@ class DatasetEvaluation:
             first = next((f.index for f in report.frames if f.localized), None)
             lines.append(f"{report.algorithm}: priors from {', '.join(report.prior_inputs)}; "
                          + ('no fix' if first is None else f'first fix at frame {first}')
-                         + f"; frames by mode: {modes}; gated {counts.get('gated', 0)}"
-                         + (f"; tracked frames failed {counts['track_failed']}"
-                            if counts.get('track_failed') else '')
-                         + (f"; points lost {counts['track_lost']}"
-                            if counts.get('track_lost') else '')
-                         + (f"; re-anchored in the background {counts['reanchored_in_background']}"
-                            f" (failed {counts.get('background_reanchor_failed', 0)})"
-                            if counts.get('reanchored_in_background')
-                            or counts.get('background_reanchor_failed') else '')
-                         + (f"; anchors fused with the track {counts['anchors_fused']}"
-                            if counts.get('anchors_fused') else '')
+                         + f'; frames by mode: {modes}'
+                         + ''.join(f'; {counter.label} {counts[counter.key]}'
+                                   for counter in FLIGHT_COUNTERS if counts.get(counter.key))
                          + (f"; refused: {', '.join(f'{k} ×{v}' for k, v in refused.items())}"
                             if refused else '')
                          + _widening(report))

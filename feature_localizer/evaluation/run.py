@@ -436,13 +436,7 @@ class _VariantRun:
         self.flight.close()
         counts = self.flight.counts
         return AlgorithmReport(name, records, damage, 'flight', inputs_used,
-                               {'modes': dict(counts.modes), 'gated': counts.gated,
-                                'track_failed': counts.track_failed,
-                                'track_lost': counts.track_lost,
-                                'reanchored_in_background': counts.reanchored,
-                                'background_reanchor_failed': counts.reanchor_failed,
-                                'reanchor_failed_tracked': counts.reanchor_tracked,
-                                'anchors_fused': counts.anchors_fused,
+                               {'modes': dict(counts.modes), **counts.counters(),
                                 'refused': dict(counts.refused | hints.refused)})
 
 

@@ -80,6 +80,7 @@ from feature_localizer.core.drawing import annotate_localization
 from feature_localizer.core.features import create_feature_algorithm, known_algorithms
 from feature_localizer.core.flight import (
     check_mode,
+    FLIGHT_COUNTERS,
     FlightConfig,
     FlightCounts,
     FlightLocalizer,
@@ -211,12 +212,6 @@ PARAMETERS = (
 )
 #: Seconds of IMU and range samples kept for the frames' hints.
 SENSOR_HORIZON_S = 2.0
-#: `FlightCounts` fields counted on ``/diagnostics``, and their keys there.
-FLIGHT_COUNTERS = {'gated': 'fixes gated', 'time_jumps': 'frame time jumps back',
-                   'track_lost': 'tracks lost', 'track_failed': 'tracked frames failed',
-                   'reanchored': 're-anchors taken', 'reanchor_failed': 're-anchors failed',
-                   'reanchor_tracked': 're-anchors failed, tracked on',
-                   'anchors_fused': 'anchors fused with the track'}
 
 
 @dataclass
@@ -543,16 +538,18 @@ class LocalizationNode(Node):
     def _show_flight_counts(self, counts: FlightCounts) -> set[str]:
         """Count on ``/diagnostics`` what flight mode counted since the last frame.
 
-        Also what the background re-anchor counted on its own thread between frames. Return
-        the `FLIGHT_COUNTERS` fields that grew.
+        Also what the background re-anchor counted on its own thread between frames, each
+        `FLIGHT_COUNTERS` counter by its label. Return the `FlightCounts` fields that grew.
         """
         if counts is not self._flight_counts:  # flight mode made again: its counts begin at 0
-            self._flight_counts, self._flight_counted = counts, dict.fromkeys(FLIGHT_COUNTERS, 0)
+            self._flight_counts = counts
+            self._flight_counted = {counter.field: 0 for counter in FLIGHT_COUNTERS}
         grew = set()
-        for name, key in FLIGHT_COUNTERS.items():
+        for counter in FLIGHT_COUNTERS:
+            name = counter.field
             now = getattr(counts, name)
             if now > self._flight_counted[name]:
-                self.health.count(key, now - self._flight_counted[name])
+                self.health.count(counter.label, now - self._flight_counted[name])
                 self._flight_counted[name] = now
                 grew.add(name)
         return grew

@@ -17,10 +17,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
+from feature_localizer.core.rigid_transform import (
+    FloatArray,
+    RigidTransform,
+    world_rotation_vector,
+)
 
 
 @dataclass(frozen=True)
@@ -51,8 +54,7 @@ def angular_velocity_world(R_1: FloatArray, R_2: FloatArray, dt: float) -> Float
 
     ω = log(R₂ R₁ᵀ)/Δt (module docstring).
     """
-    rotation, _ = cv2.Rodrigues(np.asarray(R_2 @ R_1.T, np.float64))
-    return np.asarray(rotation, np.float64).reshape(3) / dt
+    return world_rotation_vector(R_1, R_2) / dt
 
 
 def twist_between(stamp_1: float, T_1: RigidTransform, covariance_1: FloatArray,

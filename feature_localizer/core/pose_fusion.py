@@ -18,7 +18,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
+from feature_localizer.core.rigid_transform import (
+    FloatArray,
+    RigidTransform,
+    world_rotation_vector,
+)
 
 #: χ² with 6 degrees of freedom at 99.9 %: two estimates further apart than this are not of
 #: one pose as their covariances state it, and are not fused.
@@ -50,8 +54,7 @@ def fused_pose(T_a: RigidTransform, C_a: FloatArray, T_b: RigidTransform, C_b: F
 
     """
     C_a, C_b = np.asarray(C_a, np.float64), np.asarray(C_b, np.float64)
-    rotation, _ = cv2.Rodrigues(np.asarray(T_b.R @ T_a.R.T, np.float64))
-    offset = np.concatenate([T_b.t - T_a.t, rotation.ravel()])
+    offset = np.concatenate([T_b.t - T_a.t, world_rotation_vector(T_a.R, T_b.R)])
     total = C_a + C_b
     gain = np.linalg.solve(total, C_a).T  # C_a · total⁻¹ (both symmetric)
     step = gain @ offset

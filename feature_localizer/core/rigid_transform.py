@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -105,6 +106,16 @@ def matrix_to_quat_xyzw(R: ArrayLike) -> FloatArray:
     norm = math.hypot(*q)
     sign = -1.0 if q[3] < 0 else 1.0
     return np.array([sign * v / norm for v in q])
+
+
+def world_rotation_vector(R_from: ArrayLike, R_to: ArrayLike) -> FloatArray:
+    """Return the rotation vector (rad, world axes) turning ``R_from`` into ``R_to``.
+
+    log(R_to · R_fromᵀ): the turn applied on the left, about the world axes.
+    """
+    turn = np.asarray(R_to, np.float64) @ np.asarray(R_from, np.float64).T
+    rotation, _ = cv2.Rodrigues(turn)
+    return np.asarray(rotation, np.float64).reshape(3)
 
 
 def nearest_rotation(M: ArrayLike) -> FloatArray:

@@ -80,7 +80,7 @@ class TrackingConfig:
         0.234 (1.72 → 1.24 ×), survey_30hz 0.037 → 0.034, hover_rotate 0.022 → 0.015,
         envelope 0.101 → 0.105; ORB 0.106 → 0.127, 0.282 → 0.218, 0.080 → 0.064, 0.039 →
         0.031, 0.128 → 0.143. 17 was more accurate still on six of those ten, but not on
-        survey_30hz with SIFT (0.048, 1.72 ×), and costs Lucas–Kanade another 28 %; 13 was
+        survey_30hz with SIFT (0.048, 1.72 ×), and its window has 28 % more pixels; 13 was
         between the two. The cost of 15: ORB flight mode over survey_30hz 5 % fewer
         frames/s (255.7 → 242.7, median of four alternating runs), over meadow_30hz_shaky
         18 % (160.4 → 132.0).

@@ -240,6 +240,8 @@ class AnchoredPoints:
         self._counted_from = 0  # `_since_anchor` when the minimum rate's count started (`settle`)
         #: the anchor's last warp: anchor → its pixels, and the image (`_warped`)
         self._last_warp: tuple[FloatArray, NDArray[np.uint8]] | None = None
+        #: the anchor at the resolution motion is measured at (`_motion_left`), once needed
+        self._anchor_reduced: NDArray[np.uint8] | None = None
 
     @property
     def active(self) -> bool:
@@ -311,6 +313,7 @@ class AnchoredPoints:
         self._motion_px = None
         self._counted_from = 0
         self._last_warp = None
+        self._anchor_reduced = None
 
     def ask_anchor(self) -> None:
         """Want a re-anchor (`wants_anchor`), the points still followed meanwhile."""
@@ -343,6 +346,7 @@ class AnchoredPoints:
         self._motion_px = None
         self._counted_from = 0
         self._last_warp = None
+        self._anchor_reduced = None
 
     def reach_px(self, levels: int | None = None) -> float:
         """How far off a prediction Lucas–Kanade recovers from, frame pixels.
@@ -447,12 +451,11 @@ class AnchoredPoints:
         config = self.config
         height, width = gray.shape
         if turn or measure:
-            warped, earlier = self._warped(guess, width, height, reuse=False)
-            motion = image_motion(warped, gray, turn)
+            motion = self._motion_left(guess, gray, turn)
             if motion is not None:
                 guess = motion @ guess
                 predicted = apply_homography(guess, self._anchor_xy)
-                warped, earlier = self._warped(guess, width, height, reuse=False)
+            warped, earlier = self._warped(guess, width, height, reuse=False)
         else:
             warped, earlier = self._warped(guess, width, height, reuse=True)
         warped = gain_matched(warped, gray)  # the exposure may have changed since the anchor
@@ -472,6 +475,30 @@ class AnchoredPoints:
                                                 self._anchored_xy), gray).sum())
         thinned = int(keep.sum()) < config.min_kept_share * anchored
         return moved, keep, thinned
+
+    def _motion_left(self, guess: NDArray[np.floating[Any]], gray: NDArray[np.uint8],
+                     turn: bool) -> FloatArray | None:
+        """Return the shift (and turn) left between the anchor warped by ``guess`` and ``gray``.
+
+        `reduced_image_motion` at `MOTION_HALVINGS`: the anchor is reduced once (kept until
+        the next anchor) and warped at that resolution, not warped at the frame's and then
+        reduced. That is the same up to the order of a blur and a warp near a similarity,
+        and the warp has a sixteenth of the pixels: the warp and the reductions took 0.09
+        against 0.49 ms at 640 × 512, 0.24 against 1.36 at 1280 × 720 (median of 300 calls,
+        2026-12-25). The anchor is warped at the frame's resolution only for Lucas–Kanade,
+        after the motion is taken out.
+        """
+        assert self._anchor_gray is not None
+        if self._anchor_reduced is None:
+            self._anchor_reduced = reduced(self._anchor_gray, MOTION_HALVINGS)
+        frame = reduced(gray, MOTION_HALVINGS)
+        to_full = np.diag([2.0 ** MOTION_HALVINGS, 2.0 ** MOTION_HALVINGS, 1.0])
+        warped = cv2.warpPerspective(self._anchor_reduced,
+                                     np.linalg.solve(to_full, guess @ to_full),
+                                     (frame.shape[1], frame.shape[0]), flags=cv2.INTER_LINEAR,
+                                     borderMode=cv2.BORDER_REPLICATE)
+        return reduced_image_motion(np.asarray(warped, np.uint8), frame, MOTION_HALVINGS,
+                                    (gray.shape[1], gray.shape[0]), turn)
 
     def _anchor_to_last(self) -> FloatArray | None:
         """Return the homography from the anchor frame to the last tracked one (the points).
@@ -587,6 +614,8 @@ LUCAS_KANADE_STOP = (10, 0.01)
 #: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of
 #: survey_30hz 18 apart 0.29–0.96.
 MIN_SHIFT_RESPONSE = 0.25
+#: Times the images are halved for `image_motion` (a shift up to a quarter of the image).
+MOTION_HALVINGS = 2
 
 
 def _inside(xy: FloatArray, gray: NDArray[np.uint8]) -> NDArray[np.bool_]:
@@ -647,25 +676,45 @@ def gain_matched(image: NDArray[np.uint8], like: NDArray[np.uint8]) -> NDArray[n
     return np.asarray(cv2.convertScaleAbs(image, alpha=gain, beta=0.0), np.uint8)
 
 
+def reduced(image: ImageArray, halvings: int) -> NDArray[np.uint8]:
+    """Return ``image`` halved ``halvings`` times (`cv2.pyrDown`).
+
+    Pixel ``(x, y)`` of the result is centred on pixel ``2^halvings · (x, y)`` of ``image``.
+    """
+    for _ in range(halvings):
+        image = cv2.pyrDown(image)
+    return np.asarray(image, np.uint8)
+
+
 def image_motion(before: ImageArray, after: ImageArray, turn: bool = False,
-                 halvings: int = 2) -> FloatArray | None:
+                 halvings: int = MOTION_HALVINGS) -> FloatArray | None:
     """Return the motion (3 × 3, pixels) carrying ``before``'s content to where ``after`` has it.
 
-    A shift, by phase correlation (Kuglin & Hines 1975, "The phase correlation image alignment
-    method": the peak of the inverse transform of the normalised cross-power spectrum), on both
-    images halved ``halvings`` times (a shift up to a quarter of the image, and cheap: 0.5 ms
-    at 160 × 120), under a Hann window against the edges' leakage. With ``turn``, a turn about
-    the image centre first: the spectra's magnitudes, which a shift leaves alone, are turned by
-    as much, and their polar resampling turns that into a shift along the angle, measured by
-    phase correlation too (Reddy & Chatterji 1996, "An FFT-based technique for translation,
-    rotation, and scale-invariant image registration"; 2 ms at 120 × 120); a magnitude is the
-    same turned by 180°, so both turns are tried and the one whose shift correlates best kept.
-    None when the peak is too weak to be a motion (`MIN_SHIFT_RESPONSE`).
+    Measured on both images `reduced` ``halvings`` times (`reduced_image_motion`).
     """
-    small: list[ImageArray] = [before, after]
-    for _ in range(halvings):
-        small = [cv2.pyrDown(image) for image in small]
-    first, second = (np.asarray(image, np.float32) for image in small)
+    return reduced_image_motion(reduced(before, halvings), reduced(after, halvings), halvings,
+                                (before.shape[1], before.shape[0]), turn)
+
+
+def reduced_image_motion(before: ImageArray, after: ImageArray, halvings: int,
+                         size: tuple[int, int], turn: bool = False) -> FloatArray | None:
+    """Return the motion (3 × 3, pixels of images of ``size``) between two `reduced` ones.
+
+    ``before`` and ``after`` are images of ``size`` (width, height) halved ``halvings`` times;
+    the motion carries ``before``'s content to where ``after`` has it, in the full images'
+    pixels. A shift, by phase correlation (Kuglin & Hines 1975, "The phase correlation image
+    alignment method": the peak of the inverse transform of the normalised cross-power
+    spectrum), under a Hann window against the edges' leakage; two halvings hold a shift up
+    to a quarter of the image, and are cheap (0.5 ms at 160 × 120). With ``turn``, a turn
+    about the image centre first: the spectra's magnitudes, which a shift leaves alone, are
+    turned by as much, and their polar resampling turns that into a shift along the angle,
+    measured by phase correlation too (Reddy & Chatterji 1996, "An FFT-based technique for
+    translation, rotation, and scale-invariant image registration"; 2 ms at 120 × 120); a
+    magnitude is the same turned by 180°, so both turns are tried and the one whose shift
+    correlates best kept. None when the peak is too weak to be a motion
+    (`MIN_SHIFT_RESPONSE`).
+    """
+    first, second = (np.asarray(image, np.float32) for image in (before, after))
     height, width = first.shape[:2]
     window = cv2.createHanningWindow((width, height), cv2.CV_32F)
     centre = ((width - 1) / 2, (height - 1) / 2)
@@ -682,7 +731,7 @@ def image_motion(before: ImageArray, after: ImageArray, turn: bool = False,
     if not response >= MIN_SHIFT_RESPONSE:
         return None
     factor = 2 ** halvings
-    full_centre = ((before.shape[1] - 1) / 2, (before.shape[0] - 1) / 2)
+    full_centre = ((size[0] - 1) / 2, (size[1] - 1) / 2)
     motion = np.vstack([cv2.getRotationMatrix2D(full_centre, degrees, 1.0), [0.0, 0.0, 1.0]])
     motion[:2, 2] += dx * factor, dy * factor
     return np.asarray(motion, np.float64)

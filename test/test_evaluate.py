@@ -434,5 +434,8 @@ def test_a_shaking_flight_reports_how_much_its_prior_was_widened(rendered_flight
         assert widening[scenario].min() >= 1.0
         assert ('prior σ widened' in run.stdout) == (widening[scenario].max() >= 1.05)
     shaky, fast = (np.median(widening[s], axis=0) for s in ('survey_30hz_shaky', 'survey_30hz'))
-    assert np.all(shaky[2:] > 1.2) and np.all(fast[2:] == 1.0)  # yaw and tilt: the jitter's
+    # yaw and tilt: the jitter's. The tilt's barely: its blurred frames are fixes (with the
+    # blur check at 2.0, 21 of the 121 failed it, and the prior, predicting across their
+    # gaps, widened the tilt's σ by 1.34 in median; at 2.4, 2 failed, 1.02)
+    assert shaky[2] > 1.2 and np.all(shaky[2:] > fast[2:]) and np.all(fast[2:] == 1.0)
     assert shaky[0] > fast[0]

@@ -502,21 +502,26 @@ def test_every_counter_of_flight_mode_is_reported_under_a_name_of_its_own():
 def test_a_motion_blurred_frame_fails_as_tracked_and_the_track_goes_on(scene, orb_flight):
     """A frame smeared along one direction in the middle of a track.
 
-    Its tracked pose fails the blur check; that is the frame's outcome (mode ``track``, not
-    detected again: a detection of it fails the same check), the points are kept, and a
-    re-anchor is due: in order, the next (sharp) frame is detected and anchors again, and the
-    frames after it are tracked. Every pose given is correct.
+    Smeared over 15 px, its tracked pose fails the blur check; that is the frame's outcome
+    (mode ``track``, not detected again: a detection of it fails the same check), the points
+    are kept, and a re-anchor is due: in order, the next (sharp) frame is detected and anchors
+    again, and the frames after it are tracked. Smeared over 9 px (as a shaking camera's frame
+    may be), a frame passes it, tracked. Every pose given is correct.
     """
     flight = FlightLocalizer(orb_flight.localizer, cache_dir='')
     height = scene.height_at_scale(1.5)
-    smear = np.zeros((9, 9), np.float32)
-    smear[4, :] = 1 / 9
+
+    def smeared(frame: np.ndarray, px: int) -> np.ndarray:
+        line = np.zeros((px, px), np.float32)
+        line[px // 2, :] = 1 / px
+        return np.asarray(cv2.filter2D(frame, -1, line, borderType=cv2.BORDER_REFLECT))
+
     outcomes = []
     for k in range(8):
         truth = nadir_camera_pose(-0.5 + 0.01 * k, 0.3, height, 40.0 + k)
         frame = scene.renderer.render(truth)
-        if k == 4:
-            frame = cv2.filter2D(frame, -1, smear, borderType=cv2.BORDER_REFLECT)
+        if k in (2, 4):  # past the gate (`IntegrityConfig.max_blur_ratio`) at 15 px, not at 9
+            frame = smeared(frame, {2: 9, 4: 15}[k])
         outcome = flight.localize(frame, 0.05 * k)
         outcomes.append(outcome)
         if outcome.localized:

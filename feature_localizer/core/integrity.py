@@ -100,7 +100,15 @@ class IntegrityConfig:
     min_view_deg : float
         Smallest view the inliers' hull spans, degrees (`inlier_view_deg`).
     max_blur_ratio : float
-        Largest accepted anisotropy of the frame over the map's (`blur_ratio`).
+        Largest accepted anisotropy of the frame over the map's (`blur_ratio`). 2.4: the
+        adversarial set's true views smeared along a random direction (16 views a length,
+        this check off, the others on; 2026-12-25) measured 1.53 in median at 7 px, 1.76 at
+        9, 2.40 at 12 (1.98–2.68) and 2.88 at 15 (2.52–3.14); no pose under 2.52 was more
+        than 2 % of the height off (at 12 px ORB's at most 1.8 %, 81 % of them inside their
+        95 % ellipsoid, SIFT's 1.05 %, all inside), and at 15 px ORB's were up to 3.3 % off,
+        44 % inside. It was 2.0 until then, which refused 41 of the 601 frames of a 1280 × 720
+        camera's shaking flight (6 ms exposure; ratios 2.0–2.3) that were all correct
+        without the check (at most 0.81 % off in frame mode, 0.31 % in flight mode).
     rival_share : float
         Support of a rival placement, as a share of the chosen one's inliers, that makes the
         placement ambiguous.
@@ -119,7 +127,7 @@ class IntegrityConfig:
     min_inlier_share: float = 0.2
     min_spread: float = 0.15
     min_view_deg: float = 12.0
-    max_blur_ratio: float = 2.0
+    max_blur_ratio: float = 2.4
     rival_share: float = 0.5
     rival_shift: float = 0.1
     protection_sigmas: float = 2.4

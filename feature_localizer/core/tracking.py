@@ -69,21 +69,23 @@ class TrackingConfig:
     forward_backward_px : float
         Largest forward–backward error of a kept point, pixels.
     window_px : int
-        Side of Lucas–Kanade's window, pixels. 15 rather than OpenCV's 21: the warp of the
-        anchor by the prediction leaves motion of a pixel or less. From 2026-12-20 to
-        2026-12-25 it was 11 (then more accurate than 15 on survey_30hz and envelope, and
-        2–15 % faster); since a point that misses a frame is tried again in the next and the
-        re-anchors are fused with the track, 15 is the more accurate on the shaking flights,
-        whose blurred frames 11 px follow with few points. Side by side in order
-        (2026-12-25; tracked RMSE, % of height, against the same frames detected, 11 → 15):
-        SIFT survey_30hz_shaky 0.141 → 0.097 (2.06 → 1.36 ×), meadow_30hz_shaky 0.315 →
-        0.234 (1.72 → 1.24 ×), survey_30hz 0.037 → 0.034, hover_rotate 0.022 → 0.015,
-        envelope 0.101 → 0.105; ORB 0.106 → 0.127, 0.282 → 0.218, 0.080 → 0.064, 0.039 →
-        0.031, 0.128 → 0.143. 17 was more accurate still on six of those ten, but not on
-        survey_30hz with SIFT (0.048, 1.72 ×), and its window has 28 % more pixels; 13 was
-        between the two. The cost of 15: ORB flight mode over survey_30hz 5 % fewer
-        frames/s (255.7 → 242.7, median of four alternating runs), over meadow_30hz_shaky
-        18 % (160.4 → 132.0).
+        Side of Lucas–Kanade's window, pixels. 19 rather than OpenCV's 21: the warp of the
+        anchor by the prediction leaves motion of a pixel or less; what the window must hold
+        is texture enough through a frame's motion blur. It was 11 from 2026-12-20 (then the
+        more accurate on survey_30hz and envelope), 15 from the morning of 2026-12-25 (once a
+        point that misses a frame is tried again and re-anchors are fused with the track, the
+        more accurate on the shaking flights), and 19 since a 1280 × 720 camera's shaking
+        flight (`survey_720p_shaky`, rendered that day with two more seeds) tracked SIFT's
+        poses at 1.86, 1.21 and 1.42 × the same frames detected with 15 px. Side by side in
+        order (2026-12-25; tracked RMSE against the same frames detected, 15 → 19 px): that
+        flight SIFT 1.86 → 1.35, 1.21 → 1.02, 1.42 → 0.87 ×, ORB 1.13 → 1.04, 1.24 → 0.80,
+        1.11 → 0.78 ×; survey_30hz_shaky SIFT 1.40 → 0.92, ORB 1.10 → 1.01; meadow_30hz_shaky
+        SIFT 1.13 → 0.98, ORB 0.89 → 0.91; survey_30hz SIFT 1.24 → 1.19, ORB 0.73 → 0.85;
+        hover_rotate SIFT 0.91 → 0.84, ORB 0.48 both; envelope SIFT 1.21 → 1.28, ORB 0.93 →
+        0.94; every run as often correct, none with a false fix. (17 px gave survey_30hz's
+        SIFT 1.72 ×, in the middle of the two: which frames anchor moves a run's ratio by up
+        to ±0.4.) The window's pixels cost Lucas–Kanade about their number (19² / 15², 1.6 ×);
+        on the shaking flights that is a small part of a tracked frame.
     pyramid_levels : int
         Most levels of its image pyramid above the frame. A frame is tracked on the fewest
         whose reach (`AnchoredPoints.reach_px`) is `motion_margin` times the motion the last
@@ -119,8 +121,8 @@ class TrackingConfig:
         warp and the frame's prediction is a shift (at most ``max_rewarp_shift_px`` pixels,
         so that their mean brightness still compares) with a local distortion (turn, scale,
         shear: the spectral norm of its Jacobian less the identity, at the frame's corners
-        and centre) of at most ``max_rewarp_distortion``: 0.02 moves the edge of a 15 px
-        window by 0.15 px on any pyramid level. Lucas–Kanade then starts each point at its
+        and centre) of at most ``max_rewarp_distortion``: 0.02 moves the edge of a 19 px
+        window by 0.19 px on any pyramid level. Lucas–Kanade then starts each point at its
         predicted place, from where the anchor's content is in that warp
         (`AnchoredPoints.follow`). 0: the anchor is warped for every frame. Side by side
         (ORB, 2026-12-24), against warping every frame: survey_30hz 5.97 against 5.44 ×
@@ -144,7 +146,7 @@ class TrackingConfig:
     min_points: int = 30
     min_kept_share: float = 0.2
     forward_backward_px: float = 0.5
-    window_px: int = 15
+    window_px: int = 19
     pyramid_levels: int = 2
     motion_margin: float = 3.0
     max_scale_step: float = 0.1
@@ -600,8 +602,8 @@ class AnchoredPoints:
 #: 1/3 measured 6, and the anchors after them moved SIFT's tracked RMSE from 0.033 to 0.045 %
 #: of height.
 RELIABLE_REACH_SHARE = 2 / 3
-#: Largest heading error of the prediction Lucas–Kanade follows through (a 15 px window
-#: turned 5° moves its corners by under a pixel); beyond it `AnchoredPoints.follow` measures
+#: Largest heading error of the prediction Lucas–Kanade follows through (a 19 px window
+#: turned 5° moves its corners by 1.2 px); beyond it `AnchoredPoints.follow` measures
 #: the turn first.
 LUCAS_KANADE_TURN_DEG = 5.0
 #: Lucas–Kanade's stop at each pyramid level: at most this many iterations, or an update

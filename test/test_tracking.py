@@ -19,7 +19,9 @@ from feature_localizer.core.prior import nadir_camera_pose
 from feature_localizer.core.tracking import (
     AnchoredPoints,
     image_motion,
+    MOTION_HALVINGS,
     percentile_95,
+    reduced,
     rewarp_residual,
     spread_subset,
     TrackingConfig,
@@ -104,11 +106,15 @@ def test_points_followed_into_a_frame_of_another_exposure_stay_on_their_map_pixe
 def test_image_motion_measures_a_known_shift_and_turn_and_refuses_noise(scene):
     import cv2
 
+    def measured(before, after, turn=False):  # on the images reduced as the tracker does
+        return image_motion(reduced(before, MOTION_HALVINGS), reduced(after, MOTION_HALVINGS),
+                            MOTION_HALVINGS, (before.shape[1], before.shape[0]), turn)
+
     frame = scene.renderer.render(_pose(scene, 0))
     height, width = frame.shape
     before = frame[40:height - 40, 80:width - 80]
     after = frame[40 + 24:height - 40 + 24, 80 - 52:width - 80 - 52]  # content moved (+52, −24)
-    shift = image_motion(before, after)
+    shift = measured(before, after)
     assert shift is not None
     assert shift[:2, :2] == pytest.approx(np.eye(2))
     assert shift[:2, 2] == pytest.approx([52.0, -24.0], abs=1.0)
@@ -118,13 +124,13 @@ def test_image_motion_measures_a_known_shift_and_turn_and_refuses_noise(scene):
         truth = np.vstack([cv2.getRotationMatrix2D(centre, degrees, 1.0), [0.0, 0.0, 1.0]])
         truth[:2, 2] += (13.0, -7.0)
         turned = cv2.warpAffine(frame, truth[:2], (width, height))
-        motion = image_motion(frame, turned, turn=True)
+        motion = measured(frame, turned, turn=True)
         assert motion is not None, degrees
         error = apply_homography(motion, corners) - apply_homography(truth, corners)
         assert np.abs(error).max() < 6.0, (degrees, error)  # within Lucas–Kanade's reach
     rng = np.random.default_rng(5)
     noise = [rng.integers(0, 256, before.shape, dtype=np.uint8) for _ in range(2)]
-    assert image_motion(*noise) is None and image_motion(*noise, turn=True) is None
+    assert measured(*noise) is None and measured(*noise, turn=True) is None
 
 
 def test_a_prediction_off_by_more_than_lucas_kanade_reaches_is_followed_after_its_shift(scene):

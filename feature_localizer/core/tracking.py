@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from feature_localizer.core.footprint import apply_homography, frame_corners
 from feature_localizer.core.image_array import ImageArray
+from feature_localizer.core.integrity import halved
 from feature_localizer.core.rigid_transform import FloatArray, RigidTransform
 
 
@@ -482,7 +483,7 @@ class AnchoredPoints:
                      turn: bool) -> FloatArray | None:
         """Return the shift (and turn) left between the anchor warped by ``guess`` and ``gray``.
 
-        `reduced_image_motion` at `MOTION_HALVINGS`: the anchor is reduced once (kept until
+        `image_motion` at `MOTION_HALVINGS`: the anchor is reduced once (kept until
         the next anchor) and warped at that resolution, not warped at the frame's and then
         reduced. That is the same up to the order of a blur and a warp near a similarity,
         and the warp has a sixteenth of the pixels: the warp and the reductions took 0.09
@@ -499,8 +500,8 @@ class AnchoredPoints:
                                      np.linalg.solve(to_full, guess @ to_full),
                                      (frame.shape[1], frame.shape[0]), flags=cv2.INTER_LINEAR,
                                      borderMode=cv2.BORDER_REPLICATE)
-        return reduced_image_motion(np.asarray(warped, np.uint8), frame, MOTION_HALVINGS,
-                                    (gray.shape[1], gray.shape[0]), turn)
+        return image_motion(np.asarray(warped, np.uint8), frame, MOTION_HALVINGS,
+                            (gray.shape[1], gray.shape[0]), turn)
 
     def _anchor_to_last(self) -> FloatArray | None:
         """Return the homography from the anchor frame to the last tracked one (the points).
@@ -616,7 +617,7 @@ LUCAS_KANADE_STOP = (10, 0.01)
 #: two independent noise images gave up to 0.21 (20 pairs, both turns tried), frames of
 #: survey_30hz 18 apart 0.29–0.96.
 MIN_SHIFT_RESPONSE = 0.25
-#: Times the images are halved for `image_motion` (a shift up to a quarter of the image).
+#: Times the images are halved (`reduced`) for `image_motion`: a shift up to a quarter of them.
 MOTION_HALVINGS = 2
 
 
@@ -679,27 +680,18 @@ def gain_matched(image: NDArray[np.uint8], like: NDArray[np.uint8]) -> NDArray[n
 
 
 def reduced(image: ImageArray, halvings: int) -> NDArray[np.uint8]:
-    """Return ``image`` halved ``halvings`` times (`cv2.pyrDown`).
+    """Return ``image`` `integrity.halved` ``halvings`` times.
 
     Pixel ``(x, y)`` of the result is centred on pixel ``2^halvings · (x, y)`` of ``image``.
     """
+    small = np.asarray(image, np.uint8)
     for _ in range(halvings):
-        image = cv2.pyrDown(image)
-    return np.asarray(image, np.uint8)
+        small = halved(small)
+    return small
 
 
-def image_motion(before: ImageArray, after: ImageArray, turn: bool = False,
-                 halvings: int = MOTION_HALVINGS) -> FloatArray | None:
-    """Return the motion (3 × 3, pixels) carrying ``before``'s content to where ``after`` has it.
-
-    Measured on both images `reduced` ``halvings`` times (`reduced_image_motion`).
-    """
-    return reduced_image_motion(reduced(before, halvings), reduced(after, halvings), halvings,
-                                (before.shape[1], before.shape[0]), turn)
-
-
-def reduced_image_motion(before: ImageArray, after: ImageArray, halvings: int,
-                         size: tuple[int, int], turn: bool = False) -> FloatArray | None:
+def image_motion(before: ImageArray, after: ImageArray, halvings: int,
+                 size: tuple[int, int], turn: bool = False) -> FloatArray | None:
     """Return the motion (3 × 3, pixels of images of ``size``) between two `reduced` ones.
 
     ``before`` and ``after`` are images of ``size`` (width, height) halved ``halvings`` times;
